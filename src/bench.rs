@@ -1,0 +1,55 @@
+//! `comanip bench`: wall time per tick by phase and the real-time factor of the closed loop
+//! for several team sizes (one core, recording on by default). Numbers are measured, never
+//! asserted.
+
+use std::path::Path;
+
+use crate::record::Outputs;
+use crate::run::{RunOptions, run};
+use crate::scene::Scene;
+
+pub fn run_bench(scene: &Path, seconds: f64, teams: &[usize], record: bool, set: &[String]) -> anyhow::Result<()> {
+    println!(
+        "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9}",
+        "N", "sense", "agents", "actuate", "physics", "record", "total", "µs/tick", "RTF", "rrd MB"
+    );
+    for &n in teams {
+        let mut s = set.to_vec();
+        s.push(format!("team.n={n}"));
+        s.push(format!("duration_s={seconds}"));
+        s.push(format!("record.rrd={record}"));
+        s.push(format!("record.metrics={record}"));
+        let scene = Scene::load(scene, &s)?;
+        let dir = tempdir(n)?;
+        let outputs = Outputs::new(&dir, record, record);
+        let summary = run(&scene, &outputs, &RunOptions::default())?;
+        let p = &summary.phase_us_per_tick;
+        let rrd_mb = outputs
+            .rrd
+            .as_ref()
+            .and_then(|p| std::fs::metadata(p).ok())
+            .map_or(0.0, |m| m.len() as f64 / 1e6);
+        println!(
+            "{:>3} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>8.1} {:>9.2}",
+            n,
+            p.sense_us,
+            p.agents_us,
+            p.actuate_us,
+            p.physics_us,
+            p.record_us,
+            p.total_us,
+            summary.wall_time_s * 1e6 / summary.ticks.max(1) as f64,
+            summary.real_time_factor,
+            rrd_mb
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    println!("(phases in µs per tick; human force is included in `actuate`'s neighbour column total; RTF = simulated / wall time; rrd MB for {seconds} s)");
+    Ok(())
+}
+
+fn tempdir(n: usize) -> anyhow::Result<std::path::PathBuf> {
+    let d = std::env::temp_dir().join(format!("comanip-bench-{}-{n}", std::process::id()));
+    std::fs::create_dir_all(&d)?;
+    Ok(d)
+}

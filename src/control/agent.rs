@@ -1,0 +1,113 @@
+//! What an agent is allowed to know and do (DESIGN.md §1): it sees its own [`LocalSensors`]
+//! and its inbox, knows its own [`RobotSetup`] (its model, where it stands, how it grasps,
+//! the object model of Assumption 2), and returns joint torques plus one message.
+//! Nothing else reaches it: the signature is the paper's distributed claim.
+
+use nalgebra::DVector;
+
+use super::graph::RobotId;
+use crate::math::{Iso3, Mat3, Vec3, Vec6};
+use crate::model::Model;
+use crate::model::kinematics::{FrameState, frame_state};
+
+/// A robot's own measurements at one tick.
+#[derive(Clone, Debug)]
+pub struct LocalSensors {
+    pub tick: u64,
+    /// Time of the tick [s].
+    pub time_s: f64,
+    /// Joint positions (base_x, base_y, j1 … j6) [m, rad], n.
+    pub q: DVector<f64>,
+    /// Joint velocities [m/s, rad/s], n.
+    pub qd: DVector<f64>,
+    /// h_i: the wrench this robot applies on the object, at Σ_h, world [N; N·m]
+    /// (from the joint impulses of the last physics step, DESIGN.md §3).
+    pub grasp_wrench: Vec6,
+}
+
+/// One broadcast: exactly what the paper exchanges (DESIGN.md §4). Fields a controller does
+/// not produce stay `None`.
+#[derive(Clone, Debug)]
+pub struct Message {
+    pub from: RobotId,
+    /// Tick at which it was sent.
+    pub sent_tick: u64,
+    /// x_j: the sender's pose of Σ_h through its own chain, world.
+    pub pose: Iso3,
+    /// ẋ_j: its twist `[v; ω]`, world [m/s; rad/s].
+    pub twist: Vec6,
+    /// ^jĥ_h: its estimate of the human wrench at Σ_h [N; N·m] (eq. 35).
+    pub human_wrench: Option<Vec6>,
+    /// ^jχ̂_v = [x_v, ẋ_v, ẍ_v] (eq. 39), position part as `[p; rotation vector]`.
+    pub chi_v: Option<[Vec6; 3]>,
+}
+
+/// What the agent returns each tick.
+#[derive(Clone, Debug)]
+pub struct AgentOutput {
+    /// Joint torques/forces [N·m, N], n (saturated by the world at the URDF limits).
+    pub torques: DVector<f64>,
+    pub message: Message,
+}
+
+/// A controller of one robot.
+pub trait Agent: Send {
+    /// One control period. `inbox` holds the neighbours' messages delivered this tick.
+    fn step(&mut self, sensors: &LocalSensors, inbox: &[Message]) -> AgentOutput;
+}
+
+/// The object model known to every robot (Assumption 2).
+#[derive(Clone, Debug)]
+pub struct ObjectModel {
+    pub mass_kg: f64,
+    /// Inertia about the centre of mass, object axes [kg·m²].
+    pub inertia: Mat3,
+    /// Centre of mass in the Σ_h frame [m] (Σ_h is parallel to the object frame).
+    pub com_in_h: Vec3,
+}
+
+/// What one robot knows before the run starts: its own model and geometry.
+#[derive(Clone, Debug)]
+pub struct RobotSetup {
+    pub id: RobotId,
+    /// Team size N.
+    pub team_size: usize,
+    pub is_leader: bool,
+    /// Neighbours N_i in the communication graph.
+    pub neighbours: Vec<RobotId>,
+    /// The robot's own model (its URDF).
+    pub model: Model,
+    /// Where its root stands (world ← root), known by localisation.
+    pub x_wr: Iso3,
+    /// Index of the body carrying the grasp.
+    pub ee_body: usize,
+    /// Σ_h in the end-effector body frame (grasp offset ∘ object-to-Σ_h offset, Assumption 1).
+    pub x_eh: Iso3,
+    /// Viscous joint friction coefficient [N·m·s/rad or N·s/m].
+    pub joint_friction: f64,
+    /// The initial joint configuration (from IK), n.
+    pub q_initial: Vec<f64>,
+    pub object: ObjectModel,
+    pub gravity: Vec3,
+    /// Control period [s].
+    pub dt_s: f64,
+}
+
+impl RobotSetup {
+    /// Σ_h through this robot's own chain: pose, twist, Jacobian and J̇q̇.
+    pub fn operational_frame(&self, q: &[f64], qd: &[f64]) -> FrameState {
+        frame_state(&self.model, &self.x_wr, q, qd, Some(self.ee_body), &self.x_eh)
+    }
+
+    /// The message carrying only x_i and ẋ_i.
+    pub fn pose_message(&self, tick: u64, frame: &FrameState) -> Message {
+        Message {
+            from: self.id,
+            sent_tick: tick,
+            pose: frame.pose,
+            twist: frame.twist,
+            human_wrench: None,
+            chi_v: None,
+        }
+    }
+}

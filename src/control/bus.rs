@@ -1,0 +1,123 @@
+//! The message bus: a message robot j sends at tick k is read by its graph neighbours at tick
+//! k + 1 + d (d = `graph.delay_ticks`; with d = 0 every agent reads the previous tick's
+//! messages, Jacobi style). Each (message, receiver) pair is lost with the scene's
+//! probability, drawn from the scene's seed.
+
+use std::collections::VecDeque;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::agent::Message;
+use super::graph::Graph;
+
+pub struct Bus {
+    graph: Graph,
+    delay: usize,
+    loss: f64,
+    rng: ChaCha8Rng,
+    /// Per past tick, per receiver, the messages that survived; oldest first.
+    in_flight: VecDeque<Vec<Vec<Message>>>,
+    /// Messages to read at the current tick, per receiver.
+    inboxes: Vec<Vec<Message>>,
+    /// Messages lost so far.
+    pub lost: u64,
+    /// Messages delivered so far.
+    pub delivered: u64,
+}
+
+impl Bus {
+    pub fn new(graph: Graph, delay_ticks: usize, loss_probability: f64, seed: u64) -> Bus {
+        let n = graph.n;
+        Bus {
+            graph,
+            delay: delay_ticks,
+            loss: loss_probability,
+            // A stream of its own, so that adding a random draw elsewhere does not change it.
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0xB05_B05),
+            in_flight: VecDeque::new(),
+            inboxes: vec![vec![]; n],
+            lost: 0,
+            delivered: 0,
+        }
+    }
+
+    /// Messages robot `i` reads this tick.
+    pub fn inbox(&self, i: usize) -> &[Message] {
+        &self.inboxes[i]
+    }
+
+    /// Sends every robot's message of this tick and moves the clock on by one tick.
+    pub fn exchange(&mut self, outgoing: &[Message]) {
+        let mut per_receiver: Vec<Vec<Message>> = vec![vec![]; self.graph.n];
+        for msg in outgoing {
+            let j = msg.from.0;
+            for &i in &self.graph.neighbours[j] {
+                if self.loss > 0.0 && self.rng.random::<f64>() < self.loss {
+                    self.lost += 1;
+                    continue;
+                }
+                per_receiver[i].push(msg.clone());
+            }
+        }
+        self.in_flight.push_back(per_receiver);
+        if self.in_flight.len() > self.delay {
+            self.inboxes = self.in_flight.pop_front().unwrap_or_default();
+            self.delivered += self.inboxes.iter().map(|v| v.len() as u64).sum::<u64>();
+        } else {
+            self.inboxes.iter_mut().for_each(Vec::clear);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::graph::RobotId;
+    use crate::math::{Iso3, Vec6};
+
+    fn msg(from: usize, tick: u64) -> Message {
+        Message {
+            from: RobotId(from),
+            sent_tick: tick,
+            pose: Iso3::identity(),
+            twist: Vec6::zeros(),
+            human_wrench: None,
+            chi_v: None,
+        }
+    }
+
+    #[test]
+    fn messages_follow_edges_and_arrive_after_the_delay() {
+        let g = Graph::new(3, &[(0, 1), (1, 2)]);
+        for delay in [0usize, 1, 5] {
+            let mut bus = Bus::new(g.clone(), delay, 0.0, 1);
+            for tick in 0..10u64 {
+                // What is read at `tick` was sent at tick − 1 − delay.
+                for i in 0..3 {
+                    for m in bus.inbox(i) {
+                        assert_eq!(m.sent_tick + 1 + delay as u64, tick);
+                        assert!(g.neighbours[i].contains(&m.from.0), "{} -> {i}", m.from.0);
+                    }
+                    let expect = if tick > delay as u64 { g.neighbours[i].len() } else { 0 };
+                    assert_eq!(bus.inbox(i).len(), expect, "delay {delay} tick {tick} robot {i}");
+                }
+                let out: Vec<Message> = (0..3).map(|j| msg(j, tick)).collect();
+                bus.exchange(&out);
+            }
+        }
+    }
+
+    #[test]
+    fn loss_rate_matches_the_probability() {
+        let g = Graph::new(3, &[(0, 1), (1, 2)]);
+        let mut bus = Bus::new(g, 0, 0.1, 7);
+        for tick in 0..10_000u64 {
+            let out: Vec<Message> = (0..3).map(|j| msg(j, tick)).collect();
+            bus.exchange(&out);
+        }
+        let rate = bus.lost as f64 / (bus.lost + bus.delivered) as f64;
+        println!("loss rate {rate:.4} (expected 0.1 ± 0.01)");
+        assert!((rate - 0.1).abs() < 0.01);
+    }
+}

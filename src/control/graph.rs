@@ -1,0 +1,177 @@
+//! The communication graph 𝒢 (Section 2.4): undirected, connected; neighbour sets N_i and the
+//! Laplacian L. Robots are 0-based here ([`RobotId`]); scene files are 1-based like the paper.
+
+use nalgebra::DMatrix;
+
+use crate::scene::GraphSpec;
+
+/// Index of a robot in the team (0-based).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct RobotId(pub usize);
+
+#[derive(Clone, Debug)]
+pub struct Graph {
+    /// Number of robots.
+    pub n: usize,
+    /// Undirected edges (i < j), 0-based.
+    pub edges: Vec<(usize, usize)>,
+    /// Neighbour sets N_i, sorted.
+    pub neighbours: Vec<Vec<usize>>,
+}
+
+impl Graph {
+    /// Builds the graph of a scene. Errors carry (key, message).
+    pub fn from_spec(spec: &GraphSpec, n: usize, leader: usize) -> Result<Graph, (String, String)> {
+        let edges: Vec<(usize, usize)> = match spec.topology.as_str() {
+            "line" => (1..n).map(|i| (i - 1, i)).collect(),
+            "ring" => (0..n).map(|i| (i, (i + 1) % n)).collect(),
+            "star" => (0..n).filter(|&i| i != leader).map(|i| (leader, i)).collect(),
+            "complete" => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).collect(),
+            "edges" => {
+                let mut e = vec![];
+                for (k, &[a, b]) in spec.edges.iter().enumerate() {
+                    if a < 1 || a > n || b < 1 || b > n {
+                        return Err((
+                            format!("graph.edges[{k}]"),
+                            format!("expected robots between 1 and {n}, found [{a}, {b}]"),
+                        ));
+                    }
+                    if a == b {
+                        return Err((format!("graph.edges[{k}]"), format!("self-loop [{a}, {b}]")));
+                    }
+                    e.push((a - 1, b - 1));
+                }
+                e
+            }
+            other => {
+                return Err((
+                    "graph.topology".into(),
+                    format!(
+                        "expected one of \"line\", \"ring\", \"star\", \"complete\", \"edges\", found {other:?}"
+                    ),
+                ));
+            }
+        };
+        if spec.topology != "edges" && !spec.edges.is_empty() {
+            return Err((
+                "graph.edges".into(),
+                format!("edges are only read with topology = \"edges\" (topology is {:?})", spec.topology),
+            ));
+        }
+        let g = Graph::new(n, &edges);
+        if !g.is_connected() {
+            return Err((
+                "graph".into(),
+                format!(
+                    "the communication graph must be connected (Section 2.4); components: {:?}",
+                    g.components()
+                        .iter()
+                        .map(|c| c.iter().map(|i| i + 1).collect::<Vec<_>>())
+                        .collect::<Vec<_>>()
+                ),
+            ));
+        }
+        Ok(g)
+    }
+
+    /// Graph from 0-based undirected edges (duplicates merged).
+    pub fn new(n: usize, edges: &[(usize, usize)]) -> Graph {
+        let mut norm: Vec<(usize, usize)> = edges.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
+        norm.sort_unstable();
+        norm.dedup();
+        let mut neighbours = vec![vec![]; n];
+        for &(a, b) in &norm {
+            neighbours[a].push(b);
+            neighbours[b].push(a);
+        }
+        for nb in &mut neighbours {
+            nb.sort_unstable();
+        }
+        Graph {
+            n,
+            edges: norm,
+            neighbours,
+        }
+    }
+
+    /// Connected components (0-based robot lists).
+    pub fn components(&self) -> Vec<Vec<usize>> {
+        let mut seen = vec![false; self.n];
+        let mut out = vec![];
+        for s in 0..self.n {
+            if seen[s] {
+                continue;
+            }
+            let mut comp = vec![];
+            let mut stack = vec![s];
+            seen[s] = true;
+            while let Some(i) = stack.pop() {
+                comp.push(i);
+                for &j in &self.neighbours[i] {
+                    if !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+            comp.sort_unstable();
+            out.push(comp);
+        }
+        out
+    }
+
+    pub fn is_connected(&self) -> bool {
+        self.components().len() == 1
+    }
+
+    /// Laplacian L = D − A (N × N).
+    pub fn laplacian(&self) -> DMatrix<f64> {
+        let mut l = DMatrix::zeros(self.n, self.n);
+        for &(a, b) in &self.edges {
+            l[(a, b)] -= 1.0;
+            l[(b, a)] -= 1.0;
+            l[(a, a)] += 1.0;
+            l[(b, b)] += 1.0;
+        }
+        l
+    }
+
+    /// Algebraic connectivity λ₂(L) (second-smallest Laplacian eigenvalue).
+    pub fn algebraic_connectivity(&self) -> f64 {
+        let mut ev: Vec<f64> = self.laplacian().symmetric_eigenvalues().iter().copied().collect();
+        ev.sort_by(f64::total_cmp);
+        ev.get(1).copied().unwrap_or(0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn laplacian_of_a_ring_has_the_closed_form_spectrum() {
+        // Ring C_n: eigenvalues 2 − 2 cos(2πk/n); λ₂ = 2 − 2 cos(2π/n).
+        for n in [3, 6, 12] {
+            let g = Graph::new(n, &(0..n).map(|i| (i, (i + 1) % n)).collect::<Vec<_>>());
+            let want = 2.0 - 2.0 * (2.0 * std::f64::consts::PI / n as f64).cos();
+            let got = g.algebraic_connectivity();
+            println!("ring {n}: λ₂ = {got:.12} (closed form {want:.12})");
+            assert!((got - want).abs() < 1e-10);
+            let l = g.laplacian();
+            assert!((l * nalgebra::DVector::from_element(n, 1.0)).norm() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn disconnected_graph_is_reported_with_its_components() {
+        let spec = GraphSpec {
+            topology: "edges".into(),
+            edges: vec![[1, 2], [3, 4]],
+            ..Default::default()
+        };
+        let (key, msg) = Graph::from_spec(&spec, 4, 0).unwrap_err();
+        println!("{key}: {msg}");
+        assert_eq!(key, "graph");
+        assert!(msg.contains("[[1, 2], [3, 4]]"));
+    }
+}

@@ -1,0 +1,145 @@
+//! `comanip`: run, check and benchmark scenes.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, bail};
+use clap::{Parser, Subcommand};
+
+use comanip::record::Outputs;
+use comanip::run::{RunOptions, run};
+use comanip::scene::Scene;
+
+#[derive(Parser)]
+#[command(version, about = "Human multi-robot co-manipulation simulator (Lippi & Marino 2021)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a scene headless; writes run.rrd, metrics.csv and summary.json.
+    Run {
+        scene: PathBuf,
+        /// Output directory (default: runs/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override the scene's duration [s].
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Override any scene key, e.g. --set team.n=6 --set graph.topology=ring.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Replace the files of a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+        /// Pace the ticks to the wall clock and report missed deadlines.
+        #[arg(long)]
+        realtime: bool,
+    },
+    /// Validate a scene and print it with every default resolved.
+    Check {
+        scene: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Measure µs per tick by phase and the real-time factor for N = 3, 6, 12.
+    Bench {
+        /// Scene to start from.
+        #[arg(default_value = "scenes/paper.toml")]
+        scene: PathBuf,
+        /// Simulated seconds per team size.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// Team sizes.
+        #[arg(long, value_delimiter = ',', default_value = "3,6,12")]
+        teams: Vec<usize>,
+        /// Keep the recording on (as a normal run).
+        #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+        record: bool,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+/// Refuses to write into a non-empty directory unless `force`; creates it otherwise.
+fn prepare_out_dir(dir: &Path, force: bool) -> anyhow::Result<()> {
+    if dir.exists() {
+        let non_empty = std::fs::read_dir(dir)
+            .with_context(|| format!("cannot read output directory {}", dir.display()))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            bail!(
+                "output directory {} is not empty; pass --force to replace its files or --out to choose another",
+                dir.display()
+            );
+        }
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            scene,
+            out,
+            duration,
+            mut set,
+            force,
+            realtime,
+        } => {
+            if let Some(d) = duration {
+                set.push(format!("duration_s={d}"));
+            }
+            let scene = Scene::load(&scene, &set)?;
+            let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&scene.name));
+            prepare_out_dir(&dir, force)?;
+            let outputs = Outputs::new(&dir, scene.record.rrd, scene.record.metrics);
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            // Ctrl-C stops at the next tick so the recording is closed properly.
+            ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+            let opts = RunOptions {
+                realtime,
+                progress: std::io::stderr().is_terminal(),
+                stop: Some(stop),
+            };
+            tracing::info!("running {} ({} robots, {} s) into {}", scene.name, scene.team.n, scene.duration_s, dir.display());
+            let s = run(&scene, &outputs, &opts)?;
+            println!(
+                "{}: {} ticks ({:.3} s simulated) in {:.2} s wall, {:.1}x real time; max grasp separation {:.2e} m; object moved {:.2e} m",
+                s.status, s.ticks, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.max_grasp_separation_m, s.max_object_displacement_m
+            );
+            println!("wrote {}", dir.display());
+            match s.status.as_str() {
+                "failed" => bail!("run failed: {}", s.error.unwrap_or_default()),
+                "interrupted" => bail!("run interrupted at t = {:.3} s; outputs are readable", s.sim_time_s),
+                _ => Ok(()),
+            }
+        }
+        Command::Check { scene, set } => {
+            let scene = Scene::load(&scene, &set)?;
+            // Building the world also checks that every grasp is reachable.
+            comanip::world::World::build(&scene)?;
+            print!("{}", scene.to_toml());
+            eprintln!("{}: ok ({} robots, every grasp reachable)", scene.source, scene.team.n);
+            Ok(())
+        }
+        Command::Bench {
+            scene,
+            seconds,
+            teams,
+            record,
+            set,
+        } => comanip::bench::run_bench(&scene, seconds, &teams, record, &set),
+    }
+}

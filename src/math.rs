@@ -1,0 +1,148 @@
+//! Small spatial-algebra helpers shared by the model, the world and the controllers.
+//!
+//! Conventions (DESIGN.md §2): world frame, z up, SI units. Public twists are
+//! `[linear velocity of a point; angular velocity]` and wrenches `[force; moment about that
+//! point]`. Internally the dynamics algorithms use Plücker coordinates about the world origin
+//! in the order `[angular; linear]` (Featherstone), named `*_plucker`.
+
+use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+
+pub type Vec3 = Vector3<f64>;
+pub type Vec6 = Vector6<f64>;
+pub type Mat3 = Matrix3<f64>;
+pub type Mat6 = Matrix6<f64>;
+pub type Iso3 = Isometry3<f64>;
+pub type Quat = UnitQuaternion<f64>;
+
+/// Skew-symmetric matrix `[v]×` with `[v]× w = v × w`.
+pub fn skew(v: &Vec3) -> Mat3 {
+    Mat3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Rotation log map: the rotation vector (axis · angle, rad) of `r`.
+pub fn rotation_log(r: &Quat) -> Vec3 {
+    r.scaled_axis()
+}
+
+/// Orientation error `log(R_b R_aᵀ)` (world frame, rad): the rotation vector taking `a` to `b`.
+pub fn orientation_error(b: &Quat, a: &Quat) -> Vec3 {
+    rotation_log(&(b * a.inverse()))
+}
+
+/// Plücker motion cross product matrix `V×` for `V = [ω; v]`.
+pub fn motion_cross(v: &Vec6) -> Mat6 {
+    let w = skew(&v.fixed_rows::<3>(0).into_owned());
+    let l = skew(&v.fixed_rows::<3>(3).into_owned());
+    let mut m = Mat6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&w);
+    m.fixed_view_mut::<3, 3>(3, 0).copy_from(&l);
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&w);
+    m
+}
+
+/// Plücker force cross product matrix `V×* = −(V×)ᵀ`.
+pub fn force_cross(v: &Vec6) -> Mat6 {
+    -motion_cross(v).transpose()
+}
+
+/// Spatial inertia about the world origin (Plücker `[ω; v]` → `[n_O; p]`) of a body with
+/// mass `m`, centre of mass `c` (world) and inertia `i_c` about the COM (world axes).
+pub fn spatial_inertia(m: f64, c: &Vec3, i_c: &Mat3) -> Mat6 {
+    let cx = skew(c);
+    let mut s = Mat6::zeros();
+    s.fixed_view_mut::<3, 3>(0, 0).copy_from(&(i_c + m * cx * cx.transpose()));
+    s.fixed_view_mut::<3, 3>(0, 3).copy_from(&(m * cx));
+    s.fixed_view_mut::<3, 3>(3, 0).copy_from(&(m * cx.transpose()));
+    s.fixed_view_mut::<3, 3>(3, 3).copy_from(&(m * Mat3::identity()));
+    s
+}
+
+/// Moves a wrench `[f; n_a]` (moment about point `a`) to point `b`: `n_b = n_a + (a − b) × f`.
+pub fn transport_wrench(w: &Vec6, a: &Vec3, b: &Vec3) -> Vec6 {
+    let f = w.fixed_rows::<3>(0).into_owned();
+    let n = w.fixed_rows::<3>(3).into_owned() + (a - b).cross(&f);
+    stack(&f, &n)
+}
+
+/// `[a; b]`.
+pub fn stack(a: &Vec3, b: &Vec3) -> Vec6 {
+    Vec6::new(a.x, a.y, a.z, b.x, b.y, b.z)
+}
+
+/// Top three entries.
+pub fn top(v: &Vec6) -> Vec3 {
+    v.fixed_rows::<3>(0).into_owned()
+}
+
+/// Bottom three entries.
+pub fn bottom(v: &Vec6) -> Vec3 {
+    v.fixed_rows::<3>(3).into_owned()
+}
+
+/// Pose from a URDF-style `xyz` and roll-pitch-yaw (fixed axes X, then Y, then Z).
+pub fn pose_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Iso3 {
+    Iso3::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        Quat::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+    )
+}
+
+/// Conversions between nalgebra (the model, the controllers) and rapier's glam types.
+pub mod glam {
+    use super::*;
+    use rapier3d_f64::math::{Pose, Rotation, Vector};
+
+    pub fn vec_to_na(v: Vector) -> Vec3 {
+        Vec3::new(v.x, v.y, v.z)
+    }
+    pub fn vec_from_na(v: &Vec3) -> Vector {
+        Vector::new(v.x, v.y, v.z)
+    }
+    pub fn rot_to_na(r: Rotation) -> Quat {
+        Quat::new_normalize(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z))
+    }
+    pub fn rot_from_na(q: &Quat) -> Rotation {
+        Rotation::from_xyzw(q.i, q.j, q.k, q.w)
+    }
+    pub fn pose_to_na(p: &Pose) -> Iso3 {
+        Iso3::from_parts(
+            Translation3::from(vec_to_na(p.translation)),
+            rot_to_na(p.rotation),
+        )
+    }
+    pub fn pose_from_na(p: &Iso3) -> Pose {
+        Pose::from_parts(vec_from_na(&p.translation.vector), rot_from_na(&p.rotation))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn force_cross_is_dual_of_motion_cross() {
+        // (a × m) · f = −m · (a ×* f) for any motion a, m and force f.
+        let a = Vec6::new(0.3, -1.2, 0.7, 2.0, 0.1, -0.4);
+        let m = Vec6::new(-0.5, 0.9, 1.1, 0.3, -2.2, 0.8);
+        let f = Vec6::new(1.5, 0.2, -0.3, -0.9, 0.4, 1.7);
+        let lhs = (motion_cross(&a) * m).dot(&f);
+        let rhs = -m.dot(&(force_cross(&a) * f));
+        println!("duality: {lhs:.3e} vs {rhs:.3e}");
+        assert!((lhs - rhs).abs() < 1e-12);
+    }
+
+    #[test]
+    fn spatial_inertia_gives_kinetic_energy() {
+        // ½ Vᵀ I V must equal ½ m |v_c|² + ½ ωᵀ I_c ω computed at the COM.
+        let (m, c) = (3.0, Vec3::new(0.4, -0.2, 1.1));
+        let i_c = Mat3::new(0.5, 0.01, 0.02, 0.01, 0.4, -0.03, 0.02, -0.03, 0.3);
+        let w = Vec3::new(0.2, -0.7, 1.3);
+        let v_o = Vec3::new(1.0, 0.5, -0.3);
+        let v_c = v_o + w.cross(&c);
+        let e_com = 0.5 * m * v_c.norm_squared() + 0.5 * w.dot(&(i_c * w));
+        let vp = stack(&w, &v_o);
+        let e_pl = 0.5 * vp.dot(&(spatial_inertia(m, &c, &i_c) * vp));
+        println!("kinetic energy: plucker {e_pl:.12} vs com {e_com:.12}");
+        assert!((e_pl - e_com).abs() < 1e-12);
+    }
+}

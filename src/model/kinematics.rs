@@ -1,0 +1,158 @@
+//! Forward kinematics, geometric Jacobians and the bias acceleration J̇q̇.
+//!
+//! Everything is in the world frame: the robot's root sits at `x_wr` (its placement).
+//! Point Jacobians map q̇ to `[linear velocity of the point; angular velocity]`.
+//! Internally velocities of bodies are Plücker `[ω; v_O]` about the world origin, which keeps
+//! the recursions to one line each (Featherstone, *Rigid Body Dynamics Algorithms*, ch. 2–3).
+
+use nalgebra::DMatrix;
+
+use super::{JointKind, Model};
+use crate::math::{Iso3, Vec3, Vec6, bottom, motion_cross, stack, top};
+
+/// Kinematic state of one robot at (q, q̇, q̈): Pinocchio's `Data` for the kinematic pass.
+#[derive(Clone, Debug)]
+pub struct Kinematics {
+    /// Root placement (world ← root).
+    pub x_wr: Iso3,
+    /// World pose of every body frame (world ← body), n.
+    pub x_wb: Vec<Iso3>,
+    /// Plücker motion subspace of every joint, world frame `[ω; v_O]`, n.
+    pub s: Vec<Vec6>,
+    /// Plücker velocity of every body, world `[rad/s; m/s]`, n.
+    pub v: Vec<Vec6>,
+    /// Plücker (spatial) acceleration of every body, world, without gravity, n.
+    pub a: Vec<Vec6>,
+}
+
+/// World poses of the bodies at configuration `q` (n).
+pub fn body_poses(model: &Model, x_wr: &Iso3, q: &[f64]) -> Vec<Iso3> {
+    let mut x: Vec<Iso3> = Vec::with_capacity(model.ndof());
+    for (i, j) in model.joints.iter().enumerate() {
+        let parent = j.parent.map_or(*x_wr, |p| x[p]);
+        let motion = match j.kind {
+            JointKind::Revolute => Iso3::rotation(j.axis * q[i]),
+            JointKind::Prismatic => Iso3::translation(j.axis.x * q[i], j.axis.y * q[i], j.axis.z * q[i]),
+        };
+        x.push(parent * j.x_pj * motion);
+    }
+    x
+}
+
+/// Plücker motion subspace of joint `i` given the world pose of its body.
+fn subspace(model: &Model, i: usize, x_wb: &Iso3) -> Vec6 {
+    let a = x_wb.rotation * model.joints[i].axis;
+    match model.joints[i].kind {
+        JointKind::Revolute => stack(&a, &x_wb.translation.vector.cross(&a)),
+        JointKind::Prismatic => stack(&Vec3::zeros(), &a),
+    }
+}
+
+impl Kinematics {
+    /// Full forward pass at (q, q̇, q̈).
+    pub fn new(model: &Model, x_wr: &Iso3, q: &[f64], qd: &[f64], qdd: &[f64]) -> Self {
+        let x_wb = body_poses(model, x_wr, q);
+        let n = model.ndof();
+        let s: Vec<Vec6> = (0..n).map(|i| subspace(model, i, &x_wb[i])).collect();
+        let mut v: Vec<Vec6> = Vec::with_capacity(n);
+        let mut a: Vec<Vec6> = Vec::with_capacity(n);
+        for (i, j) in model.joints.iter().enumerate() {
+            let (vp, ap) = j.parent.map_or((Vec6::zeros(), Vec6::zeros()), |p| (v[p], a[p]));
+            let vi = vp + s[i] * qd[i];
+            // Ṡ_i = v_i × S_i in world Plücker coordinates.
+            let ai = ap + s[i] * qdd[i] + motion_cross(&vi) * s[i] * qd[i];
+            v.push(vi);
+            a.push(ai);
+        }
+        Kinematics { x_wr: *x_wr, x_wb, s, v, a }
+    }
+
+    /// Positions only (velocities and accelerations zero).
+    pub fn at_rest(model: &Model, x_wr: &Iso3, q: &[f64]) -> Self {
+        let z = vec![0.0; model.ndof()];
+        Self::new(model, x_wr, q, &z, &z)
+    }
+
+    /// World pose of a body (`None`: the root).
+    pub fn body_pose(&self, body: Option<usize>) -> Iso3 {
+        body.map_or(self.x_wr, |b| self.x_wb[b])
+    }
+
+    /// World pose of frame `frame` of the model.
+    pub fn frame_pose(&self, model: &Model, frame: usize) -> Iso3 {
+        let f = &model.frames[frame];
+        self.body_pose(f.body) * f.x_bf
+    }
+
+    /// Geometric Jacobian (6 × n, `[linear; angular]`, world) of the point `p_w` (world) that
+    /// moves with `body`.
+    pub fn point_jacobian(&self, model: &Model, body: Option<usize>, p_w: &Vec3) -> DMatrix<f64> {
+        let n = model.ndof();
+        let mut jac = DMatrix::zeros(6, n);
+        let Some(b) = body else { return jac };
+        for i in 0..n {
+            if !model.supports(i, b) {
+                continue;
+            }
+            let (w, v_o) = (top(&self.s[i]), bottom(&self.s[i]));
+            // Velocity of the point from the Plücker column: v_p = v_O + ω × p.
+            let v_p = v_o + w.cross(p_w);
+            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v_p);
+            jac.fixed_view_mut::<3, 1>(3, i).copy_from(&w);
+        }
+        jac
+    }
+
+    /// Twist `[v_p; ω]` of the point `p_w` moving with `body`.
+    pub fn point_twist(&self, body: Option<usize>, p_w: &Vec3) -> Vec6 {
+        let Some(b) = body else { return Vec6::zeros() };
+        let (w, v_o) = (top(&self.v[b]), bottom(&self.v[b]));
+        stack(&(v_o + w.cross(p_w)), &w)
+    }
+
+    /// Classical acceleration `[a_p; ω̇]` of the point `p_w` moving with `body`.
+    /// Built with q̈ = 0 it is the bias term J̇q̇.
+    pub fn point_acceleration(&self, body: Option<usize>, p_w: &Vec3) -> Vec6 {
+        let Some(b) = body else { return Vec6::zeros() };
+        let (w, v_o) = (top(&self.v[b]), bottom(&self.v[b]));
+        let (wd, a_o) = (top(&self.a[b]), bottom(&self.a[b]));
+        let v_p = v_o + w.cross(p_w);
+        // a_p = a'_O + ω̇ × p + ω × v_p (spatial → classical acceleration).
+        stack(&(a_o + wd.cross(p_w) + w.cross(&v_p)), &wd)
+    }
+}
+
+/// Pose, twist, Jacobian and J̇q̇ of a frame fixed on a body at offset `x_bf`: the operational
+/// space of a robot (its grasp frame, or the human grasp frame Σ_h through its own chain).
+#[derive(Clone, Debug)]
+pub struct FrameState {
+    /// World pose of the frame.
+    pub pose: Iso3,
+    /// `[v; ω]` of the frame origin, world [m/s; rad/s].
+    pub twist: Vec6,
+    /// 6 × n geometric Jacobian, world, `[linear; angular]`.
+    pub jacobian: DMatrix<f64>,
+    /// J̇ q̇, world [m/s²; rad/s²].
+    pub jdot_qd: Vec6,
+}
+
+/// Evaluates [`FrameState`] for a frame at `x_bf` on `body`.
+pub fn frame_state(
+    model: &Model,
+    x_wr: &Iso3,
+    q: &[f64],
+    qd: &[f64],
+    body: Option<usize>,
+    x_bf: &Iso3,
+) -> FrameState {
+    let z = vec![0.0; model.ndof()];
+    let k = Kinematics::new(model, x_wr, q, qd, &z);
+    let pose = k.body_pose(body) * x_bf;
+    let p = pose.translation.vector;
+    FrameState {
+        pose,
+        twist: k.point_twist(body, &p),
+        jacobian: k.point_jacobian(model, body, &p),
+        jdot_qd: k.point_acceleration(body, &p),
+    }
+}

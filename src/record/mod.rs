@@ -1,0 +1,65 @@
+//! Everything a run writes: the `.rrd` for the Rerun viewer ([`rrd`]), `metrics.csv` (one row
+//! per tick, the same scalar series as `plots/…` in the `.rrd`) and `summary.json`.
+
+pub mod rrd;
+pub mod signals;
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+pub use signals::Row;
+
+/// Output files of a run.
+pub struct Outputs {
+    pub dir: PathBuf,
+    pub rrd: Option<PathBuf>,
+    pub metrics: Option<PathBuf>,
+    pub summary: PathBuf,
+}
+
+impl Outputs {
+    pub fn new(dir: &Path, rrd: bool, metrics: bool) -> Outputs {
+        Outputs {
+            dir: dir.to_owned(),
+            rrd: rrd.then(|| dir.join("run.rrd")),
+            metrics: metrics.then(|| dir.join("metrics.csv")),
+            summary: dir.join("summary.json"),
+        }
+    }
+}
+
+/// Streams `metrics.csv`: `time_s` then one column per signal, named like its `.rrd` entity.
+/// Numbers are written in Rust's shortest round-trip form, so equal runs give equal bytes.
+pub struct MetricsCsv {
+    out: BufWriter<File>,
+    path: PathBuf,
+}
+
+impl MetricsCsv {
+    pub fn create(path: &Path, names: &[String]) -> std::io::Result<MetricsCsv> {
+        let mut out = BufWriter::new(File::create(path)?);
+        write!(out, "time_s")?;
+        for n in names {
+            write!(out, ",{n}")?;
+        }
+        writeln!(out)?;
+        Ok(MetricsCsv {
+            out,
+            path: path.to_owned(),
+        })
+    }
+
+    pub fn row(&mut self, time_s: f64, values: &[f64]) -> std::io::Result<()> {
+        write!(self.out, "{time_s}")?;
+        for v in values {
+            write!(self.out, ",{v}")?;
+        }
+        writeln!(self.out)
+    }
+
+    pub fn finish(mut self) -> std::io::Result<PathBuf> {
+        self.out.flush()?;
+        Ok(self.path)
+    }
+}

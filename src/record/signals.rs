@@ -1,0 +1,86 @@
+//! The scalar signals recorded every tick. One function, [`Row::fill`], both names the
+//! signals (first tick) and writes their values, so names and columns cannot drift apart.
+
+use crate::math::Vec3;
+use crate::world::World;
+
+/// Per-tick quantities the run loop knows besides the world.
+#[derive(Clone, Debug, Default)]
+pub struct TickExtras {
+    /// ‖τ_i‖ after saturation, per robot [N·m].
+    pub torque_norms: Vec<f64>,
+}
+
+/// One row of signals. With `names` set, each `put` also records the signal's name.
+pub struct Row {
+    pub names: Option<Vec<String>>,
+    pub values: Vec<f64>,
+}
+
+impl Row {
+    pub fn new() -> Row {
+        Row {
+            names: None,
+            values: vec![],
+        }
+    }
+
+    /// Names of the signals, in column order.
+    pub fn signal_names(world: &World, extras: &TickExtras, initial: &Vec3) -> Vec<String> {
+        let mut r = Row {
+            names: Some(vec![]),
+            values: vec![],
+        };
+        r.fill(world, extras, initial);
+        r.names.unwrap_or_default()
+    }
+
+    fn put(&mut self, name: impl FnOnce() -> String, v: f64) {
+        if let Some(n) = &mut self.names {
+            n.push(name());
+        }
+        self.values.push(v);
+    }
+
+    fn put3(&mut self, base: &str, v: &Vec3) {
+        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+            self.put(|| format!("{base}/{axis}"), v[k]);
+        }
+    }
+
+    /// Writes every signal of this tick (entity paths under `plots/`).
+    pub fn fill(&mut self, world: &World, extras: &TickExtras, initial_position: &Vec3) {
+        self.values.clear();
+        let x = world.object_pose();
+        let (v, w) = world.object_velocity();
+        let p = x.translation.vector;
+        self.put3("plots/object/position", &p);
+        self.put(|| "plots/object/displacement_m".into(), (p - initial_position).norm());
+        self.put3("plots/object/velocity", &v);
+        self.put3("plots/object/angular_velocity", &w);
+        let (ph, _) = world.human_point();
+        self.put3("plots/human/position", &ph);
+        let hh = world.truth.human_wrench;
+        self.put3("plots/human/force", &Vec3::new(hh[0], hh[1], hh[2]));
+        for (i, h) in world.truth.grasp_wrenches.iter().enumerate() {
+            let r = i + 1;
+            for (k, c) in ["fx", "fy", "fz", "mx", "my", "mz"].iter().enumerate() {
+                self.put(|| format!("plots/robot_{r}/grasp_wrench/{c}"), h[k]);
+            }
+            let (d, a) = world.truth.separations[i];
+            self.put(|| format!("plots/robot_{r}/grasp_separation_m"), d);
+            self.put(|| format!("plots/robot_{r}/grasp_rotation_rad"), a);
+            let tn = extras.torque_norms.get(i).copied().unwrap_or(0.0);
+            self.put(|| format!("plots/robot_{r}/torque_norm"), tn);
+        }
+        let res = world.truth.newton_residual;
+        self.put(|| "plots/newton/residual_force_N".into(), res.fixed_rows::<3>(0).norm());
+        self.put(|| "plots/newton/residual_moment_Nm".into(), res.fixed_rows::<3>(3).norm());
+    }
+}
+
+impl Default for Row {
+    fn default() -> Self {
+        Row::new()
+    }
+}

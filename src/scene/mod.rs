@@ -1,0 +1,505 @@
+//! Scene files: the TOML schema (serde, `deny_unknown_fields`), its defaults (the paper's
+//! Table 2 and Section 5) and the checks a scene must pass before anything runs.
+//!
+//! A scene is read once into [`Scene`] and never changes during a run (DESIGN.md §1).
+//! `--set key=value` overrides are applied to the TOML tree before it is typed, so an
+//! override is checked exactly like the file.
+
+mod schedule;
+mod validate;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+pub use schedule::Schedule;
+
+/// A bad scene: which file, which key, what was expected.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: `{key}`: {message}")]
+pub struct SceneError {
+    pub file: String,
+    /// Dotted key path, e.g. `team.n` (`<file>` for whole-file problems).
+    pub key: String,
+    pub message: String,
+}
+
+impl SceneError {
+    pub fn new(file: &str, key: impl Into<String>, message: impl Into<String>) -> Self {
+        SceneError {
+            file: file.to_owned(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The built-in robot model (used when `team.urdf` is not given).
+pub const BUILTIN_URDF: &str = include_str!("../../assets/urdf/mobile_smart_six.urdf");
+pub const BUILTIN_URDF_NAME: &str = "builtin:mobile_smart_six";
+
+/// A whole scene. Every field has a default; `scenes/paper.toml` spells the paper's out.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scene {
+    /// Name of the scene (default: the file stem); the default output is `runs/<name>`.
+    pub name: String,
+    /// Simulated time [s].
+    pub duration_s: f64,
+    /// Seed of every random draw of the run (model errors, message loss).
+    pub seed: u64,
+    pub team: Team,
+    pub object: Object,
+    pub human: Human,
+    pub graph: GraphSpec,
+    pub gains: Gains,
+    pub physics: Physics,
+    pub record: RecordSpec,
+    /// Directory of the scene file, for relative paths (not a TOML key).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+    /// The file the scene came from, for messages (not a TOML key).
+    #[serde(skip)]
+    pub source: String,
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Scene {
+            name: "scene".into(),
+            duration_s: 20.0,
+            seed: 1,
+            team: Team::default(),
+            object: Object::default(),
+            human: Human::default(),
+            graph: GraphSpec::default(),
+            gains: Gains::default(),
+            physics: Physics::default(),
+            record: RecordSpec::default(),
+            base_dir: PathBuf::from("."),
+            source: "<defaults>".into(),
+        }
+    }
+}
+
+/// The robots: how many, which model, where they stand and where they grasp.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Team {
+    /// Number of robots N (≥ 2).
+    pub n: usize,
+    /// The leader robot, 1-based as in the paper.
+    pub leader: usize,
+    /// URDF of every robot (relative to the scene file); empty = the built-in mobile Smart SiX.
+    pub urdf: String,
+    /// Name of the URDF link that is the grasp point.
+    pub tool_frame: String,
+    pub formation: Formation,
+    /// Explicit grasp points in the object frame [m], one per robot; empty = equally spaced on
+    /// the rim, starting at `formation.phase_deg`.
+    pub grasps_m: Vec<[f64; 3]>,
+    /// Initial guess of the joint configuration for the inverse kinematics
+    /// (base_x, base_y, j1 … j6) [m, rad].
+    pub ik_seed: Vec<f64>,
+}
+
+impl Default for Team {
+    fn default() -> Self {
+        Team {
+            n: 3,
+            leader: 1,
+            urdf: String::new(),
+            tool_frame: "grasp".into(),
+            formation: Formation::default(),
+            grasps_m: vec![],
+            ik_seed: vec![0.0, 0.0, 0.0, 0.6, -1.6, 0.0, -0.6, 0.0],
+        }
+    }
+}
+
+/// Where the robots stand: facing the object, `standoff_m` behind their grasp point.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Formation {
+    /// Only `ring` for now: each robot faces the object centre from outside its grasp point.
+    pub kind: String,
+    /// Horizontal distance from a grasp point to the robot's root (on the floor) [m].
+    pub standoff_m: f64,
+    /// Angle of the first rim grasp about the object's z axis [deg].
+    pub phase_deg: f64,
+}
+
+impl Default for Formation {
+    fn default() -> Self {
+        Formation {
+            kind: "ring".into(),
+            standoff_m: 1.2,
+            phase_deg: 0.0,
+        }
+    }
+}
+
+/// The object: a solid cylinder with its axis along the object frame's z.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Object {
+    pub mass_kg: f64,
+    pub radius_m: f64,
+    pub height_m: f64,
+    /// Initial position of the object's centre, world [m].
+    pub position_m: [f64; 3],
+    /// Initial orientation, roll-pitch-yaw [rad].
+    pub rpy_rad: [f64; 3],
+}
+
+impl Default for Object {
+    fn default() -> Self {
+        Object {
+            mass_kg: 5.0,
+            radius_m: 1.0,
+            height_m: 0.05,
+            position_m: [0.0, 0.0, 0.94],
+            rpy_rad: [0.0; 3],
+        }
+    }
+}
+
+/// The scripted human: a spring-damper f_h = K_h (p_h,d − p_h) − D_h ṗ_h (eq. 3) at the human
+/// grasp point, with per-axis piecewise-linear stiffness and damping schedules.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Human {
+    /// False: no human force at all.
+    pub enabled: bool,
+    /// Human grasp point Σ_h in the object frame [m] (inside the object).
+    pub grasp_point_m: [f64; 3],
+    /// Human desired position p_h,d, world [m].
+    pub desired_position_m: [f64; 3],
+    /// Stiffness k_h per axis [N/m].
+    pub stiffness: AxisSchedules,
+    /// Damping d_h per axis [N·s/m].
+    pub damping: AxisSchedules,
+}
+
+impl Default for Human {
+    fn default() -> Self {
+        Human {
+            enabled: true,
+            grasp_point_m: [0.0; 3],
+            desired_position_m: [0.0, 0.0, 0.94],
+            stiffness: AxisSchedules::constant([50.0, 50.0, 50.0]),
+            damping: AxisSchedules::constant([20.0, 20.0, 20.0]),
+        }
+    }
+}
+
+/// Keyframes `[[t_s, value], …]` per axis; linear between keyframes, constant outside.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisSchedules {
+    pub x: Schedule,
+    pub y: Schedule,
+    pub z: Schedule,
+}
+
+impl AxisSchedules {
+    pub fn constant(v: [f64; 3]) -> Self {
+        AxisSchedules {
+            x: Schedule::constant(v[0]),
+            y: Schedule::constant(v[1]),
+            z: Schedule::constant(v[2]),
+        }
+    }
+    /// Values of the three axes at time `t` [s].
+    pub fn at(&self, t: f64) -> [f64; 3] {
+        [self.x.at(t), self.y.at(t), self.z.at(t)]
+    }
+}
+
+/// The communication graph and the channel.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GraphSpec {
+    /// `line`, `ring`, `star` (centre: the leader), `complete` or `edges`.
+    pub topology: String,
+    /// Undirected edges between robots (1-based), for `topology = "edges"`.
+    pub edges: Vec<[usize; 2]>,
+    /// Extra message delay in ticks: a message sent at tick k is read at tick k + 1 + delay.
+    pub delay_ticks: usize,
+    /// Probability that a message is lost, drawn from the scene's seed.
+    pub loss_probability: f64,
+}
+
+impl Default for GraphSpec {
+    fn default() -> Self {
+        GraphSpec {
+            topology: "line".into(),
+            edges: vec![],
+            delay_ticks: 0,
+            loss_probability: 0.0,
+        }
+    }
+}
+
+/// Controller gains; defaults are the paper's Table 2.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gains {
+    /// Virtual inertia M_v, diagonal (eq. 8) [kg, kg·m²].
+    pub m_v: [f64; 6],
+    /// Admittance damping D_v, diagonal (eq. 18) [N·s/m, N·m·s].
+    pub d_v: [f64; 6],
+    /// Dead-zone gain K_γ (eq. 19), scalar times I₆.
+    pub k_gamma: f64,
+    /// Dead-zone threshold t_h (eq. 19) [N].
+    pub t_h: f64,
+    /// Human effort weight R_h (eq. 9), scalar times I₃.
+    pub r_h: f64,
+    /// Virtual input weight R_v (eq. 9), scalar times I₆.
+    pub r_v: f64,
+    /// Robots' tracking weight Q_r,d, diagonal (eq. 9), 12 entries.
+    pub q_rd: [f64; 12],
+    /// Human target weight W_h,d (eq. 10), scalar times I₆.
+    pub w_hd: f64,
+    /// RLS forgetting factor λ (eq. 15).
+    pub lambda: f64,
+    /// RLS initial covariance P₀ (eq. 15), scalar times I₉.
+    pub p0: f64,
+    /// Excitation threshold α (eq. 16).
+    pub alpha: f64,
+    /// Error threshold ε̄ (eq. 17) [N].
+    pub eps_bar: f64,
+    /// Excitation window Δ (eq. 17) [s].
+    pub delta_s: f64,
+    /// Momentum observer gain K_θ (eq. 28), scalar times I₆ [1/s].
+    pub k_theta: f64,
+    /// Consensus gain γ (eq. 35).
+    pub gamma: f64,
+    /// Follower observer gains μ₁, μ₂ (eq. 39).
+    pub mu1: f64,
+    pub mu2: f64,
+    /// Internal-wrench integral gain k_f (eq. 41).
+    pub k_f: f64,
+    /// Synchronisation gain k_c (eq. 42).
+    pub k_c: f64,
+    /// Tracking gain k_p (eq. 43).
+    pub k_p: f64,
+    /// Velocity-error gain K_s (eq. 45), scalar times I₆.
+    pub k_s: f64,
+    /// The hold controller of the simulator core (joint PD + gravity compensation).
+    pub hold: HoldGains,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Gains {
+            m_v: [2.0, 2.0, 2.0, 1.0, 1.0, 1.0],
+            d_v: [10.0, 10.0, 10.0, 8.0, 8.0, 8.0],
+            k_gamma: 0.3,
+            t_h: 1.0,
+            r_h: 0.5,
+            r_v: 0.1,
+            q_rd: [
+                2500.0, 2500.0, 2500.0, 10.0, 10.0, 10.0, 2500.0, 2500.0, 2500.0, 10.0, 10.0, 10.0,
+            ],
+            w_hd: 1.0,
+            lambda: 0.998,
+            p0: 1e4,
+            alpha: 0.1,
+            eps_bar: 0.5,
+            delta_s: 0.2,
+            k_theta: 800.0,
+            gamma: 300.0,
+            mu1: 30.0,
+            mu2: 25.0,
+            k_f: 0.5,
+            k_c: 1.0,
+            k_p: 1.0,
+            k_s: 1.0,
+            hold: HoldGains::default(),
+        }
+    }
+}
+
+/// Joint PD gains of the hold controller, per joint (base_x, base_y, j1 … j6).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HoldGains {
+    /// [N/m or N·m/rad]
+    pub kp: Vec<f64>,
+    /// [N·s/m or N·m·s/rad]
+    pub kd: Vec<f64>,
+}
+
+impl Default for HoldGains {
+    fn default() -> Self {
+        HoldGains {
+            kp: vec![2.0e4, 2.0e4, 8.0e3, 8.0e3, 6.0e3, 1.0e3, 1.0e3, 3.0e2],
+            kd: vec![4.0e3, 4.0e3, 1.2e3, 1.2e3, 8.0e2, 6.0e1, 6.0e1, 1.5e1],
+        }
+    }
+}
+
+/// Physics settings (DESIGN.md §3).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Physics {
+    /// `rapier` (the only engine of the simulator core).
+    pub engine: String,
+    /// Tick = control period = physics step [s].
+    pub dt_s: f64,
+    /// Rapier substeps per step (`num_solver_iterations`).
+    pub substeps: usize,
+    /// Rapier PGS iterations per substep (`num_internal_pgs_iterations`).
+    pub pgs_iterations: usize,
+    /// Viscous joint friction of every joint (η_i of eq. 1) [N·m·s/rad or N·s/m].
+    pub joint_friction: f64,
+}
+
+impl Default for Physics {
+    fn default() -> Self {
+        Physics {
+            engine: "rapier".into(),
+            dt_s: 0.001,
+            substeps: 1,
+            pgs_iterations: 16,
+            joint_friction: 0.0,
+        }
+    }
+}
+
+/// What a run writes.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordSpec {
+    /// Write `run.rrd` for the Rerun viewer.
+    pub rrd: bool,
+    /// Rate of the 3D entities in the `.rrd` [Hz] (scalars are recorded every tick).
+    pub rate_3d_hz: f64,
+    /// Write `metrics.csv`.
+    pub metrics: bool,
+}
+
+impl Default for RecordSpec {
+    fn default() -> Self {
+        RecordSpec {
+            rrd: true,
+            rate_3d_hz: 100.0,
+            metrics: true,
+        }
+    }
+}
+
+impl Scene {
+    /// Reads, overrides (`key=value` pairs, TOML syntax for the value) and validates a scene.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SceneError::new(&file, "<file>", format!("cannot read: {e}")))?;
+        let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "scene".into());
+        Scene::from_toml_str(&text, &file, &stem, base_dir, overrides)
+    }
+
+    /// Same as [`Scene::load`] from text; `file` names the source in messages.
+    pub fn from_toml_str(
+        text: &str,
+        file: &str,
+        default_name: &str,
+        base_dir: PathBuf,
+        overrides: &[String],
+    ) -> Result<Scene, SceneError> {
+        let mut doc: toml::Table = toml::from_str(text).map_err(|e| {
+            SceneError::new(file, "<file>", format!("not valid TOML: {}", e.message()))
+                .with_span(text, e.span())
+        })?;
+        for o in overrides {
+            apply_override(&mut doc, o).map_err(|(key, msg)| SceneError::new(file, key, msg))?;
+        }
+        if !doc.contains_key("name") {
+            doc.insert("name".into(), toml::Value::String(default_name.into()));
+        }
+        let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(doc)).map_err(
+            |e| {
+                let key = e.path().to_string();
+                SceneError::new(file, if key == "." { "<file>".into() } else { key }, e.into_inner().message().to_owned())
+            },
+        )?;
+        scene.base_dir = base_dir;
+        scene.source = file.to_owned();
+        validate::validate(&scene)?;
+        Ok(scene)
+    }
+
+    /// Number of ticks of the run.
+    pub fn ticks(&self) -> u64 {
+        (self.duration_s / self.physics.dt_s).round() as u64
+    }
+
+    /// Grasp points in the object frame [m], one per robot.
+    pub fn grasp_points(&self) -> Vec<[f64; 3]> {
+        if !self.team.grasps_m.is_empty() {
+            return self.team.grasps_m.clone();
+        }
+        let n = self.team.n;
+        (0..n)
+            .map(|k| {
+                let th = self.team.formation.phase_deg.to_radians()
+                    + 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+                [self.object.radius_m * th.cos(), self.object.radius_m * th.sin(), 0.0]
+            })
+            .collect()
+    }
+
+    /// The resolved scene as TOML (what `comanip check` prints).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot print: {e}"))
+    }
+}
+
+impl SceneError {
+    fn with_span(mut self, text: &str, span: Option<std::ops::Range<usize>>) -> Self {
+        if let Some(s) = span {
+            let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+            self.message = format!("line {line}: {}", self.message);
+        }
+        self
+    }
+}
+
+/// Sets `a.b.c = value` in the TOML tree; the value is parsed as TOML, else taken as a string.
+fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<(), (String, String)> {
+    let Some((key, raw)) = assignment.split_once('=') else {
+        return Err((
+            assignment.to_owned(),
+            "an override must look like key=value (e.g. team.n=6)".into(),
+        ));
+    };
+    let key = key.trim();
+    let raw = raw.trim();
+    let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_owned()));
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut table = doc;
+    for (i, p) in parts.iter().enumerate() {
+        if i + 1 == parts.len() {
+            table.insert((*p).to_owned(), value);
+            return Ok(());
+        }
+        let entry = table
+            .entry((*p).to_owned())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry.as_table_mut().ok_or_else(|| {
+            (
+                parts[..=i].join("."),
+                "is not a table, cannot set a key inside it".to_owned(),
+            )
+        })?;
+    }
+    Ok(())
+}

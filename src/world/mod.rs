@@ -1,0 +1,505 @@
+//! The simulated world in rapier (f64): robots as multibodies, the object as a free body, one
+//! fixed impulse joint per grasp, the scripted human, and each robot's sensors.
+//!
+//! The world holds the *true* models; agents only get [`LocalSensors`] and their own
+//! [`RobotSetup`].
+
+pub mod grasp;
+pub mod human;
+pub mod robot;
+
+use nalgebra::DVector;
+use rapier3d_f64::prelude::*;
+
+use crate::control::agent::{LocalSensors, ObjectModel, RobotSetup};
+use crate::control::graph::{Graph, RobotId};
+use crate::math::glam::{pose_from_na, pose_to_na, vec_from_na, vec_to_na};
+use crate::math::{Iso3, Mat3, Quat, Vec3, Vec6, pose_xyz_rpy, stack};
+use crate::model::{JointKind, Model, ik};
+use crate::scene::{BUILTIN_URDF, BUILTIN_URDF_NAME, Scene, SceneError};
+use grasp::{JointWrench, separation, wrench_from_impulses};
+use human::HumanModel;
+use robot::RobotBodies;
+
+/// A run that went numerically wrong: where and when.
+#[derive(Debug, thiserror::Error)]
+#[error("non-finite {quantity} at tick {tick} (t = {time_s:.3} s)")]
+pub struct NonFinite {
+    pub tick: u64,
+    pub time_s: f64,
+    pub quantity: String,
+}
+
+/// The object's geometry and mass.
+#[derive(Clone, Debug)]
+pub struct ObjectSpec {
+    pub mass_kg: f64,
+    /// About the COM, object axes [kg·m²].
+    pub inertia: Mat3,
+    /// Human grasp point Σ_h in the object frame [m].
+    pub human_point: Vec3,
+}
+
+/// Ground-truth state after a step, for recording and tests (never given to agents).
+#[derive(Clone, Debug, Default)]
+pub struct Truth {
+    /// h_i at Σ_h, world [N; N·m], per robot.
+    pub grasp_wrenches: Vec<Vec6>,
+    /// The human wrench applied during the step, at Σ_h [N; N·m].
+    pub human_wrench: Vec6,
+    /// Per grasp: (position [m], angle [rad]) between the joint frames after the step.
+    pub separations: Vec<(f64, f64)>,
+    /// Newton–Euler residual on the object at its COM over the step [N; N·m]:
+    /// M (v⁺ − v⁻)/dt + [0; ω × Iω] − (Σ grasp wrenches + human + gravity).
+    pub newton_residual: Vec6,
+}
+
+pub struct World {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    soft_bodies: SoftBodySet,
+    islands: IslandManager,
+    broad_phase: BroadPhaseBvh,
+    narrow_phase: NarrowPhase,
+    ccd: CCDSolver,
+    pipeline: PhysicsPipeline,
+    params: IntegrationParameters,
+    gravity: Vec3,
+    /// The true robot model (same URDF for all robots).
+    pub model: Model,
+    pub robots: Vec<RobotBodies>,
+    pub grasps: Vec<ImpulseJointHandle>,
+    pub object: RigidBodyHandle,
+    pub object_spec: ObjectSpec,
+    pub human: HumanModel,
+    /// Root placements (world ← root).
+    pub placements: Vec<Iso3>,
+    pub truth: Truth,
+    pub tick: u64,
+    pub dt: f64,
+    substeps: usize,
+}
+
+/// Loads the robot model a scene names.
+pub fn load_model(scene: &Scene) -> Result<Model, SceneError> {
+    let result = if scene.team.urdf.is_empty() {
+        Model::from_urdf_str(BUILTIN_URDF, BUILTIN_URDF_NAME)
+    } else {
+        Model::from_urdf_file(&scene.base_dir.join(&scene.team.urdf))
+    };
+    result.map_err(|e| SceneError::new(&scene.source, "team.urdf", e.to_string()))
+}
+
+/// Inertia of a solid cylinder about its COM, axis along z [kg·m²].
+pub fn cylinder_inertia(m: f64, r: f64, h: f64) -> Mat3 {
+    let ixx = m * (3.0 * r * r + h * h) / 12.0;
+    Mat3::from_diagonal(&Vec3::new(ixx, ixx, 0.5 * m * r * r))
+}
+
+impl World {
+    /// Builds the world of a scene and what each robot knows of it. Fails (naming the scene
+    /// key) when a robot cannot reach its grasp from where it stands.
+    pub fn build(scene: &Scene) -> Result<(World, Vec<RobotSetup>), SceneError> {
+        let model = load_model(scene)?;
+        let file = &scene.source;
+        let n = model.ndof();
+        let tool = model.frame_id(&scene.team.tool_frame).ok_or_else(|| {
+            SceneError::new(
+                file,
+                "team.tool_frame",
+                format!(
+                    "the URDF has no link named {:?}; links: {:?}",
+                    scene.team.tool_frame,
+                    model.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>()
+                ),
+            )
+        })?;
+        let Some(ee_body) = model.frames[tool].body else {
+            return Err(SceneError::new(file, "team.tool_frame", "the tool frame does not move with any joint"));
+        };
+        let x_eg = model.frames[tool].x_bf;
+        for (key, v) in [
+            ("team.ik_seed", scene.team.ik_seed.len()),
+            ("gains.hold.kp", scene.gains.hold.kp.len()),
+            ("gains.hold.kd", scene.gains.hold.kd.len()),
+        ] {
+            if v != n {
+                return Err(SceneError::new(
+                    file,
+                    key,
+                    format!("expected {n} values (one per joint of the URDF: {:?}), found {v}",
+                        model.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>()),
+                ));
+            }
+        }
+
+        let o = &scene.object;
+        let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
+        let graph = Graph::from_spec(&scene.graph, scene.team.n, scene.team.leader - 1)
+            .map_err(|(k, m)| SceneError::new(file, k, m))?;
+        let object_spec = ObjectSpec {
+            mass_kg: o.mass_kg,
+            inertia: cylinder_inertia(o.mass_kg, o.radius_m, o.height_m),
+            human_point: Vec3::from(scene.human.grasp_point_m),
+        };
+
+        let mut params = IntegrationParameters::default();
+        params.dt = scene.physics.dt_s;
+        params.num_solver_iterations = scene.physics.substeps;
+        params.num_internal_pgs_iterations = scene.physics.pgs_iterations;
+        let mut world = World {
+            bodies: RigidBodySet::new(),
+            colliders: ColliderSet::new(),
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints: MultibodyJointSet::new(),
+            soft_bodies: SoftBodySet::new(),
+            islands: IslandManager::new(),
+            broad_phase: BroadPhaseBvh::new(),
+            narrow_phase: NarrowPhase::new(),
+            ccd: CCDSolver::new(),
+            pipeline: PhysicsPipeline::new(),
+            params,
+            gravity: model.gravity,
+            model: model.clone(),
+            robots: vec![],
+            grasps: vec![],
+            object: RigidBodyHandle::invalid(),
+            object_spec: object_spec.clone(),
+            human: HumanModel { spec: scene.human.clone() },
+            placements: vec![],
+            truth: Truth::default(),
+            tick: 0,
+            dt: scene.physics.dt_s,
+            substeps: scene.physics.substeps,
+        };
+
+        let i_o = &object_spec.inertia;
+        let obj_mp = MassProperties::new(
+            rapier3d_f64::math::Vector::ZERO,
+            o.mass_kg,
+            rapier3d_f64::math::Vector::new(i_o[(0, 0)], i_o[(1, 1)], i_o[(2, 2)]),
+        );
+        world.object = world.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(pose_from_na(&x_wo))
+                .additional_mass_properties(obj_mp)
+                .can_sleep(false)
+                .build(),
+        );
+        world.bodies[world.object].recompute_mass_properties_from_colliders(&world.colliders);
+
+        let x_oh = Iso3::translation(
+            object_spec.human_point.x,
+            object_spec.human_point.y,
+            object_spec.human_point.z,
+        );
+        let active: Vec<bool> = model.joints.iter().map(|j| j.kind == JointKind::Revolute).collect();
+        let mut setups = vec![];
+        for (k, g) in scene.grasp_points().iter().enumerate() {
+            let g_o = Vec3::from(*g);
+            let p_wg = x_wo * nalgebra::Point3::from(g_o);
+            let theta = g_o.y.atan2(g_o.x);
+            // Tool x points into the object (towards its axis), tool z along the object's z.
+            let r_wg = x_wo.rotation * Quat::from_axis_angle(&Vec3::z_axis(), theta + std::f64::consts::PI);
+            let target = Iso3::from_parts(p_wg.coords.into(), r_wg);
+            let mut outward = r_wg * -Vec3::x();
+            outward.z = 0.0;
+            let outward = if outward.norm() > 1e-9 { outward.normalize() } else { Vec3::x() };
+            let root_p = p_wg.coords + outward * scene.team.formation.standoff_m;
+            let yaw = outward.y.atan2(outward.x) + std::f64::consts::PI;
+            let x_wr = Iso3::from_parts(
+                Vec3::new(root_p.x, root_p.y, 0.0).into(),
+                Quat::from_axis_angle(&Vec3::z_axis(), yaw),
+            );
+            let q0 = ik::solve_frame(&model, &x_wr, &scene.team.ik_seed, ee_body, &x_eg, &target, &active)
+                .map_err(|f| {
+                    SceneError::new(
+                        file,
+                        "team.formation.standoff_m",
+                        format!(
+                            "robot {} cannot reach its grasp at {:.3?} m (world) from its root at {:.3?} m: \
+                             IK stops {:.3e} m / {:.3e} rad away{}; move the robots (standoff) or the object",
+                            k + 1,
+                            p_wg.coords.as_slice(),
+                            x_wr.translation.vector.as_slice(),
+                            f.position_error,
+                            f.orientation_error,
+                            if f.at_limit { " with a joint at its limit" } else { "" }
+                        ),
+                    )
+                })?;
+            let rb = robot::insert_robot(
+                &model,
+                &x_wr,
+                &q0,
+                scene.physics.joint_friction,
+                &mut world.bodies,
+                &world.colliders,
+                &mut world.multibody_joints,
+            );
+            // The grasp: the tool frame welded to the object where it is now.
+            let x_og = x_wo.inverse() * target;
+            let joint = FixedJointBuilder::new()
+                .local_frame1(pose_from_na(&x_eg))
+                .local_frame2(pose_from_na(&x_og))
+                .build();
+            let ee = rb.links[ee_body];
+            let jh = world.impulse_joints.insert(ee, world.object, joint, true);
+            world.grasps.push(jh);
+            world.robots.push(rb);
+            world.placements.push(x_wr);
+            setups.push(RobotSetup {
+                id: RobotId(k),
+                team_size: scene.team.n,
+                is_leader: k == scene.team.leader - 1,
+                neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
+                model: model.clone(),
+                x_wr,
+                ee_body,
+                x_eh: x_eg * x_og.inverse() * x_oh,
+                joint_friction: scene.physics.joint_friction,
+                q_initial: q0,
+                object: ObjectModel {
+                    mass_kg: object_spec.mass_kg,
+                    inertia: object_spec.inertia,
+                    com_in_h: -object_spec.human_point,
+                },
+                gravity: model.gravity,
+                dt_s: scene.physics.dt_s,
+            });
+        }
+        world.truth = Truth {
+            grasp_wrenches: vec![Vec6::zeros(); world.robots.len()],
+            separations: vec![(0.0, 0.0); world.robots.len()],
+            ..Truth::default()
+        };
+        Ok((world, setups))
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    /// Robot `i`'s own sensors at the current tick.
+    pub fn sense(&self, i: usize) -> LocalSensors {
+        let (q, qd) = self.robots[i].joint_state(&self.multibody_joints);
+        LocalSensors {
+            tick: self.tick,
+            time_s: self.time_s(),
+            q,
+            qd,
+            grasp_wrench: self.truth.grasp_wrenches[i],
+        }
+    }
+
+    /// Clears last step's user forces on every body.
+    pub fn clear_forces(&mut self) {
+        for (_, rb) in self.bodies.iter_mut() {
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+        }
+    }
+
+    /// Saturates `tau` at the URDF effort limits, applies it, returns how many joints saturated.
+    pub fn actuate(&mut self, i: usize, tau: &mut DVector<f64>) -> usize {
+        let mut saturated = 0;
+        for (t, j) in tau.iter_mut().zip(&self.model.joints) {
+            if t.abs() > j.effort {
+                *t = t.clamp(-j.effort, j.effort);
+                saturated += 1;
+            }
+        }
+        let parents: Vec<Option<usize>> = self.model.joints.iter().map(|j| j.parent).collect();
+        self.robots[i].apply_torques(tau, &mut self.bodies, &parents);
+        saturated
+    }
+
+    /// Object pose (world ← object).
+    pub fn object_pose(&self) -> Iso3 {
+        pose_to_na(self.bodies[self.object].position())
+    }
+
+    /// Object COM velocity and angular velocity, world.
+    pub fn object_velocity(&self) -> (Vec3, Vec3) {
+        let rb = &self.bodies[self.object];
+        (vec_to_na(rb.linvel()), vec_to_na(rb.angvel()))
+    }
+
+    /// Human grasp point Σ_h: position and velocity, world.
+    pub fn human_point(&self) -> (Vec3, Vec3) {
+        let x = self.object_pose();
+        let p = x * nalgebra::Point3::from(self.object_spec.human_point);
+        let (v, w) = self.object_velocity();
+        (p.coords, v + w.cross(&(p.coords - x.translation.vector)))
+    }
+
+    /// Applies the scripted human force at its grasp point for this tick.
+    pub fn apply_human(&mut self) {
+        let (p, v) = self.human_point();
+        let f = self.human.force(self.time_s(), &p, &v);
+        self.bodies[self.object].add_force_at_point(vec_from_na(&f), vec_from_na(&p), true);
+        self.truth.human_wrench = stack(&f, &Vec3::zeros());
+    }
+
+    /// Joint frames (f1, f2) of every grasp at the current poses.
+    fn grasp_frames(&self) -> Vec<(rapier3d_f64::math::Pose, rapier3d_f64::math::Pose)> {
+        self.grasps
+            .iter()
+            .map(|&h| {
+                let j = self.impulse_joints.get(h).expect("grasp joint");
+                (
+                    *self.bodies[j.body1()].position() * j.data.local_frame1,
+                    *self.bodies[j.body2()].position() * j.data.local_frame2,
+                )
+            })
+            .collect()
+    }
+
+    /// World positions of the grasp points (the object-side joint frames) [m].
+    pub fn grasp_points_world(&self) -> Vec<Vec3> {
+        self.grasp_frames().iter().map(|(_, f2)| vec_to_na(f2.translation)).collect()
+    }
+
+    /// One physics step; updates the grasp-wrench sensors and the truth, then checks that the
+    /// state is finite.
+    pub fn step(&mut self) -> Result<(), NonFinite> {
+        let frames = self.grasp_frames();
+        let (v0, w0) = self.object_velocity();
+        let x0 = self.object_pose();
+        let com0 = x0.translation.vector;
+        let (p_h0, _) = self.human_point();
+        self.pipeline.step(
+            vec_from_na(&self.gravity),
+            &self.params,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+        self.tick += 1;
+        let h_sub = self.dt / self.substeps as f64;
+        let wrenches: Vec<JointWrench> = self
+            .grasps
+            .iter()
+            .zip(&frames)
+            .map(|(&h, (f1, f2))| {
+                let imp = self.impulse_joints.get(h).expect("grasp joint").impulses;
+                wrench_from_impulses(&imp, f1, f2, h_sub)
+            })
+            .collect();
+        self.truth.grasp_wrenches = wrenches.iter().map(|w| w.about(&p_h0)).collect();
+        self.truth.separations = self.grasp_frames().iter().map(|(a, b)| separation(a, b)).collect();
+        // Newton–Euler on the object over the step, at its COM.
+        let (v1, w1) = self.object_velocity();
+        let m = self.object_spec.mass_kg;
+        let r = x0.rotation.to_rotation_matrix().into_inner();
+        let i_w = r * self.object_spec.inertia * r.transpose();
+        let mut applied = stack(&(m * self.gravity), &Vec3::zeros());
+        for w in &wrenches {
+            applied += w.about(&com0);
+        }
+        applied += crate::math::transport_wrench(&self.truth.human_wrench, &p_h0, &com0);
+        let inertial = stack(&(m * (v1 - v0) / self.dt), &(i_w * (w1 - w0) / self.dt + w0.cross(&(i_w * w0))));
+        self.truth.newton_residual = inertial - applied;
+        self.check_finite()
+    }
+
+    fn check_finite(&self) -> Result<(), NonFinite> {
+        let fail = |quantity: String| NonFinite {
+            tick: self.tick,
+            time_s: self.time_s(),
+            quantity,
+        };
+        let x = self.object_pose();
+        let (v, w) = self.object_velocity();
+        if !(x.translation.vector.iter().all(|c| c.is_finite()) && x.rotation.coords.iter().all(|c| c.is_finite())) {
+            return Err(fail("object pose".into()));
+        }
+        if !(v.iter().chain(w.iter()).all(|c| c.is_finite())) {
+            return Err(fail("object velocity".into()));
+        }
+        for (i, r) in self.robots.iter().enumerate() {
+            let (q, qd) = r.joint_state(&self.multibody_joints);
+            for (k, j) in self.model.joints.iter().enumerate() {
+                if !q[k].is_finite() {
+                    return Err(fail(format!("position of joint {} of robot {}", j.name, i + 1)));
+                }
+                if !qd[k].is_finite() {
+                    return Err(fail(format!("velocity of joint {} of robot {}", j.name, i + 1)));
+                }
+            }
+            if !self.truth.grasp_wrenches[i].iter().all(|c| c.is_finite()) {
+                return Err(fail(format!("grasp wrench of robot {}", i + 1)));
+            }
+        }
+        Ok(())
+    }
+
+    /// World poses of robot `i`'s links (model order).
+    pub fn link_poses(&self, i: usize) -> Vec<Iso3> {
+        self.robots[i].link_poses(&self.bodies)
+    }
+
+    /// Joint state of robot `i` (q, q̇), for recording and tests.
+    pub fn joint_state(&self, i: usize) -> (DVector<f64>, DVector<f64>) {
+        self.robots[i].joint_state(&self.multibody_joints)
+    }
+
+    /// Rapier's multibody of robot `i` (tests compare the model with it).
+    pub fn multibody(&self, i: usize) -> &Multibody {
+        self.multibody_joints
+            .get_multibody(self.robots[i].multibody)
+            .expect("robot multibody")
+    }
+
+    /// Mutable access for tests that query rapier (e.g. `dof_inverse_inertia`).
+    pub fn multibody_mut_and_bodies(&mut self, i: usize) -> (&mut Multibody, &RigidBodySet) {
+        (
+            self.multibody_joints
+                .get_multibody_mut(self.robots[i].multibody)
+                .expect("robot multibody"),
+            &self.bodies,
+        )
+    }
+
+    /// Mass properties (mass, world COM) of a rapier body.
+    pub fn body_mass_and_com(&self, h: RigidBodyHandle) -> (f64, Vec3) {
+        let rb = &self.bodies[h];
+        (rb.mass(), vec_to_na(rb.center_of_mass()))
+    }
+
+    /// Sets the joint state of robot `i` (tests).
+    pub fn set_joint_state(&mut self, i: usize, q: &[f64], qd: &[f64]) {
+        let rb = &self.robots[i];
+        let mb = self
+            .multibody_joints
+            .get_multibody_mut(rb.multibody)
+            .expect("robot multibody");
+        let (q_now, _) = rb.joint_state_of(mb);
+        let mut disp = vec![0.0; mb.ndofs()];
+        for (k, &d) in rb.dof.iter().enumerate() {
+            disp[d] = q[k] - q_now[k];
+        }
+        mb.apply_displacements(&disp);
+        let mut v = mb.generalized_velocity_mut();
+        for (k, &d) in rb.dof.iter().enumerate() {
+            v[d] = qd[k];
+        }
+        mb.forward_kinematics(&self.bodies, false);
+        mb.update_rigid_bodies(&mut self.bodies, true);
+    }
+
+    /// The rapier gravity vector the world uses.
+    pub fn gravity(&self) -> Vec3 {
+        self.gravity
+    }
+}
