@@ -1,0 +1,52 @@
+//! Shared helpers of the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use comanip::math::{Iso3, Quat, Vec3};
+use comanip::model::Model;
+use comanip::scene::Scene;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn model() -> Model {
+    Model::from_urdf_file(&repo().join("assets/urdf/mobile_smart_six.urdf")).expect("URDF loads")
+}
+
+pub fn paper_scene(overrides: &[&str]) -> Scene {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scene::load(&repo().join("scenes/paper.toml"), &o).expect("paper scene is valid")
+}
+
+/// A non-trivial root placement.
+pub fn placement() -> Iso3 {
+    Iso3::from_parts(
+        Vec3::new(1.3, -0.7, 0.0).into(),
+        Quat::from_axis_angle(&Vec3::z_axis(), 0.8),
+    )
+}
+
+/// Random (q, q̇, q̈) within the joint limits (revolute within ±π), seeded.
+pub fn random_state(model: &Model, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let q = model
+        .joints
+        .iter()
+        .map(|j| rng.random_range(j.lower.max(-3.0)..j.upper.min(3.0)))
+        .collect();
+    let qd = (0..model.ndof()).map(|_| rng.random_range(-1.5..1.5)).collect();
+    let qdd = (0..model.ndof()).map(|_| rng.random_range(-3.0..3.0)).collect();
+    (q, qd, qdd)
+}
+
+/// A fresh, empty output directory under the target dir.
+pub fn out_dir(name: &str) -> PathBuf {
+    let d = repo().join("target").join("test-runs").join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create test output dir");
+    d
+}

@@ -1,0 +1,216 @@
+//! The robot's own model against independent checks: finite differences of the forward
+//! kinematics (Jacobian, J̇q̇, Ṁ, Christoffel symbols), RNEA vs M q̈ + C q̇ + g, the
+//! skew-symmetry of Ṁ − 2C, the kinetic energy, and rapier's own multibody for the same
+//! configuration (link poses, body Jacobians, mass matrix).
+
+mod common;
+
+use comanip::math::{Vec3, Vec6, orientation_error, stack};
+use comanip::model::dynamics::{crba, gravity, kinetic_energy, mass_matrix_dot_and_coriolis, rnea};
+use comanip::model::kinematics::{Kinematics, body_poses};
+use comanip::world::World;
+use nalgebra::{DMatrix, DVector};
+
+const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
+
+fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    (a - b).amax() / b.amax().max(1e-300)
+}
+
+#[test]
+fn urdf_has_the_smart_six_layout() {
+    let m = common::model();
+    let names: Vec<&str> = m.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["base_x", "base_y", "j1", "j2", "j3", "j4", "j5", "j6"]);
+    let arm: f64 = m.bodies[2..].iter().map(|b| b.mass).sum::<f64>() + 40.0; // + fixed arm base
+    println!("arm mass {arm} kg (catalogue ≈ 160 kg), robot moving mass {} kg", m.total_mass());
+    assert!((arm - 160.0).abs() < 10.0);
+    assert!(m.frame_id("grasp").is_some());
+    // The zero configuration with J3 = −90° puts the wrist centre at the catalogue's reach:
+    // x = a1 + d4 = 0.797 m, z = 0.30 (mount) + d1 + a2 + a3 = 1.47 m.
+    let mut q = vec![0.0; 8];
+    q[4] = -std::f64::consts::FRAC_PI_2;
+    let x = body_poses(&m, &comanip::math::Iso3::identity(), &q);
+    let wrist = x[6].translation.vector; // j5 body origin
+    println!("wrist centre at J3 = -90°: {wrist:?}");
+    assert!((wrist - Vec3::new(0.797, 0.0, 1.47)).norm() < 1e-12);
+}
+
+#[test]
+fn jacobian_matches_finite_differences_of_the_forward_kinematics() {
+    let m = common::model();
+    let x_wr = common::placement();
+    let grasp = m.frame_id("grasp").unwrap();
+    let h = 1e-6;
+    for seed in SEEDS {
+        let (q, _, _) = common::random_state(&m, seed);
+        let k = Kinematics::at_rest(&m, &x_wr, &q);
+        let x = k.frame_pose(&m, grasp);
+        let jac = k.point_jacobian(&m, m.frames[grasp].body, &x.translation.vector);
+        let mut fd = DMatrix::zeros(6, m.ndof());
+        for i in 0..m.ndof() {
+            let mut qp = q.clone();
+            let mut qm = q.clone();
+            qp[i] += h;
+            qm[i] -= h;
+            let xp = Kinematics::at_rest(&m, &x_wr, &qp).frame_pose(&m, grasp);
+            let xm = Kinematics::at_rest(&m, &x_wr, &qm).frame_pose(&m, grasp);
+            let dp = (xp.translation.vector - xm.translation.vector) / (2.0 * h);
+            let dw = orientation_error(&xp.rotation, &xm.rotation) / (2.0 * h);
+            fd.set_column(i, &stack(&dp, &dw));
+        }
+        let e = rel(&jac, &fd);
+        println!("seed {seed}: |J − J_fd|/|J| = {e:.2e} (tolerance 1e-8)");
+        assert!(e < 1e-8);
+    }
+}
+
+#[test]
+fn jdot_qd_matches_finite_differences_along_the_motion() {
+    let m = common::model();
+    let x_wr = common::placement();
+    let grasp = m.frame_id("grasp").unwrap();
+    let body = m.frames[grasp].body;
+    let h = 1e-6;
+    for seed in SEEDS {
+        let (q, qd, _) = common::random_state(&m, seed);
+        let jq = |q: &[f64]| {
+            let k = Kinematics::at_rest(&m, &x_wr, q);
+            let p = k.frame_pose(&m, grasp).translation.vector;
+            k.point_jacobian(&m, body, &p) * DVector::from_column_slice(&qd)
+        };
+        let qp: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a + h * b).collect();
+        let qm: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a - h * b).collect();
+        let fd = (jq(&qp) - jq(&qm)) / (2.0 * h);
+        let k = Kinematics::new(&m, &x_wr, &q, &qd, &vec![0.0; m.ndof()]);
+        let p = k.frame_pose(&m, grasp).translation.vector;
+        let a = k.point_acceleration(body, &p);
+        let e = (a - Vec6::from_column_slice(fd.as_slice())).amax() / fd.amax();
+        println!("seed {seed}: |J̇q̇ − fd|/|fd| = {e:.2e} (tolerance 1e-7)");
+        assert!(e < 1e-7);
+    }
+}
+
+#[test]
+fn rnea_equals_mass_matrix_coriolis_and_gravity() {
+    let m = common::model();
+    let x_wr = common::placement();
+    for seed in SEEDS {
+        let (q, qd, qdd) = common::random_state(&m, seed);
+        let tau = rnea(&m, &x_wr, &q, &qd, &qdd);
+        let mm = crba(&m, &x_wr, &q);
+        let (_, c) = mass_matrix_dot_and_coriolis(&m, &x_wr, &q, &qd);
+        let g = gravity(&m, &x_wr, &q);
+        let rhs = &mm * DVector::from_column_slice(&qdd) + &c * DVector::from_column_slice(&qd) + &g;
+        let e = (&tau - &rhs).amax() / tau.amax();
+        println!("seed {seed}: |RNEA − (Mq̈ + Cq̇ + g)|/|τ| = {e:.2e} (tolerance 1e-12)");
+        assert!(e < 1e-12);
+    }
+}
+
+#[test]
+fn mass_matrix_gives_the_kinetic_energy_and_is_positive_definite() {
+    let m = common::model();
+    let x_wr = common::placement();
+    for seed in SEEDS {
+        let (q, qd, _) = common::random_state(&m, seed);
+        let mm = crba(&m, &x_wr, &q);
+        let v = DVector::from_column_slice(&qd);
+        let t_m = 0.5 * v.dot(&(&mm * &v));
+        let t_b = kinetic_energy(&m, &x_wr, &q, &qd);
+        println!("seed {seed}: ½q̇ᵀMq̇ = {t_m:.12} J, Σ body energies = {t_b:.12} J");
+        assert!((t_m - t_b).abs() < 1e-10 * t_b);
+        assert!((&mm - mm.transpose()).amax() < 1e-12 * mm.amax());
+        assert!(mm.clone().cholesky().is_some());
+    }
+}
+
+#[test]
+fn mass_matrix_derivative_and_christoffel_coriolis_match_finite_differences() {
+    let m = common::model();
+    let x_wr = common::placement();
+    let n = m.ndof();
+    let h = 1e-6;
+    for seed in SEEDS {
+        let (q, qd, _) = common::random_state(&m, seed);
+        let (mdot, c) = mass_matrix_dot_and_coriolis(&m, &x_wr, &q, &qd);
+        // ∂M/∂q_k by central differences.
+        let dm: Vec<DMatrix<f64>> = (0..n)
+            .map(|k| {
+                let mut qp = q.clone();
+                let mut qm = q.clone();
+                qp[k] += h;
+                qm[k] -= h;
+                (crba(&m, &x_wr, &qp) - crba(&m, &x_wr, &qm)) / (2.0 * h)
+            })
+            .collect();
+        let mdot_fd = dm.iter().zip(&qd).fold(DMatrix::zeros(n, n), |acc, (d, v)| acc + d * *v);
+        // C_ij = Σ_k ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i) q̇_k.
+        let c_fd = DMatrix::from_fn(n, n, |i, j| {
+            (0..n).map(|k| 0.5 * (dm[k][(i, j)] + dm[j][(i, k)] - dm[i][(j, k)]) * qd[k]).sum()
+        });
+        let e_mdot = rel(&mdot, &mdot_fd);
+        let e_c = rel(&c, &c_fd);
+        let skew = &mdot - 2.0 * &c;
+        let e_skew = (&skew + skew.transpose()).amax() / mdot.amax();
+        println!("seed {seed}: Ṁ vs fd {e_mdot:.2e}, C vs Christoffel fd {e_c:.2e}, |(Ṁ−2C) + (Ṁ−2C)ᵀ| {e_skew:.2e}");
+        assert!(e_mdot < 1e-7 && e_c < 1e-7 && e_skew < 1e-12);
+    }
+}
+
+/// Rapier's multibody at the same configuration: link poses, body Jacobians and mass matrix.
+#[test]
+fn model_agrees_with_rapier_multibody() {
+    let scene = common::paper_scene(&[]);
+    let (mut world, setups) = World::build(&scene).expect("world builds");
+    let m = world.model.clone();
+    let n = m.ndof();
+    for (i, setup) in setups.iter().enumerate() {
+        for seed in SEEDS {
+            let (q, qd, _) = common::random_state(&m, seed + 10 * i as u64);
+            world.set_joint_state(i, &q, &qd);
+            let (q_r, qd_r) = world.joint_state(i);
+            assert!((q_r - DVector::from_column_slice(&q)).amax() < 1e-12, "joint state round trip");
+            assert!((qd_r - DVector::from_column_slice(&qd)).amax() < 1e-12);
+            let k = Kinematics::at_rest(&m, &setup.x_wr, &q);
+            // Link poses.
+            let mut e_pose: f64 = 0.0;
+            for (b, x) in world.link_poses(i).iter().enumerate() {
+                e_pose = e_pose.max((x.translation.vector - k.x_wb[b].translation.vector).norm());
+                e_pose = e_pose.max(x.rotation.angle_to(&k.x_wb[b].rotation));
+            }
+            // Body Jacobians: rapier maps its generalized velocity to [v_com; ω] of each link.
+            let dof = world.robots[i].dof.clone();
+            let links = world.robots[i].links.clone();
+            let link_ids = world.robots[i].link_ids.clone();
+            let mut e_jac: f64 = 0.0;
+            for b in 0..n {
+                let (_, com) = world.body_mass_and_com(links[b]);
+                let mine = k.point_jacobian(&m, Some(b), &com);
+                let theirs = world.multibody(i).body_jacobian(link_ids[b]);
+                let theirs = DMatrix::from_fn(6, n, |r, c| theirs[(r, dof[c])]);
+                e_jac = e_jac.max((&mine - &theirs).amax());
+            }
+            // Mass matrix from rapier's factorisation (dt = 0: no damping term).
+            let (mb, bodies) = world.multibody_mut_and_bodies(i);
+            mb.dof_inverse_inertia(bodies);
+            let lu = mb.inv_augmented_mass();
+            let mut minv = DMatrix::zeros(n, n);
+            for c in 0..n {
+                let mut e = DVector::zeros(n);
+                e[c] = 1.0;
+                lu.solve_mut(&mut e);
+                minv.set_column(c, &e);
+            }
+            let m_rapier = minv.try_inverse().expect("invertible");
+            let m_rapier = DMatrix::from_fn(n, n, |r, c| m_rapier[(dof[r], dof[c])]);
+            let m_mine = crba(&m, &setup.x_wr, &q);
+            let e_m = rel(&m_mine, &m_rapier);
+            println!(
+                "robot {} seed {seed}: link pose {e_pose:.2e} m/rad, body Jacobian {e_jac:.2e}, mass matrix rel {e_m:.2e} (tolerance 1e-9)",
+                i + 1
+            );
+            assert!(e_pose < 1e-9 && e_jac < 1e-9 && e_m < 1e-9);
+        }
+    }
+}
