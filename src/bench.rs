@@ -8,7 +8,13 @@ use crate::record::Outputs;
 use crate::run::{RunOptions, run};
 use crate::scene::Scene;
 
-pub fn run_bench(scene: &Path, seconds: f64, teams: &[usize], record: bool, set: &[String]) -> anyhow::Result<()> {
+pub fn run_bench(
+    scene: &Path,
+    seconds: f64,
+    teams: &[usize],
+    record: bool,
+    set: &[String],
+) -> anyhow::Result<()> {
     println!(
         "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9}",
         "N", "sense", "agents", "actuate", "physics", "record", "total", "µs/tick", "RTF", "rrd MB"
@@ -44,7 +50,9 @@ pub fn run_bench(scene: &Path, seconds: f64, teams: &[usize], record: bool, set:
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
-    println!("(phases in µs per tick; human force is included in `actuate`'s neighbour column total; RTF = simulated / wall time; rrd MB for {seconds} s)");
+    println!(
+        "(phases in µs per tick; human force is included in `actuate`'s neighbour column total; RTF = simulated / wall time; rrd MB for {seconds} s)"
+    );
     Ok(())
 }
 

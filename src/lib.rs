@@ -8,11 +8,11 @@
 //! its URDF), [`world`] (rapier: robots, object, grasps, human, sensors), [`control`] (agents
 //! and the bus), [`record`] (Rerun `.rrd`, metrics, summary), [`run`] (the tick).
 
-pub mod math;
-pub mod model;
 pub mod bench;
 pub mod control;
-pub mod scene;
+pub mod math;
+pub mod model;
 pub mod record;
 pub mod run;
+pub mod scene;
 pub mod world;

@@ -13,7 +13,10 @@ use comanip::run::{RunOptions, run};
 use comanip::scene::Scene;
 
 #[derive(Parser)]
-#[command(version, about = "Human multi-robot co-manipulation simulator (Lippi & Marino 2021)")]
+#[command(
+    version,
+    about = "Human multi-robot co-manipulation simulator (Lippi & Marino 2021)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -84,7 +87,9 @@ fn prepare_out_dir(dir: &Path, force: bool) -> anyhow::Result<()> {
 
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
@@ -107,22 +112,38 @@ fn main() -> anyhow::Result<()> {
             let stop = Arc::new(AtomicBool::new(false));
             let flag = stop.clone();
             // Ctrl-C stops at the next tick so the recording is closed properly.
-            ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+            ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+                .context("installing the Ctrl-C handler")?;
             let opts = RunOptions {
                 realtime,
                 progress: std::io::stderr().is_terminal(),
                 stop: Some(stop),
             };
-            tracing::info!("running {} ({} robots, {} s) into {}", scene.name, scene.team.n, scene.duration_s, dir.display());
+            tracing::info!(
+                "running {} ({} robots, {} s) into {}",
+                scene.name,
+                scene.team.n,
+                scene.duration_s,
+                dir.display()
+            );
             let s = run(&scene, &outputs, &opts)?;
             println!(
                 "{}: {} ticks ({:.3} s simulated) in {:.2} s wall, {:.1}x real time; max grasp separation {:.2e} m; object moved {:.2e} m",
-                s.status, s.ticks, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.max_grasp_separation_m, s.max_object_displacement_m
+                s.status,
+                s.ticks,
+                s.sim_time_s,
+                s.wall_time_s,
+                s.real_time_factor,
+                s.max_grasp_separation_m,
+                s.max_object_displacement_m
             );
             println!("wrote {}", dir.display());
             match s.status.as_str() {
                 "failed" => bail!("run failed: {}", s.error.unwrap_or_default()),
-                "interrupted" => bail!("run interrupted at t = {:.3} s; outputs are readable", s.sim_time_s),
+                "interrupted" => bail!(
+                    "run interrupted at t = {:.3} s; outputs are readable",
+                    s.sim_time_s
+                ),
                 _ => Ok(()),
             }
         }
@@ -131,7 +152,10 @@ fn main() -> anyhow::Result<()> {
             // Building the world also checks that every grasp is reachable.
             comanip::world::World::build(&scene)?;
             print!("{}", scene.to_toml());
-            eprintln!("{}: ok ({} robots, every grasp reachable)", scene.source, scene.team.n);
+            eprintln!(
+                "{}: ok ({} robots, every grasp reachable)",
+                scene.source, scene.team.n
+            );
             Ok(())
         }
         Command::Bench {

@@ -50,10 +50,13 @@ pub fn force_cross(v: &Vec6) -> Mat6 {
 pub fn spatial_inertia(m: f64, c: &Vec3, i_c: &Mat3) -> Mat6 {
     let cx = skew(c);
     let mut s = Mat6::zeros();
-    s.fixed_view_mut::<3, 3>(0, 0).copy_from(&(i_c + m * cx * cx.transpose()));
+    s.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(i_c + m * cx * cx.transpose()));
     s.fixed_view_mut::<3, 3>(0, 3).copy_from(&(m * cx));
-    s.fixed_view_mut::<3, 3>(3, 0).copy_from(&(m * cx.transpose()));
-    s.fixed_view_mut::<3, 3>(3, 3).copy_from(&(m * Mat3::identity()));
+    s.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&(m * cx.transpose()));
+    s.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(m * Mat3::identity()));
     s
 }
 

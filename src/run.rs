@@ -4,11 +4,11 @@
 //!
 //! 1. **sense**   – each robot reads its own joints and grasp wrench ([`LocalSensors`]);
 //! 2. **agents**  – each agent steps on its sensors and inbox, returns torques and a message;
-//!                  the bus delivers the messages along the graph for a later tick;
+//!    the bus delivers the messages along the graph for a later tick;
 //! 3. **actuate** – torques are saturated at the URDF limits and applied to the multibodies;
 //! 4. **human**   – the scripted human force is applied at its grasp point;
 //! 5. **physics** – one rapier step; grasp-wrench sensors and truth updated; non-finite state
-//!                  stops the run with an error naming the tick and the quantity;
+//!    stops the run with an error naming the tick and the quantity;
 //! 6. **record**  – the tick's signals go to `metrics.csv` and the `.rrd` buffers.
 //!
 //! A failed or interrupted run still closes its recording and writes its summary.
@@ -38,7 +38,10 @@ pub enum RunError {
     #[error(transparent)]
     Record(#[from] RecordError),
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
 }
 
 /// How to run.
@@ -102,10 +105,19 @@ pub struct Summary {
 }
 
 /// Builds the agents of a scene: the hold controller of the simulator core.
-pub fn build_agents(scene: &Scene, setups: Vec<crate::control::agent::RobotSetup>) -> Vec<Box<dyn Agent>> {
+pub fn build_agents(
+    scene: &Scene,
+    setups: Vec<crate::control::agent::RobotSetup>,
+) -> Vec<Box<dyn Agent>> {
     setups
         .into_iter()
-        .map(|s| Box::new(HoldAgent::new(s, &scene.gains.hold.kp, &scene.gains.hold.kd)) as Box<dyn Agent>)
+        .map(|s| {
+            Box::new(HoldAgent::new(
+                s,
+                &scene.gains.hold.kp,
+                &scene.gains.hold.kd,
+            )) as Box<dyn Agent>
+        })
         .collect()
 }
 
@@ -116,7 +128,12 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let (mut world, setups) = World::build(scene)?;
     let graph = Graph::from_spec(&scene.graph, scene.team.n, scene.team.leader - 1)
         .map_err(|(k, m)| SceneError::new(&scene.source, k, m))?;
-    let mut bus = Bus::new(graph, scene.graph.delay_ticks, scene.graph.loss_probability, scene.seed);
+    let mut bus = Bus::new(
+        graph,
+        scene.graph.delay_ticks,
+        scene.graph.loss_probability,
+        scene.seed,
+    );
     let mut agents = build_agents(scene, setups);
     let n = world.robots.len();
     let ticks = scene.ticks();
@@ -172,7 +189,11 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         r.push_frame(0, &world);
     }
     for tick in 0..ticks {
-        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+        if opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
             status = "interrupted";
             break;
         }
@@ -208,7 +229,10 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         // 6. record (also the failing tick, so the recording shows what went wrong)
         row.fill(&world, &extras, &initial);
         if let Some(c) = csv.as_mut() {
-            c.row(world.time_s(), &row.values).map_err(io(outputs.metrics.as_deref().unwrap_or(Path::new("metrics.csv"))))?;
+            c.row(world.time_s(), &row.values).map_err(io(outputs
+                .metrics
+                .as_deref()
+                .unwrap_or(Path::new("metrics.csv"))))?;
         }
         if let Some(r) = rrd.as_mut() {
             r.push_scalars(world.tick, &row.values);
@@ -228,7 +252,17 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         max_res_f = max_res_f.max(res.fixed_rows::<3>(0).norm());
         max_res_m = max_res_m.max(res.fixed_rows::<3>(3).norm());
         let t6 = Instant::now();
-        for (k, (a, b)) in [(t_start, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5), (t5, t6)].iter().enumerate() {
+        for (k, (a, b)) in [
+            (t_start, t1),
+            (t1, t2),
+            (t2, t3),
+            (t3, t4),
+            (t4, t5),
+            (t5, t6),
+        ]
+        .iter()
+        .enumerate()
+        {
             times[k] += *b - *a;
         }
         done = tick + 1;
@@ -244,7 +278,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
                 std::thread::sleep(deadline - now);
             }
         }
-        if done % 100 == 0 {
+        if done.is_multiple_of(100) {
             bar.set_position(done);
             bar.set_message(format!("{:.1} s", world.time_s()));
         }
@@ -257,12 +291,21 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     bar.finish_and_clear();
     let wall = wall0.elapsed().as_secs_f64();
     if let Some(c) = csv {
-        c.finish().map_err(io(outputs.metrics.as_deref().unwrap_or(Path::new("metrics.csv"))))?;
+        c.finish().map_err(io(outputs
+            .metrics
+            .as_deref()
+            .unwrap_or(Path::new("metrics.csv"))))?;
     }
     if let Some(r) = rrd {
         r.finish()?;
     }
-    let per_tick = |d: Duration| if done > 0 { d.as_secs_f64() * 1e6 / done as f64 } else { 0.0 };
+    let per_tick = |d: Duration| {
+        if done > 0 {
+            d.as_secs_f64() * 1e6 / done as f64
+        } else {
+            0.0
+        }
+    };
     let phase = PhaseTimes {
         sense_us: per_tick(times[0]),
         agents_us: per_tick(times[1]),
@@ -275,7 +318,11 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let realtime = opts.realtime.then(|| {
         let mut v = tick_times_us.clone();
         v.sort_by(f64::total_cmp);
-        let pct = |p: f64| v.get(((v.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(0.0);
+        let pct = |p: f64| {
+            v.get(((v.len() as f64 - 1.0) * p).round() as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
         RealtimeStats {
             missed_deadlines: missed,
             tick_time_p50_us: pct(0.5),

@@ -21,9 +21,15 @@ fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
 fn urdf_has_the_smart_six_layout() {
     let m = common::model();
     let names: Vec<&str> = m.joints.iter().map(|j| j.name.as_str()).collect();
-    assert_eq!(names, ["base_x", "base_y", "j1", "j2", "j3", "j4", "j5", "j6"]);
+    assert_eq!(
+        names,
+        ["base_x", "base_y", "j1", "j2", "j3", "j4", "j5", "j6"]
+    );
     let arm: f64 = m.bodies[2..].iter().map(|b| b.mass).sum::<f64>() + 40.0; // + fixed arm base
-    println!("arm mass {arm} kg (catalogue ≈ 160 kg), robot moving mass {} kg", m.total_mass());
+    println!(
+        "arm mass {arm} kg (catalogue ≈ 160 kg), robot moving mass {} kg",
+        m.total_mass()
+    );
     assert!((arm - 160.0).abs() < 10.0);
     assert!(m.frame_id("grasp").is_some());
     // The zero configuration with J3 = −90° puts the wrist centre at the catalogue's reach:
@@ -101,7 +107,8 @@ fn rnea_equals_mass_matrix_coriolis_and_gravity() {
         let mm = crba(&m, &x_wr, &q);
         let (_, c) = mass_matrix_dot_and_coriolis(&m, &x_wr, &q, &qd);
         let g = gravity(&m, &x_wr, &q);
-        let rhs = &mm * DVector::from_column_slice(&qdd) + &c * DVector::from_column_slice(&qd) + &g;
+        let rhs =
+            &mm * DVector::from_column_slice(&qdd) + &c * DVector::from_column_slice(&qd) + &g;
         let e = (&tau - &rhs).amax() / tau.amax();
         println!("seed {seed}: |RNEA − (Mq̈ + Cq̇ + g)|/|τ| = {e:.2e} (tolerance 1e-12)");
         assert!(e < 1e-12);
@@ -144,16 +151,23 @@ fn mass_matrix_derivative_and_christoffel_coriolis_match_finite_differences() {
                 (crba(&m, &x_wr, &qp) - crba(&m, &x_wr, &qm)) / (2.0 * h)
             })
             .collect();
-        let mdot_fd = dm.iter().zip(&qd).fold(DMatrix::zeros(n, n), |acc, (d, v)| acc + d * *v);
+        let mdot_fd = dm
+            .iter()
+            .zip(&qd)
+            .fold(DMatrix::zeros(n, n), |acc, (d, v)| acc + d * *v);
         // C_ij = Σ_k ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i) q̇_k.
         let c_fd = DMatrix::from_fn(n, n, |i, j| {
-            (0..n).map(|k| 0.5 * (dm[k][(i, j)] + dm[j][(i, k)] - dm[i][(j, k)]) * qd[k]).sum()
+            (0..n)
+                .map(|k| 0.5 * (dm[k][(i, j)] + dm[j][(i, k)] - dm[i][(j, k)]) * qd[k])
+                .sum()
         });
         let e_mdot = rel(&mdot, &mdot_fd);
         let e_c = rel(&c, &c_fd);
         let skew = &mdot - 2.0 * &c;
         let e_skew = (&skew + skew.transpose()).amax() / mdot.amax();
-        println!("seed {seed}: Ṁ vs fd {e_mdot:.2e}, C vs Christoffel fd {e_c:.2e}, |(Ṁ−2C) + (Ṁ−2C)ᵀ| {e_skew:.2e}");
+        println!(
+            "seed {seed}: Ṁ vs fd {e_mdot:.2e}, C vs Christoffel fd {e_c:.2e}, |(Ṁ−2C) + (Ṁ−2C)ᵀ| {e_skew:.2e}"
+        );
         assert!(e_mdot < 1e-7 && e_c < 1e-7 && e_skew < 1e-12);
     }
 }
@@ -170,7 +184,10 @@ fn model_agrees_with_rapier_multibody() {
             let (q, qd, _) = common::random_state(&m, seed + 10 * i as u64);
             world.set_joint_state(i, &q, &qd);
             let (q_r, qd_r) = world.joint_state(i);
-            assert!((q_r - DVector::from_column_slice(&q)).amax() < 1e-12, "joint state round trip");
+            assert!(
+                (q_r - DVector::from_column_slice(&q)).amax() < 1e-12,
+                "joint state round trip"
+            );
             assert!((qd_r - DVector::from_column_slice(&qd)).amax() < 1e-12);
             let k = Kinematics::at_rest(&m, &setup.x_wr, &q);
             // Link poses.

@@ -96,7 +96,14 @@ pub struct RobotSetup {
 impl RobotSetup {
     /// Σ_h through this robot's own chain: pose, twist, Jacobian and J̇q̇.
     pub fn operational_frame(&self, q: &[f64], qd: &[f64]) -> FrameState {
-        frame_state(&self.model, &self.x_wr, q, qd, Some(self.ee_body), &self.x_eh)
+        frame_state(
+            &self.model,
+            &self.x_wr,
+            q,
+            qd,
+            Some(self.ee_body),
+            &self.x_eh,
+        )
     }
 
     /// The message carrying only x_i and ẋ_i.

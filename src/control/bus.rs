@@ -99,8 +99,16 @@ mod tests {
                         assert_eq!(m.sent_tick + 1 + delay as u64, tick);
                         assert!(g.neighbours[i].contains(&m.from.0), "{} -> {i}", m.from.0);
                     }
-                    let expect = if tick > delay as u64 { g.neighbours[i].len() } else { 0 };
-                    assert_eq!(bus.inbox(i).len(), expect, "delay {delay} tick {tick} robot {i}");
+                    let expect = if tick > delay as u64 {
+                        g.neighbours[i].len()
+                    } else {
+                        0
+                    };
+                    assert_eq!(
+                        bus.inbox(i).len(),
+                        expect,
+                        "delay {delay} tick {tick} robot {i}"
+                    );
                 }
                 let out: Vec<Message> = (0..3).map(|j| msg(j, tick)).collect();
                 bus.exchange(&out);

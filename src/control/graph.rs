@@ -25,8 +25,13 @@ impl Graph {
         let edges: Vec<(usize, usize)> = match spec.topology.as_str() {
             "line" => (1..n).map(|i| (i - 1, i)).collect(),
             "ring" => (0..n).map(|i| (i, (i + 1) % n)).collect(),
-            "star" => (0..n).filter(|&i| i != leader).map(|i| (leader, i)).collect(),
-            "complete" => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).collect(),
+            "star" => (0..n)
+                .filter(|&i| i != leader)
+                .map(|i| (leader, i))
+                .collect(),
+            "complete" => (0..n)
+                .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                .collect(),
             "edges" => {
                 let mut e = vec![];
                 for (k, &[a, b]) in spec.edges.iter().enumerate() {
@@ -55,7 +60,10 @@ impl Graph {
         if spec.topology != "edges" && !spec.edges.is_empty() {
             return Err((
                 "graph.edges".into(),
-                format!("edges are only read with topology = \"edges\" (topology is {:?})", spec.topology),
+                format!(
+                    "edges are only read with topology = \"edges\" (topology is {:?})",
+                    spec.topology
+                ),
             ));
         }
         let g = Graph::new(n, &edges);
@@ -76,7 +84,8 @@ impl Graph {
 
     /// Graph from 0-based undirected edges (duplicates merged).
     pub fn new(n: usize, edges: &[(usize, usize)]) -> Graph {
-        let mut norm: Vec<(usize, usize)> = edges.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
+        let mut norm: Vec<(usize, usize)> =
+            edges.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
         norm.sort_unstable();
         norm.dedup();
         let mut neighbours = vec![vec![]; n];
@@ -138,7 +147,12 @@ impl Graph {
 
     /// Algebraic connectivity λ₂(L) (second-smallest Laplacian eigenvalue).
     pub fn algebraic_connectivity(&self) -> f64 {
-        let mut ev: Vec<f64> = self.laplacian().symmetric_eigenvalues().iter().copied().collect();
+        let mut ev: Vec<f64> = self
+            .laplacian()
+            .symmetric_eigenvalues()
+            .iter()
+            .copied()
+            .collect();
         ev.sort_by(f64::total_cmp);
         ev.get(1).copied().unwrap_or(0.0)
     }

@@ -12,7 +12,9 @@ use nalgebra::{DMatrix, DVector};
 
 use super::Model;
 use super::kinematics::Kinematics;
-use crate::math::{Iso3, Mat3, Mat6, Vec3, Vec6, bottom, force_cross, motion_cross, spatial_inertia, stack, top};
+use crate::math::{
+    Iso3, Mat3, Mat6, Vec3, Vec6, bottom, force_cross, motion_cross, spatial_inertia, stack, top,
+};
 
 /// World inertia data of body `b`: (COM [m], inertia about the COM in world axes [kg·m²]).
 fn world_inertia(model: &Model, k: &Kinematics, b: usize) -> (Vec3, Mat3) {
@@ -136,7 +138,10 @@ pub fn mass_matrix_dot_and_coriolis(
             .map(|b| force_cross(&k.v[b]) * inertias[b] - inertias[b] * motion_cross(&k.v[b]))
             .collect(),
     );
-    let hc = composite(model, (0..n).map(|b| inertias[b] * k.v[b]).collect::<Vec<Vec6>>());
+    let hc = composite(
+        model,
+        (0..n).map(|b| inertias[b] * k.v[b]).collect::<Vec<Vec6>>(),
+    );
     let sdot: Vec<Vec6> = (0..n).map(|i| motion_cross(&k.v[i]) * k.s[i]).collect();
     // S_j × V_λ(j): how the velocity of j's subtree changes with q_j.
     let sxv: Vec<Vec6> = (0..n)

@@ -54,7 +54,9 @@ pub fn solve_frame(
         let j_full = k.point_jacobian(model, Some(body), &p);
         let j = DMatrix::from_fn(6, cols.len(), |r, c| j_full[(r, cols[c])]);
         let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * lambda;
-        let Some(y) = jjt.cholesky().map(|ch| ch.solve(&DVector::from_column_slice(e.as_slice())))
+        let Some(y) = jjt
+            .cholesky()
+            .map(|ch| ch.solve(&DVector::from_column_slice(e.as_slice())))
         else {
             break;
         };

@@ -32,7 +32,9 @@ pub fn body_poses(model: &Model, x_wr: &Iso3, q: &[f64]) -> Vec<Iso3> {
         let parent = j.parent.map_or(*x_wr, |p| x[p]);
         let motion = match j.kind {
             JointKind::Revolute => Iso3::rotation(j.axis * q[i]),
-            JointKind::Prismatic => Iso3::translation(j.axis.x * q[i], j.axis.y * q[i], j.axis.z * q[i]),
+            JointKind::Prismatic => {
+                Iso3::translation(j.axis.x * q[i], j.axis.y * q[i], j.axis.z * q[i])
+            }
         };
         x.push(parent * j.x_pj * motion);
     }
@@ -57,14 +59,22 @@ impl Kinematics {
         let mut v: Vec<Vec6> = Vec::with_capacity(n);
         let mut a: Vec<Vec6> = Vec::with_capacity(n);
         for (i, j) in model.joints.iter().enumerate() {
-            let (vp, ap) = j.parent.map_or((Vec6::zeros(), Vec6::zeros()), |p| (v[p], a[p]));
+            let (vp, ap) = j
+                .parent
+                .map_or((Vec6::zeros(), Vec6::zeros()), |p| (v[p], a[p]));
             let vi = vp + s[i] * qd[i];
             // Ṡ_i = v_i × S_i in world Plücker coordinates.
             let ai = ap + s[i] * qdd[i] + motion_cross(&vi) * s[i] * qd[i];
             v.push(vi);
             a.push(ai);
         }
-        Kinematics { x_wr: *x_wr, x_wb, s, v, a }
+        Kinematics {
+            x_wr: *x_wr,
+            x_wb,
+            s,
+            v,
+            a,
+        }
     }
 
     /// Positions only (velocities and accelerations zero).

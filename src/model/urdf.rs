@@ -58,7 +58,9 @@ struct Mass {
 
 fn link_mass(link: &urdf_rs::Link, x_bl: &Iso3) -> Mass {
     let i = &link.inertial.inertia;
-    let i_l = Mat3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+    let i_l = Mat3::new(
+        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+    );
     let x_bi = x_bl * iso(&link.inertial.origin);
     let r = x_bi.rotation.to_rotation_matrix().into_inner();
     Mass {
@@ -115,9 +117,7 @@ fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
         .filter(|l| !has_parent.contains_key(l))
         .collect();
     let [root] = roots[..] else {
-        return Err(format!(
-            "expected exactly one root link, found {roots:?}"
-        ));
+        return Err(format!("expected exactly one root link, found {roots:?}"));
     };
 
     let mut model = Model {
@@ -186,7 +186,10 @@ fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
                 (j.limit.lower, j.limit.upper)
             };
             if lower > upper {
-                return Err(format!("joint `{}`: lower limit {lower} > upper {upper}", j.name));
+                return Err(format!(
+                    "joint `{}`: lower limit {lower} > upper {upper}",
+                    j.name
+                ));
             }
             model.joints.push(Joint {
                 name: j.name.clone(),
@@ -196,8 +199,16 @@ fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
                 axis: axis.normalize(),
                 lower,
                 upper,
-                effort: if j.limit.effort > 0.0 { j.limit.effort } else { f64::INFINITY },
-                velocity: if j.limit.velocity > 0.0 { j.limit.velocity } else { f64::INFINITY },
+                effort: if j.limit.effort > 0.0 {
+                    j.limit.effort
+                } else {
+                    f64::INFINITY
+                },
+                velocity: if j.limit.velocity > 0.0 {
+                    j.limit.velocity
+                } else {
+                    f64::INFINITY
+                },
             });
             model.bodies.push(Body {
                 name: j.child.link.clone(),
@@ -206,7 +217,11 @@ fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
                 inertia: Mat3::zeros(),
             });
             masses.push(vec![]);
-            stack.push((&j.child.link, Some(model.joints.len() - 1), Iso3::identity()));
+            stack.push((
+                &j.child.link,
+                Some(model.joints.len() - 1),
+                Iso3::identity(),
+            ));
         }
     }
     for (body, parts) in model.bodies.iter_mut().zip(&masses) {

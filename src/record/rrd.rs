@@ -8,8 +8,8 @@
 use std::path::Path;
 
 use rerun::{
-    Arrows3D, Boxes3D, Color, Cylinders3D, Ellipsoids3D, Points3D, Quaternion, RecordingStream, Scalars,
-    TimeColumn, Transform3D,
+    Arrows3D, Boxes3D, Color, Cylinders3D, Ellipsoids3D, Points3D, Quaternion, RecordingStream,
+    Scalars, TimeColumn, Transform3D,
 };
 
 use crate::math::{Iso3, Vec3};
@@ -75,20 +75,34 @@ fn err(path: &str, e: impl std::fmt::Display) -> RecordError {
 }
 
 impl RrdWriter {
-    pub fn create(path: &Path, world: &World, scalar_names: Vec<String>) -> Result<RrdWriter, RecordError> {
+    pub fn create(
+        path: &Path,
+        world: &World,
+        scalar_names: Vec<String>,
+    ) -> Result<RrdWriter, RecordError> {
         use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimeSeriesView, Vertical};
         let p = path.display().to_string();
-        let blueprint = Blueprint::new(Horizontal::new([
-            Spatial3DView::new("team").with_origin("world").into(),
-            Vertical::new([
-                TimeSeriesView::new("object").with_origin("plots/object").into(),
-                TimeSeriesView::new("human").with_origin("plots/human").into(),
-                TimeSeriesView::new("robot 1").with_origin("plots/robot_1").into(),
-                TimeSeriesView::new("Newton–Euler residual").with_origin("plots/newton").into(),
+        let blueprint = Blueprint::new(
+            Horizontal::new([
+                Spatial3DView::new("team").with_origin("world").into(),
+                Vertical::new([
+                    TimeSeriesView::new("object")
+                        .with_origin("plots/object")
+                        .into(),
+                    TimeSeriesView::new("human")
+                        .with_origin("plots/human")
+                        .into(),
+                    TimeSeriesView::new("robot 1")
+                        .with_origin("plots/robot_1")
+                        .into(),
+                    TimeSeriesView::new("Newton–Euler residual")
+                        .with_origin("plots/newton")
+                        .into(),
+                ])
+                .into(),
             ])
-            .into(),
-        ])
-        .with_column_shares([0.55, 0.45]));
+            .with_column_shares([0.55, 0.45]),
+        );
         // NOTE: `enabled(true)`: RERUN=off in the environment must not silently drop the file.
         let rec = rerun::RecordingStreamBuilder::new("comanip")
             .enabled(true)
@@ -116,28 +130,42 @@ impl RrdWriter {
     fn log_static(&mut self, world: &World) -> Result<(), RecordError> {
         let rec = &self.rec;
         let path = self.path.clone();
-        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(|x| err(&path, x))?;
+        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
+            .map_err(|x| err(&path, x))?;
         let model = &world.model;
         for (i, x_wr) in world.placements.iter().enumerate() {
             let base = format!("world/robot_{}", i + 1);
-            rec.log_static(format!("{base}/root"), &transform(x_wr)).map_err(|x| err(&path, x))?;
+            rec.log_static(format!("{base}/root"), &transform(x_wr))
+                .map_err(|x| err(&path, x))?;
             for b in &model.bodies {
                 self.pose_entities.push(format!("{base}/{}", b.name));
             }
-            let color = if i == 0 { Color::from_rgb(60, 110, 220) } else { Color::from_rgb(230, 120, 40) };
+            let color = if i == 0 {
+                Color::from_rgb(60, 110, 220)
+            } else {
+                Color::from_rgb(230, 120, 40)
+            };
             for (k, v) in model.visuals.iter().enumerate() {
-                let parent = v.body.map_or(format!("{base}/root"), |b| format!("{base}/{}", model.bodies[b].name));
+                let parent = v.body.map_or(format!("{base}/root"), |b| {
+                    format!("{base}/{}", model.bodies[b].name)
+                });
                 let path = format!("{parent}/visual_{k}");
-                rec.log_static(path.as_str(), &transform(&v.x_bv)).map_err(|x| err(&path, x))?;
+                rec.log_static(path.as_str(), &transform(&v.x_bv))
+                    .map_err(|x| err(&path, x))?;
                 match v.shape {
                     Shape::Box { size } => rec.log_static(
                         path.as_str(),
-                        &Boxes3D::from_half_sizes([[size[0] as f32 / 2.0, size[1] as f32 / 2.0, size[2] as f32 / 2.0]])
-                            .with_colors([color]),
+                        &Boxes3D::from_half_sizes([[
+                            size[0] as f32 / 2.0,
+                            size[1] as f32 / 2.0,
+                            size[2] as f32 / 2.0,
+                        ]])
+                        .with_colors([color]),
                     ),
                     Shape::Cylinder { radius, length } => rec.log_static(
                         path.as_str(),
-                        &Cylinders3D::from_lengths_and_radii([length as f32], [radius as f32]).with_colors([color]),
+                        &Cylinders3D::from_lengths_and_radii([length as f32], [radius as f32])
+                            .with_colors([color]),
                     ),
                     Shape::Sphere { radius } => rec.log_static(
                         path.as_str(),
@@ -156,7 +184,8 @@ impl RrdWriter {
         let h = (12.0 * i[(0, 0)] / m - 3.0 * r * r).max(0.0).sqrt();
         rec.log_static(
             "world/object/geom",
-            &Cylinders3D::from_lengths_and_radii([h as f32], [r as f32]).with_colors([Color::from_rgb(90, 180, 120)]),
+            &Cylinders3D::from_lengths_and_radii([h as f32], [r as f32])
+                .with_colors([Color::from_rgb(90, 180, 120)]),
         )
         .map_err(|x| err(&path, x))?;
         Ok(())
@@ -187,11 +216,19 @@ impl RrdWriter {
             .grasp_wrenches
             .iter()
             .zip(world.grasp_points_world())
-            .map(|(h, p)| (f32x3(&p), f32x3(&(Vec3::new(h[0], h[1], h[2]) * ARROW_M_PER_N as f64))))
+            .map(|(h, p)| {
+                (
+                    f32x3(&p),
+                    f32x3(&(Vec3::new(h[0], h[1], h[2]) * ARROW_M_PER_N as f64)),
+                )
+            })
             .collect();
         self.grasp_arrows.push(arrows);
         let f = world.truth.human_wrench;
-        self.human.push((f32x3(&ph), f32x3(&(Vec3::new(f[0], f[1], f[2]) * ARROW_M_PER_N as f64))));
+        self.human.push((
+            f32x3(&ph),
+            f32x3(&(Vec3::new(f[0], f[1], f[2]) * ARROW_M_PER_N as f64)),
+        ));
     }
 
     fn times(&self, ticks: &[i64]) -> TimeColumn {
@@ -203,8 +240,12 @@ impl RrdWriter {
         let path = self.path.clone();
         if !self.scalar_ticks.is_empty() {
             for (name, col) in self.scalar_names.iter().zip(&self.scalar_values) {
-                let cols = Scalars::new(col.iter().copied()).columns_of_unit_batches().map_err(|x| err(&path, x))?;
-                self.rec.send_columns(name.as_str(), [self.times(&self.scalar_ticks)], cols).map_err(|x| err(&path, x))?;
+                let cols = Scalars::new(col.iter().copied())
+                    .columns_of_unit_batches()
+                    .map_err(|x| err(&path, x))?;
+                self.rec
+                    .send_columns(name.as_str(), [self.times(&self.scalar_ticks)], cols)
+                    .map_err(|x| err(&path, x))?;
             }
         }
         if !self.frame_ticks.is_empty() {
@@ -213,22 +254,38 @@ impl RrdWriter {
                     .with_many_translation(poses.iter().map(|p| p.t))
                     .with_many_quaternion(poses.iter().map(|p| Quaternion::from_xyzw(p.q)));
                 self.rec
-                    .send_columns(name.as_str(), [self.times(&self.frame_ticks)], tr.columns_of_unit_batches().map_err(|x| err(&path, x))?)
+                    .send_columns(
+                        name.as_str(),
+                        [self.times(&self.frame_ticks)],
+                        tr.columns_of_unit_batches().map_err(|x| err(&path, x))?,
+                    )
                     .map_err(|x| err(&path, x))?;
             }
             let n = self.grasp_arrows.first().map_or(0, Vec::len);
             let arrows = Arrows3D::from_vectors(self.grasp_arrows.iter().flatten().map(|a| a.1))
                 .with_origins(self.grasp_arrows.iter().flatten().map(|a| a.0));
-            let cols = arrows.columns(std::iter::repeat_n(n, self.frame_ticks.len())).map_err(|x| err(&path, x))?;
-            self.rec.send_columns("world/forces/grasp", [self.times(&self.frame_ticks)], cols).map_err(|x| err(&path, x))?;
+            let cols = arrows
+                .columns(std::iter::repeat_n(n, self.frame_ticks.len()))
+                .map_err(|x| err(&path, x))?;
+            self.rec
+                .send_columns("world/forces/grasp", [self.times(&self.frame_ticks)], cols)
+                .map_err(|x| err(&path, x))?;
             let human = Arrows3D::from_vectors(self.human.iter().map(|a| a.1))
                 .with_origins(self.human.iter().map(|a| a.0))
-                .with_colors(std::iter::repeat_n(Color::from_rgb(220, 40, 40), self.human.len()));
+                .with_colors(std::iter::repeat_n(
+                    Color::from_rgb(220, 40, 40),
+                    self.human.len(),
+                ));
             let cols = human.columns_of_unit_batches().map_err(|x| err(&path, x))?;
-            self.rec.send_columns("world/forces/human", [self.times(&self.frame_ticks)], cols).map_err(|x| err(&path, x))?;
-            let hand = Points3D::new(self.human.iter().map(|a| a.0)).with_radii(std::iter::repeat_n(0.04, self.human.len()));
+            self.rec
+                .send_columns("world/forces/human", [self.times(&self.frame_ticks)], cols)
+                .map_err(|x| err(&path, x))?;
+            let hand = Points3D::new(self.human.iter().map(|a| a.0))
+                .with_radii(std::iter::repeat_n(0.04, self.human.len()));
             let cols = hand.columns_of_unit_batches().map_err(|x| err(&path, x))?;
-            self.rec.send_columns("world/human/hand", [self.times(&self.frame_ticks)], cols).map_err(|x| err(&path, x))?;
+            self.rec
+                .send_columns("world/human/hand", [self.times(&self.frame_ticks)], cols)
+                .map_err(|x| err(&path, x))?;
         }
         self.scalar_ticks.clear();
         self.scalar_values.iter_mut().for_each(Vec::clear);

@@ -55,7 +55,10 @@ impl Row {
         let (v, w) = world.object_velocity();
         let p = x.translation.vector;
         self.put3("plots/object/position", &p);
-        self.put(|| "plots/object/displacement_m".into(), (p - initial_position).norm());
+        self.put(
+            || "plots/object/displacement_m".into(),
+            (p - initial_position).norm(),
+        );
         self.put3("plots/object/velocity", &v);
         self.put3("plots/object/angular_velocity", &w);
         let (ph, _) = world.human_point();
@@ -74,8 +77,14 @@ impl Row {
             self.put(|| format!("plots/robot_{r}/torque_norm"), tn);
         }
         let res = world.truth.newton_residual;
-        self.put(|| "plots/newton/residual_force_N".into(), res.fixed_rows::<3>(0).norm());
-        self.put(|| "plots/newton/residual_moment_Nm".into(), res.fixed_rows::<3>(3).norm());
+        self.put(
+            || "plots/newton/residual_force_N".into(),
+            res.fixed_rows::<3>(0).norm(),
+        );
+        self.put(
+            || "plots/newton/residual_moment_Nm".into(),
+            res.fixed_rows::<3>(3).norm(),
+        );
     }
 }
 

@@ -422,12 +422,15 @@ impl Scene {
         if !doc.contains_key("name") {
             doc.insert("name".into(), toml::Value::String(default_name.into()));
         }
-        let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(doc)).map_err(
-            |e| {
+        let mut scene: Scene =
+            serde_path_to_error::deserialize(toml::Value::Table(doc)).map_err(|e| {
                 let key = e.path().to_string();
-                SceneError::new(file, if key == "." { "<file>".into() } else { key }, e.into_inner().message().to_owned())
-            },
-        )?;
+                SceneError::new(
+                    file,
+                    if key == "." { "<file>".into() } else { key },
+                    e.into_inner().message().to_owned(),
+                )
+            })?;
         scene.base_dir = base_dir;
         scene.source = file.to_owned();
         validate::validate(&scene)?;
@@ -449,7 +452,11 @@ impl Scene {
             .map(|k| {
                 let th = self.team.formation.phase_deg.to_radians()
                     + 2.0 * std::f64::consts::PI * k as f64 / n as f64;
-                [self.object.radius_m * th.cos(), self.object.radius_m * th.sin(), 0.0]
+                [
+                    self.object.radius_m * th.cos(),
+                    self.object.radius_m * th.sin(),
+                    0.0,
+                ]
             })
             .collect()
     }

@@ -42,7 +42,12 @@ impl Schedule {
         self.0
             .iter()
             .find(|p| !p[0].is_finite() || !p[1].is_finite() || p[1] < 0.0)
-            .map(|p| format!("expected finite times and values ≥ 0, found [{}, {}]", p[0], p[1]))
+            .map(|p| {
+                format!(
+                    "expected finite times and values ≥ 0, found [{}, {}]",
+                    p[0], p[1]
+                )
+            })
     }
 }
 
@@ -53,7 +58,13 @@ mod tests {
     #[test]
     fn interpolates_and_holds_the_ends() {
         let s = Schedule(vec![[2.0, 10.0], [3.0, 30.0], [8.0, 30.0], [9.0, 10.0]]);
-        for (t, want) in [(0.0, 10.0), (2.5, 20.0), (5.0, 30.0), (8.75, 15.0), (20.0, 10.0)] {
+        for (t, want) in [
+            (0.0, 10.0),
+            (2.5, 20.0),
+            (5.0, 30.0),
+            (8.75, 15.0),
+            (20.0, 10.0),
+        ] {
             println!("t = {t}: {} (expected {want})", s.at(t));
             assert!((s.at(t) - want).abs() < 1e-12);
         }

@@ -16,12 +16,18 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     positive("duration_s", s.duration_s)?;
     positive("physics.dt_s", s.physics.dt_s)?;
     if s.team.n < 2 {
-        return err("team.n", format!("expected at least 2 robots, found {}", s.team.n));
+        return err(
+            "team.n",
+            format!("expected at least 2 robots, found {}", s.team.n),
+        );
     }
     if s.team.leader < 1 || s.team.leader > s.team.n {
         return err(
             "team.leader",
-            format!("expected a robot between 1 and {} (1-based), found {}", s.team.n, s.team.leader),
+            format!(
+                "expected a robot between 1 and {} (1-based), found {}",
+                s.team.n, s.team.leader
+            ),
         );
     }
     if s.team.formation.kind != "ring" {
@@ -37,7 +43,11 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     if !s.team.grasps_m.is_empty() && s.team.grasps_m.len() != s.team.n {
         return err(
             "team.grasps_m",
-            format!("expected {} grasp points (team.n), found {}", s.team.n, s.team.grasps_m.len()),
+            format!(
+                "expected {} grasp points (team.n), found {}",
+                s.team.n,
+                s.team.grasps_m.len()
+            ),
         );
     }
     let inside = |p: &[f64; 3]| {
@@ -79,7 +89,10 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     if !(0.0..1.0).contains(&s.graph.loss_probability) {
         return err(
             "graph.loss_probability",
-            format!("expected a probability in [0, 1), found {}", s.graph.loss_probability),
+            format!(
+                "expected a probability in [0, 1), found {}",
+                s.graph.loss_probability
+            ),
         );
     }
     if s.physics.engine != "rapier" {
@@ -94,16 +107,22 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     if s.physics.pgs_iterations < 1 {
         return err("physics.pgs_iterations", "expected at least 1".into());
     }
-    if !(s.physics.joint_friction >= 0.0) {
+    if s.physics.joint_friction.is_nan() || s.physics.joint_friction < 0.0 {
         return err("physics.joint_friction", "expected a number ≥ 0".into());
     }
     if !(s.record.rate_3d_hz > 0.0 && s.record.rate_3d_hz <= 1.0 / s.physics.dt_s + 1e-9) {
         return err(
             "record.rate_3d_hz",
-            format!("expected a rate in (0, {}] Hz (one frame per tick at most)", 1.0 / s.physics.dt_s),
+            format!(
+                "expected a rate in (0, {}] Hz (one frame per tick at most)",
+                1.0 / s.physics.dt_s
+            ),
         );
     }
-    for (key, v) in [("gains.hold.kp", &s.gains.hold.kp), ("gains.hold.kd", &s.gains.hold.kd)] {
+    for (key, v) in [
+        ("gains.hold.kp", &s.gains.hold.kp),
+        ("gains.hold.kd", &s.gains.hold.kd),
+    ] {
         if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
             return err(key, "expected finite gains ≥ 0".into());
         }

@@ -25,14 +25,21 @@ pub struct JointWrench {
 impl JointWrench {
     /// `[F; moment about p]`, world.
     pub fn about(&self, p: &Vec3) -> Vec6 {
-        stack(&self.force, &(self.couple + (self.point - p).cross(&self.force)))
+        stack(
+            &self.force,
+            &(self.couple + (self.point - p).cross(&self.force)),
+        )
     }
 }
 
 /// Converts stored joint impulses to the wrench on body 2, from the pre-step joint frames.
 pub fn wrench_from_impulses(impulses: &[f64; 6], f1: &Pose, f2: &Pose, h_sub: f64) -> JointWrench {
     let lin = f1.rotation * rapier3d_f64::math::Vector::new(impulses[0], impulses[1], impulses[2]);
-    let sign = if f1.rotation.dot(f2.rotation) >= 0.0 { 1.0 } else { -1.0 };
+    let sign = if f1.rotation.dot(f2.rotation) >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
     let a = f1.rotation.diff_conj1_2_tr(&f2.rotation) * sign;
     let ang = a * rapier3d_f64::math::Vector::new(impulses[3], impulses[4], impulses[5]);
     JointWrench {

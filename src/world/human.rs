@@ -26,6 +26,16 @@ impl HumanModel {
         let k = self.spec.stiffness.at(t);
         let d = self.spec.damping.at(t);
         let pd = self.spec.desired_position_m;
-        [d[0], d[1], d[2], k[0], k[1], k[2], k[0] * pd[0], k[1] * pd[1], k[2] * pd[2]]
+        [
+            d[0],
+            d[1],
+            d[2],
+            k[0],
+            k[1],
+            k[2],
+            k[0] * pd[0],
+            k[1] * pd[1],
+            k[2] * pd[2],
+        ]
     }
 }

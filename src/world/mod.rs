@@ -112,12 +112,20 @@ impl World {
                 format!(
                     "the URDF has no link named {:?}; links: {:?}",
                     scene.team.tool_frame,
-                    model.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>()
+                    model
+                        .frames
+                        .iter()
+                        .map(|f| f.name.as_str())
+                        .collect::<Vec<_>>()
                 ),
             )
         })?;
         let Some(ee_body) = model.frames[tool].body else {
-            return Err(SceneError::new(file, "team.tool_frame", "the tool frame does not move with any joint"));
+            return Err(SceneError::new(
+                file,
+                "team.tool_frame",
+                "the tool frame does not move with any joint",
+            ));
         };
         let x_eg = model.frames[tool].x_bf;
         for (key, v) in [
@@ -129,8 +137,14 @@ impl World {
                 return Err(SceneError::new(
                     file,
                     key,
-                    format!("expected {n} values (one per joint of the URDF: {:?}), found {v}",
-                        model.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>()),
+                    format!(
+                        "expected {n} values (one per joint of the URDF: {:?}), found {v}",
+                        model
+                            .joints
+                            .iter()
+                            .map(|j| j.name.as_str())
+                            .collect::<Vec<_>>()
+                    ),
                 ));
             }
         }
@@ -145,10 +159,12 @@ impl World {
             human_point: Vec3::from(scene.human.grasp_point_m),
         };
 
-        let mut params = IntegrationParameters::default();
-        params.dt = scene.physics.dt_s;
-        params.num_solver_iterations = scene.physics.substeps;
-        params.num_internal_pgs_iterations = scene.physics.pgs_iterations;
+        let params = IntegrationParameters {
+            dt: scene.physics.dt_s,
+            num_solver_iterations: scene.physics.substeps,
+            num_internal_pgs_iterations: scene.physics.pgs_iterations,
+            ..IntegrationParameters::default()
+        };
         let mut world = World {
             bodies: RigidBodySet::new(),
             colliders: ColliderSet::new(),
@@ -167,7 +183,9 @@ impl World {
             grasps: vec![],
             object: RigidBodyHandle::invalid(),
             object_spec: object_spec.clone(),
-            human: HumanModel { spec: scene.human.clone() },
+            human: HumanModel {
+                spec: scene.human.clone(),
+            },
             placements: vec![],
             truth: Truth::default(),
             tick: 0,
@@ -195,18 +213,27 @@ impl World {
             object_spec.human_point.y,
             object_spec.human_point.z,
         );
-        let active: Vec<bool> = model.joints.iter().map(|j| j.kind == JointKind::Revolute).collect();
+        let active: Vec<bool> = model
+            .joints
+            .iter()
+            .map(|j| j.kind == JointKind::Revolute)
+            .collect();
         let mut setups = vec![];
         for (k, g) in scene.grasp_points().iter().enumerate() {
             let g_o = Vec3::from(*g);
             let p_wg = x_wo * nalgebra::Point3::from(g_o);
             let theta = g_o.y.atan2(g_o.x);
             // Tool x points into the object (towards its axis), tool z along the object's z.
-            let r_wg = x_wo.rotation * Quat::from_axis_angle(&Vec3::z_axis(), theta + std::f64::consts::PI);
+            let r_wg = x_wo.rotation
+                * Quat::from_axis_angle(&Vec3::z_axis(), theta + std::f64::consts::PI);
             let target = Iso3::from_parts(p_wg.coords.into(), r_wg);
             let mut outward = r_wg * -Vec3::x();
             outward.z = 0.0;
-            let outward = if outward.norm() > 1e-9 { outward.normalize() } else { Vec3::x() };
+            let outward = if outward.norm() > 1e-9 {
+                outward.normalize()
+            } else {
+                Vec3::x()
+            };
             let root_p = p_wg.coords + outward * scene.team.formation.standoff_m;
             let yaw = outward.y.atan2(outward.x) + std::f64::consts::PI;
             let x_wr = Iso3::from_parts(
@@ -359,7 +386,10 @@ impl World {
 
     /// World positions of the grasp points (the object-side joint frames) [m].
     pub fn grasp_points_world(&self) -> Vec<Vec3> {
-        self.grasp_frames().iter().map(|(_, f2)| vec_to_na(f2.translation)).collect()
+        self.grasp_frames()
+            .iter()
+            .map(|(_, f2)| vec_to_na(f2.translation))
+            .collect()
     }
 
     /// One physics step; updates the grasp-wrench sensors and the truth, then checks that the
@@ -397,7 +427,11 @@ impl World {
             })
             .collect();
         self.truth.grasp_wrenches = wrenches.iter().map(|w| w.about(&p_h0)).collect();
-        self.truth.separations = self.grasp_frames().iter().map(|(a, b)| separation(a, b)).collect();
+        self.truth.separations = self
+            .grasp_frames()
+            .iter()
+            .map(|(a, b)| separation(a, b))
+            .collect();
         // Newton–Euler on the object over the step, at its COM.
         let (v1, w1) = self.object_velocity();
         let m = self.object_spec.mass_kg;
@@ -408,7 +442,10 @@ impl World {
             applied += w.about(&com0);
         }
         applied += crate::math::transport_wrench(&self.truth.human_wrench, &p_h0, &com0);
-        let inertial = stack(&(m * (v1 - v0) / self.dt), &(i_w * (w1 - w0) / self.dt + w0.cross(&(i_w * w0))));
+        let inertial = stack(
+            &(m * (v1 - v0) / self.dt),
+            &(i_w * (w1 - w0) / self.dt + w0.cross(&(i_w * w0))),
+        );
         self.truth.newton_residual = inertial - applied;
         self.check_finite()
     }
@@ -421,7 +458,9 @@ impl World {
         };
         let x = self.object_pose();
         let (v, w) = self.object_velocity();
-        if !(x.translation.vector.iter().all(|c| c.is_finite()) && x.rotation.coords.iter().all(|c| c.is_finite())) {
+        if !(x.translation.vector.iter().all(|c| c.is_finite())
+            && x.rotation.coords.iter().all(|c| c.is_finite()))
+        {
             return Err(fail("object pose".into()));
         }
         if !(v.iter().chain(w.iter()).all(|c| c.is_finite())) {
@@ -431,10 +470,18 @@ impl World {
             let (q, qd) = r.joint_state(&self.multibody_joints);
             for (k, j) in self.model.joints.iter().enumerate() {
                 if !q[k].is_finite() {
-                    return Err(fail(format!("position of joint {} of robot {}", j.name, i + 1)));
+                    return Err(fail(format!(
+                        "position of joint {} of robot {}",
+                        j.name,
+                        i + 1
+                    )));
                 }
                 if !qd[k].is_finite() {
-                    return Err(fail(format!("velocity of joint {} of robot {}", j.name, i + 1)));
+                    return Err(fail(format!(
+                        "velocity of joint {} of robot {}",
+                        j.name,
+                        i + 1
+                    )));
                 }
             }
             if !self.truth.grasp_wrenches[i].iter().all(|c| c.is_finite()) {

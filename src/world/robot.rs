@@ -45,9 +45,15 @@ pub fn insert_robot(
     for (i, (joint, body)) in model.joints.iter().zip(&model.bodies).enumerate() {
         let i_b = &body.inertia;
         let inertia = rapier3d_f64::math::Matrix::from_cols_array(&[
-            i_b[(0, 0)], i_b[(1, 0)], i_b[(2, 0)],
-            i_b[(0, 1)], i_b[(1, 1)], i_b[(2, 1)],
-            i_b[(0, 2)], i_b[(1, 2)], i_b[(2, 2)],
+            i_b[(0, 0)],
+            i_b[(1, 0)],
+            i_b[(2, 0)],
+            i_b[(0, 1)],
+            i_b[(1, 1)],
+            i_b[(2, 1)],
+            i_b[(0, 2)],
+            i_b[(1, 2)],
+            i_b[(2, 2)],
         ]);
         let mp = MassProperties::with_inertia_matrix(vec_from_na(&body.com), body.mass, inertia);
         let h = bodies.insert(
@@ -83,7 +89,12 @@ pub fn insert_robot(
         .multibody;
     let link_ids: Vec<usize> = links
         .iter()
-        .map(|&h| multibody_joints.rigid_body_link(h).expect("inserted above").id)
+        .map(|&h| {
+            multibody_joints
+                .rigid_body_link(h)
+                .expect("inserted above")
+                .id
+        })
         .collect();
     let mb = multibody_joints
         .get_multibody_mut(multibody)
@@ -142,7 +153,12 @@ impl RobotBodies {
     /// and parent; rapier maps them through the multibody Jacobian (Σ Jᵀ w = τ).
     /// Prismatic: the reaction on the parent acts at the child's COM so no spurious moment
     /// reaches the ancestors.
-    pub fn apply_torques(&self, tau: &DVector<f64>, bodies: &mut RigidBodySet, parent_of: &[Option<usize>]) {
+    pub fn apply_torques(
+        &self,
+        tau: &DVector<f64>,
+        bodies: &mut RigidBodySet,
+        parent_of: &[Option<usize>],
+    ) {
         for i in 0..self.links.len() {
             let child = self.links[i];
             let parent = parent_of[i].map_or(self.root, |p| self.links[p]);
@@ -164,6 +180,9 @@ impl RobotBodies {
 
     /// World poses of the links (model order).
     pub fn link_poses(&self, bodies: &RigidBodySet) -> Vec<Iso3> {
-        self.links.iter().map(|&h| pose_to_na(bodies[h].position())).collect()
+        self.links
+            .iter()
+            .map(|&h| pose_to_na(bodies[h].position()))
+            .collect()
     }
 }

@@ -38,8 +38,12 @@ pub fn random_state(model: &Model, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) 
         .iter()
         .map(|j| rng.random_range(j.lower.max(-3.0)..j.upper.min(3.0)))
         .collect();
-    let qd = (0..model.ndof()).map(|_| rng.random_range(-1.5..1.5)).collect();
-    let qdd = (0..model.ndof()).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let qd = (0..model.ndof())
+        .map(|_| rng.random_range(-1.5..1.5))
+        .collect();
+    let qdd = (0..model.ndof())
+        .map(|_| rng.random_range(-3.0..3.0))
+        .collect();
     (q, qd, qdd)
 }
 

@@ -1,0 +1,227 @@
+//! End-to-end runs of the simulator core: the paper scene held still for its full duration,
+//! the Newton–Euler balance of the grasp wrenches, determinism, the `.rrd` read back by the
+//! Rerun SDK, and failures that still leave a readable recording.
+
+mod common;
+
+use std::process::Command;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use comanip::math::Vec3;
+use comanip::record::Outputs;
+use comanip::run::{RunOptions, build_agents, run};
+use comanip::world::World;
+
+fn rerun_verify(path: &std::path::Path) {
+    let out = Command::new("rerun")
+        .args(["rrd", "verify"])
+        .arg(path)
+        .output()
+        .expect("the `rerun` CLI is installed (pip install \"rerun-sdk[datafusion]==0.36.3\", see .ci/run)");
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    println!(
+        "rerun rrd verify {}: {}",
+        path.display(),
+        text.lines().last().unwrap_or("")
+    );
+    assert!(out.status.success(), "rerun rrd verify failed: {text}");
+}
+
+#[test]
+fn paper_scene_holds_still_for_20_s_and_its_recording_reads_back() {
+    let scene = common::paper_scene(&[]);
+    let dir = common::out_dir("paper_hold");
+    let outputs = Outputs::new(&dir, true, true);
+    let s = run(&scene, &outputs, &RunOptions::default()).expect("run");
+    println!(
+        "status {}, {} ticks, {:.3} s; object moved {:.3e} m (limit 1e-2); grasp separation {:.3e} m (limit 1e-4), rotation {:.3e} rad; RTF {:.1}",
+        s.status,
+        s.ticks,
+        s.sim_time_s,
+        s.max_object_displacement_m,
+        s.max_grasp_separation_m,
+        s.max_grasp_rotation_rad,
+        s.real_time_factor
+    );
+    assert_eq!(s.status, "completed");
+    assert_eq!(s.ticks, 20_000);
+    assert!(s.max_object_displacement_m < 1e-2);
+    assert!(s.max_grasp_separation_m < 1e-4);
+    // The three files, and the summary keys the issue names.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&outputs.summary).unwrap()).unwrap();
+    for key in [
+        "ticks",
+        "sim_time_s",
+        "wall_time_s",
+        "real_time_factor",
+        "max_grasp_separation_m",
+        "max_grasp_rotation_rad",
+        "robots",
+        "scene",
+        "seed",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    let rrd = outputs.rrd.as_ref().unwrap();
+    let mb = std::fs::metadata(rrd).unwrap().len() as f64 / 1e6;
+    println!("run.rrd: {mb:.1} MB (limit 50 MB)");
+    assert!(mb < 50.0);
+    rerun_verify(rrd);
+    // The Rerun SDK's reader finds exactly the values metrics.csv holds.
+    let out = Command::new("python3")
+        .arg(common::repo().join("tests/read_rrd.py"))
+        .arg(&dir)
+        .args([
+            "plots/object/position/z",
+            "plots/robot_2/grasp_wrench/fz",
+            "plots/human/force/x",
+        ])
+        .output()
+        .expect("python3 runs");
+    println!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.status.success(),
+        "the .rrd series differ from metrics.csv"
+    );
+}
+
+/// Steps the hold team for `ticks` ticks, calling `each` after every step.
+fn hold_run(overrides: &[&str], ticks: usize, mut each: impl FnMut(usize, &World)) {
+    let scene = common::paper_scene(overrides);
+    let (mut world, setups) = World::build(&scene).unwrap();
+    let n = world.robots.len();
+    let mut agents = build_agents(&scene, setups);
+    for tick in 0..ticks {
+        let sensors: Vec<_> = (0..n).map(|i| world.sense(i)).collect();
+        world.clear_forces();
+        for (i, a) in agents.iter_mut().enumerate() {
+            let mut tau = a.step(&sensors[i], &[]).torques;
+            world.actuate(i, &mut tau);
+        }
+        world.apply_human();
+        world.step().unwrap();
+        each(tick, &world);
+    }
+}
+
+/// Σ f_i + f_h + m g (world) after the last step [N].
+fn force_balance(world: &World) -> Vec3 {
+    let t = &world.truth;
+    t.grasp_wrenches
+        .iter()
+        .map(|h| h.fixed_rows::<3>(0).into_owned())
+        .sum::<Vec3>()
+        + t.human_wrench.fixed_rows::<3>(0)
+        + world.object_spec.mass_kg * world.gravity()
+}
+
+/// At rest the measured grasp forces plus the human force balance the object's weight.
+#[test]
+fn at_rest_grasp_forces_and_human_force_balance_the_weight() {
+    for n in [2usize, 3, 6] {
+        let n_s = format!("team.n={n}");
+        let mut worst: f64 = 0.0;
+        let mut fz: f64 = 0.0;
+        let mut first: f64 = 0.0;
+        hold_run(&[&n_s], 1000, |tick, w| {
+            // The first ticks settle the PGS warm start; "at rest" is the second half-second.
+            if tick < 500 {
+                first = first.max(force_balance(w).norm());
+                return;
+            }
+            worst = worst.max(force_balance(w).norm());
+            fz = w.truth.grasp_wrenches.iter().map(|h| h[2]).sum();
+        });
+        println!(
+            "N = {n}: |Σ f_i + f_h + m g| ≤ {worst:.2e} N over [0.5, 1] s (limit 1e-6; {first:.1e} N before); Σ f_z = {fz:.9} N (weight 49.05 N)"
+        );
+        assert!(worst < 1e-6);
+    }
+}
+
+/// With the human pushing the team moves slightly; over every step Newton–Euler on the object,
+/// from the measured grasp wrenches, closes with rapier's own velocity change.
+#[test]
+fn newton_euler_on_the_object_closes_while_the_human_pushes() {
+    for n in [2usize, 3, 6] {
+        let n_s = format!("team.n={n}");
+        let mut worst = (0.0f64, 0.0f64);
+        let mut push: f64 = 0.0;
+        hold_run(
+            &[&n_s, "human.desired_position_m=[0.3,-0.2,1.0]"],
+            2000,
+            |_, w| {
+                let r = w.truth.newton_residual;
+                worst.0 = worst.0.max(r.fixed_rows::<3>(0).norm());
+                worst.1 = worst.1.max(r.fixed_rows::<3>(3).norm());
+                push = push.max(w.truth.human_wrench.fixed_rows::<3>(0).norm());
+            },
+        );
+        println!(
+            "N = {n}: human force up to {push:.1} N; Newton–Euler residual ≤ {:.2e} N, {:.2e} N·m (limit 1e-6)",
+            worst.0, worst.1
+        );
+        assert!(push > 10.0);
+        assert!(worst.0 < 1e-6 && worst.1 < 1e-6);
+    }
+}
+
+#[test]
+fn same_scene_and_seed_give_identical_metrics() {
+    let scene = common::paper_scene(&[
+        "duration_s=2.0",
+        "graph.loss_probability=0.1",
+        "record.rrd=false",
+    ]);
+    let read = |name: &str| {
+        let dir = common::out_dir(name);
+        let outputs = Outputs::new(&dir, false, true);
+        run(&scene, &outputs, &RunOptions::default()).unwrap();
+        std::fs::read(outputs.metrics.unwrap()).unwrap()
+    };
+    let a = read("determinism_a");
+    let b = read("determinism_b");
+    println!("metrics.csv: {} bytes and {} bytes", a.len(), b.len());
+    assert!(!a.is_empty());
+    assert!(a == b, "two runs of the same scene and seed differ");
+}
+
+#[test]
+fn a_run_that_goes_non_finite_stops_naming_tick_and_quantity_and_leaves_a_readable_rrd() {
+    // An absurdly stiff human spring (k dt²/m ≫ 1) makes the explicit 1 kHz coupling diverge.
+    let scene = common::paper_scene(&[
+        "duration_s=2.0",
+        "human.stiffness.x=[[0.0,1e15]]",
+        "human.desired_position_m=[0.01,0.0,0.94]",
+    ]);
+    let dir = common::out_dir("non_finite");
+    let outputs = Outputs::new(&dir, true, true);
+    let s = run(&scene, &outputs, &RunOptions::default()).unwrap();
+    println!("status {}: {:?} after {} ticks", s.status, s.error, s.ticks);
+    assert_eq!(s.status, "failed");
+    let e = s.error.unwrap();
+    assert!(e.contains("non-finite") && e.contains("tick"), "{e}");
+    assert!(s.ticks < 2000);
+    rerun_verify(outputs.rrd.as_ref().unwrap());
+}
+
+#[test]
+fn an_interrupted_run_leaves_a_readable_rrd() {
+    let scene = common::paper_scene(&["duration_s=2.0"]);
+    let dir = common::out_dir("interrupted");
+    let outputs = Outputs::new(&dir, true, true);
+    let opts = RunOptions {
+        stop: Some(Arc::new(AtomicBool::new(true))),
+        ..RunOptions::default()
+    };
+    let s = run(&scene, &outputs, &opts).unwrap();
+    assert_eq!(s.status, "interrupted");
+    rerun_verify(outputs.rrd.as_ref().unwrap());
+}

@@ -1,0 +1,208 @@
+//! Bad scenes are rejected before anything runs, with a message naming the file, the key and
+//! what was expected.
+
+mod common;
+
+use comanip::scene::Scene;
+use comanip::world::World;
+
+/// Loads `scenes/paper.toml` with overrides, expecting an error; returns its text.
+fn rejected(overrides: &[&str]) -> String {
+    let path = common::repo().join("scenes/paper.toml");
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let err = match Scene::load(&path, &o) {
+        Err(e) => e.to_string(),
+        Ok(scene) => match World::build(&scene) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("scene with {overrides:?} was accepted"),
+        },
+    };
+    println!("{overrides:?} -> {err}");
+    assert!(
+        err.contains("scenes/paper.toml"),
+        "message names the file: {err}"
+    );
+    err
+}
+
+fn rejected_text(text: &str) -> String {
+    let err = Scene::from_toml_str(text, "bad.toml", "bad", ".".into(), &[])
+        .unwrap_err()
+        .to_string();
+    println!("{text:?} -> {err}");
+    assert!(err.starts_with("bad.toml: "), "{err}");
+    err
+}
+
+#[test]
+fn unknown_key() {
+    let e = rejected_text("[team]\nn = 3\nrobots = 4\n");
+    assert!(
+        e.contains("`team.robots`")
+            && e.contains("unknown field `robots`")
+            && e.contains("expected one of"),
+        "{e}"
+    );
+    let e = rejected(&["physics.substep=2"]);
+    assert!(
+        e.contains("`physics.substep`") && e.contains("unknown field `substep`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn wrong_type() {
+    let e = rejected(&["team.n=\"three\""]);
+    assert!(e.contains("`team.n`") && e.contains("invalid type"), "{e}");
+    let e = rejected_text("duration_s = [1]\n");
+    assert!(
+        e.contains("`duration_s`") && e.contains("expected f64"),
+        "{e}"
+    );
+}
+
+#[test]
+fn invalid_toml_names_the_line() {
+    let e = rejected_text("name = \"x\"\n[team\n");
+    assert!(e.contains("not valid TOML") && e.contains("line 2"), "{e}");
+}
+
+#[test]
+fn too_few_robots() {
+    let e = rejected(&["team.n=1"]);
+    assert!(
+        e.contains("`team.n`") && e.contains("at least 2 robots"),
+        "{e}"
+    );
+}
+
+#[test]
+fn disconnected_graph() {
+    let e = rejected(&[
+        "team.n=4",
+        "graph.topology=\"edges\"",
+        "graph.edges=[[1,2],[3,4]]",
+    ]);
+    assert!(
+        e.contains("`graph`") && e.contains("connected") && e.contains("[[1, 2], [3, 4]]"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unknown_topology() {
+    let e = rejected(&["graph.topology=\"mesh\""]);
+    assert!(
+        e.contains("`graph.topology`") && e.contains("\"line\""),
+        "{e}"
+    );
+}
+
+#[test]
+fn leader_out_of_range() {
+    let e = rejected(&["team.leader=4"]);
+    assert!(
+        e.contains("`team.leader`") && e.contains("between 1 and 3"),
+        "{e}"
+    );
+    let e = rejected(&["team.leader=0"]);
+    assert!(e.contains("`team.leader`"), "{e}");
+}
+
+#[test]
+fn negative_mass() {
+    let e = rejected(&["object.mass_kg=-5.0"]);
+    assert!(e.contains("`object.mass_kg`") && e.contains("> 0"), "{e}");
+}
+
+#[test]
+fn grasp_outside_the_object() {
+    let e = rejected(&["team.grasps_m=[[1.0,0.0,0.0],[-0.5,0.86,0.0],[-0.5,-0.86,0.2]]"]);
+    assert!(
+        e.contains("`team.grasps_m[2]`") && e.contains("outside the object"),
+        "{e}"
+    );
+    let e = rejected(&["human.grasp_point_m=[0.0,1.5,0.0]"]);
+    assert!(
+        e.contains("`human.grasp_point_m`") && e.contains("outside"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unreachable_grasp() {
+    let e = rejected(&["team.formation.standoff_m=3.0"]);
+    assert!(
+        e.contains("`team.formation.standoff_m`") && e.contains("cannot reach"),
+        "{e}"
+    );
+    let e = rejected(&["object.position_m=[0.0,0.0,2.6]"]);
+    assert!(e.contains("cannot reach"), "{e}");
+}
+
+#[test]
+fn wrong_number_of_gains() {
+    let e = rejected(&["gains.hold.kp=[1.0,2.0]"]);
+    assert!(
+        e.contains("`gains.hold.kp`") && e.contains("expected 8 values"),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_schedule() {
+    let e = rejected(&["human.stiffness.x=[[1.0,10.0],[0.5,20.0]]"]);
+    assert!(
+        e.contains("`human.stiffness.x`") && e.contains("must not decrease"),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_override_syntax() {
+    let e = rejected(&["team.n"]);
+    assert!(e.contains("key=value"), "{e}");
+}
+
+#[test]
+fn missing_file() {
+    let err = Scene::load(std::path::Path::new("scenes/does_not_exist.toml"), &[]).unwrap_err();
+    println!("{err}");
+    assert!(
+        err.to_string().contains("does_not_exist.toml") && err.to_string().contains("cannot read")
+    );
+}
+
+#[test]
+fn defaults_are_the_papers_table_2() {
+    // An empty file is the paper's setup: N = 3, line graph, leader 1, Table 2 gains.
+    let s = Scene::from_toml_str("", "empty.toml", "empty", ".".into(), &[]).unwrap();
+    assert_eq!(
+        (s.team.n, s.team.leader, s.graph.topology.as_str()),
+        (3, 1, "line")
+    );
+    assert_eq!(
+        (s.gains.k_theta, s.gains.gamma, s.gains.lambda, s.gains.p0),
+        (800.0, 300.0, 0.998, 1e4)
+    );
+    assert_eq!(
+        (
+            s.gains.mu1,
+            s.gains.mu2,
+            s.gains.k_f,
+            s.gains.r_v,
+            s.gains.r_h
+        ),
+        (30.0, 25.0, 0.5, 0.1, 0.5)
+    );
+    assert_eq!(s.gains.q_rd[0], 2500.0);
+    assert_eq!(
+        (s.object.mass_kg, s.object.radius_m, s.object.height_m),
+        (5.0, 1.0, 0.05)
+    );
+    assert_eq!(s.object.position_m, [0.0, 0.0, 0.94]);
+    // And the paper scene file says the same.
+    let p = common::paper_scene(&[]);
+    assert_eq!(p.gains.q_rd, s.gains.q_rd);
+    assert_eq!(p.gains.m_v, s.gains.m_v);
+}
