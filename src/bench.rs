@@ -22,6 +22,11 @@ pub fn run_bench(
     for &n in teams {
         let mut s = set.to_vec();
         s.push(format!("team.n={n}"));
+        // NOTE: the 5 kg object is scaled to 5·N/3 kg for N > 3 (the probe's setting): with a
+        // light object and many grasps rapier's PGS diverges (README, "Known limits").
+        if n > 3 {
+            s.push(format!("object.mass_kg={}", 5.0 * n as f64 / 3.0));
+        }
         s.push(format!("duration_s={seconds}"));
         s.push(format!("record.rrd={record}"));
         s.push(format!("record.metrics={record}"));
@@ -29,6 +34,13 @@ pub fn run_bench(
         let dir = tempdir(n)?;
         let outputs = Outputs::new(&dir, record, record);
         let summary = run(&scene, &outputs, &RunOptions::default())?;
+        if summary.status != "completed" {
+            anyhow::bail!(
+                "N = {n}: run {}: {}",
+                summary.status,
+                summary.error.unwrap_or_default()
+            );
+        }
         let p = &summary.phase_us_per_tick;
         let rrd_mb = outputs
             .rrd
@@ -51,7 +63,7 @@ pub fn run_bench(
         let _ = std::fs::remove_dir_all(&dir);
     }
     println!(
-        "(phases in µs per tick; human force is included in `actuate`'s neighbour column total; RTF = simulated / wall time; rrd MB for {seconds} s)"
+        "(µs per tick by phase, one core; RTF = simulated / wall time; rrd MB for {seconds} s; object 5·N/3 kg for N > 3)"
     );
     Ok(())
 }

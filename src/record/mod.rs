@@ -30,10 +30,12 @@ impl Outputs {
 }
 
 /// Streams `metrics.csv`: `time_s` then one column per signal, named like its `.rrd` entity.
-/// Numbers are written in Rust's shortest round-trip form, so equal runs give equal bytes.
+/// Numbers are written in their shortest round-trip form (ryu: several times faster than
+/// `Display`, which matters at one row per tick), so equal runs give equal bytes.
 pub struct MetricsCsv {
     out: BufWriter<File>,
     path: PathBuf,
+    fmt: ryu::Buffer,
 }
 
 impl MetricsCsv {
@@ -47,15 +49,17 @@ impl MetricsCsv {
         Ok(MetricsCsv {
             out,
             path: path.to_owned(),
+            fmt: ryu::Buffer::new(),
         })
     }
 
     pub fn row(&mut self, time_s: f64, values: &[f64]) -> std::io::Result<()> {
-        write!(self.out, "{time_s}")?;
+        self.out.write_all(self.fmt.format(time_s).as_bytes())?;
         for v in values {
-            write!(self.out, ",{v}")?;
+            self.out.write_all(b",")?;
+            self.out.write_all(self.fmt.format(*v).as_bytes())?;
         }
-        writeln!(self.out)
+        self.out.write_all(b"\n")
     }
 
     pub fn finish(mut self) -> std::io::Result<PathBuf> {

@@ -150,6 +150,17 @@ impl World {
         }
 
         let o = &scene.object;
+        if scene.team.n >= 8 && o.mass_kg / (scene.team.n as f64) < 1.6 {
+            // Measured (README, "Known limits"): rapier's PGS diverges within 0.5 s for the
+            // 5 kg object with N = 8…12 robots of 410 kg; 5·N/3 kg is stable.
+            tracing::warn!(
+                "{}: {} robots on a {} kg object: rapier's joint solver is known to diverge below                  about 1.6 kg of object per grasp with this many robots (try object.mass_kg = {:.0})",
+                scene.source,
+                scene.team.n,
+                o.mass_kg,
+                5.0 * scene.team.n as f64 / 3.0
+            );
+        }
         let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
         let graph = Graph::from_spec(&scene.graph, scene.team.n, scene.team.leader - 1)
             .map_err(|(k, m)| SceneError::new(file, k, m))?;
