@@ -14,8 +14,9 @@ use comanip::run::{RunOptions, build_agents, run};
 use comanip::world::World;
 
 fn rerun_verify(path: &std::path::Path) {
-    let out = Command::new("rerun")
-        .args(["rrd", "verify"])
+    // `python3 -m rerun` rather than the `rerun` script: it works without the script on PATH.
+    let out = Command::new("python3")
+        .args(["-m", "rerun", "rrd", "verify"])
         .arg(path)
         .output()
         .expect("the `rerun` CLI is installed (pip install \"rerun-sdk[datafusion]==0.36.3\", see .ci/run)");
