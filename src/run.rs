@@ -20,11 +20,13 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
+use crate::control::agent::RobotSetup;
 use crate::control::agent::{Agent, Message};
 use crate::control::bus::Bus;
 use crate::control::graph::Graph;
-use crate::control::hold::HoldAgent;
-use crate::math::Vec3;
+use crate::control::robot_agent::RobotAgent;
+use crate::control::trajectory_observer::chi_error;
+use crate::math::{Vec3, Vec6};
 use crate::record::rrd::{RecordError, RrdWriter};
 use crate::record::signals::TickExtras;
 use crate::record::{MetricsCsv, Outputs, Row};
@@ -100,25 +102,126 @@ pub struct Summary {
     pub saturation_ticks: Vec<u64>,
     pub messages_delivered: u64,
     pub messages_lost: u64,
+    /// Worst robot, mean of ‖^iĥ_h − h_h‖ over the last simulated second [N].
+    pub human_wrench_est_error_final_N: Option<f64>,
+    /// First time after which every robot's ‖^iĥ_h − h_h‖ stays within the band (null: never).
+    pub human_wrench_est_settle_s: Option<f64>,
+    pub human_wrench_est_band_N: f64,
+    /// Worst robot, mean of ‖ĥ_int,i − h_int,i‖ over the last second [N, N·m mixed norm].
+    pub internal_wrench_est_error_final_N: Option<f64>,
+    /// Worst follower, mean of ‖^iχ̂_v − χ_v‖ over the last second (all 18 entries; the
+    /// acceleration entries chatter by about μ₂·dt).
+    pub trajectory_est_error_final: Option<f64>,
+    /// Same for the pose entries only, ‖^ix̂_v − x_v‖ [m, rad].
+    pub trajectory_est_pose_error_final: Option<f64>,
+    pub message_delay_ticks: usize,
+    pub message_loss_probability: f64,
     pub phase_us_per_tick: PhaseTimes,
     pub realtime: Option<RealtimeStats>,
 }
 
-/// Builds the agents of a scene: the hold controller of the simulator core.
-pub fn build_agents(
-    scene: &Scene,
-    setups: Vec<crate::control::agent::RobotSetup>,
-) -> Vec<Box<dyn Agent>> {
+/// Builds the agents of a scene. Each robot's object model carries the scene's seeded error
+/// (uniform ±`team.object_model_error` on the mass and each principal inertia).
+pub fn build_agents(scene: &Scene, setups: Vec<RobotSetup>) -> Vec<Box<dyn Agent>> {
+    use rand::{Rng, SeedableRng};
+    let e = scene.team.object_model_error;
     setups
         .into_iter()
-        .map(|s| {
-            Box::new(HoldAgent::new(
-                s,
-                &scene.gains.hold.kp,
-                &scene.gains.hold.kd,
-            )) as Box<dyn Agent>
+        .map(|mut s| {
+            let mut rng =
+                rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x0B1E_C7 + s.id.0 as u64));
+            let mut factor = || {
+                if e > 0.0 {
+                    1.0 + rng.random_range(-e..e)
+                } else {
+                    1.0
+                }
+            };
+            s.object.mass_kg *= factor();
+            for k in 0..3 {
+                s.object.inertia[(k, k)] *= factor();
+            }
+            Box::new(RobotAgent::new(scene, s)) as Box<dyn Agent>
         })
         .collect()
+}
+
+/// Errors of the agents' estimates against the truth of the step their sensors saw.
+#[derive(Clone, Debug, Default)]
+struct EstimateErrors {
+    /// ‖^iĥ_h − h_h‖, ‖ĥ_int,i − h_int,i‖, ‖^iχ̂_v − χ_v‖ per robot.
+    human: Vec<f64>,
+    internal: Vec<f64>,
+    chi: Vec<f64>,
+    /// ‖^ix̂_v − x_v‖ (position and rotation-vector entries only).
+    chi_pose: Vec<f64>,
+    /// ^iĥ_h per robot and the true h_int,i.
+    human_est: Vec<Vec6>,
+    internal_true: Vec<Vec6>,
+}
+
+fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> EstimateErrors {
+    let t = &world.truth;
+    let n = agents.len();
+    let mean: Vec6 = t.grasp_wrenches.iter().sum::<Vec6>() / n as f64;
+    let tel: Vec<_> = agents.iter().map(|a| a.telemetry()).collect();
+    let chi_v = tel[leader].chi_v;
+    let mut e = EstimateErrors::default();
+    for (i, ti) in tel.iter().enumerate() {
+        let h_int = t.grasp_wrenches[i] - mean;
+        let hh = ti.human_wrench.unwrap_or_default();
+        e.human.push((hh - t.human_wrench).norm());
+        e.internal
+            .push(ti.internal_wrench.map_or(0.0, |w| (w - h_int).norm()));
+        let (full, pose) = match (ti.chi_v, chi_v) {
+            (Some(a), Some(b)) => (chi_error(&a, &b), (a[0] - b[0]).norm()),
+            _ => (0.0, 0.0),
+        };
+        e.chi.push(full);
+        e.chi_pose.push(pose);
+        e.human_est.push(hh);
+        e.internal_true.push(h_int);
+    }
+    e
+}
+
+/// Accumulates the summary's estimation figures.
+#[derive(Default)]
+struct EstimateStats {
+    last_second_sums: Vec<[f64; 4]>,
+    last_second_ticks: u64,
+    /// Last tick at which some robot's human-wrench error was outside the band.
+    last_violation: Option<u64>,
+}
+
+impl EstimateStats {
+    fn add(&mut self, tick: u64, e: &EstimateErrors, in_last_second: bool, band: f64) {
+        if e.human.iter().any(|&x| x > band) {
+            self.last_violation = Some(tick);
+        }
+        if in_last_second {
+            if self.last_second_sums.is_empty() {
+                self.last_second_sums = vec![[0.0; 4]; e.human.len()];
+            }
+            for (i, s) in self.last_second_sums.iter_mut().enumerate() {
+                s[0] += e.human[i];
+                s[1] += e.internal[i];
+                s[2] += e.chi[i];
+                s[3] += e.chi_pose[i];
+            }
+            self.last_second_ticks += 1;
+        }
+    }
+
+    /// Worst robot's mean over the last second of quantity `k`.
+    fn final_worst(&self, k: usize) -> Option<f64> {
+        (self.last_second_ticks > 0).then(|| {
+            self.last_second_sums
+                .iter()
+                .map(|s| s[k] / self.last_second_ticks as f64)
+                .fold(0.0, f64::max)
+        })
+    }
 }
 
 /// Runs a scene, writing its outputs into `outputs.dir` (which must exist). Returns the
@@ -141,7 +244,12 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
 
     let mut extras = TickExtras {
         torque_norms: vec![0.0; n],
+        ..TickExtras::default()
     };
+    extras.set_estimates(n);
+    let leader = scene.team.leader - 1;
+    let mut est_stats = EstimateStats::default();
+    let last_second_from = ticks.saturating_sub((1.0 / scene.physics.dt_s).round() as u64);
     let names = Row::signal_names(&world, &extras, &initial);
     let io = |p: &Path| {
         let path = p.display().to_string();
@@ -210,6 +318,19 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             outgoing.push(out.message);
         }
         bus.exchange(&outgoing);
+        // The sensors saw the previous step: compare with that step's truth (plots only).
+        let errors = estimate_errors(&world, &agents, leader);
+        est_stats.add(
+            tick,
+            &errors,
+            tick >= last_second_from,
+            scene.record.estimate_band_N,
+        );
+        extras.human_est_error = errors.human;
+        extras.internal_est_error = errors.internal;
+        extras.chi_est_error = errors.chi;
+        extras.human_est = errors.human_est;
+        extras.internal_true = errors.internal_true;
         let t2 = Instant::now();
         // 3. actuate
         world.clear_forces();
@@ -337,7 +458,10 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         robots: n,
         status: status.into(),
         error: failure.as_ref().map(|e| e.to_string()),
-        controller: "hold (joint PD + gravity compensation + 1/N of the object's weight)".into(),
+        controller:
+            "wrench observer (28)-(38), leader publishes x_v = x_r,d, followers observer (39); \
+                     low level: hold (joint PD + gravity compensation + 1/N of the object's weight)"
+                .into(),
         ticks: done,
         sim_time_s: sim_time,
         wall_time_s: wall,
@@ -350,6 +474,18 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         saturation_ticks,
         messages_delivered: bus.delivered,
         messages_lost: bus.lost,
+        human_wrench_est_error_final_N: est_stats.final_worst(0),
+        human_wrench_est_settle_s: match est_stats.last_violation {
+            None => Some(0.0),
+            Some(k) if k + 1 < done => Some((k + 1) as f64 * scene.physics.dt_s),
+            Some(_) => None,
+        },
+        human_wrench_est_band_N: scene.record.estimate_band_N,
+        internal_wrench_est_error_final_N: est_stats.final_worst(1),
+        trajectory_est_error_final: est_stats.final_worst(2),
+        trajectory_est_pose_error_final: est_stats.final_worst(3),
+        message_delay_ticks: scene.graph.delay_ticks,
+        message_loss_probability: scene.graph.loss_probability,
         phase_us_per_tick: phase,
         realtime,
     };

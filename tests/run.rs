@@ -131,7 +131,9 @@ fn at_rest_grasp_forces_and_human_force_balance_the_weight() {
         let mut worst: f64 = 0.0;
         let mut fz: f64 = 0.0;
         let mut first: f64 = 0.0;
-        hold_run(&[&n_s], 1000, |tick, w| {
+        // Exact object models: with the default 3 % error each robot carries a slightly wrong
+        // share, the team creeps, and the object is not at rest.
+        hold_run(&[&n_s, "team.object_model_error=0.0"], 1000, |tick, w| {
             // The first ticks settle the PGS warm start; "at rest" is the second half-second.
             if tick < 500 {
                 first = first.max(force_balance(w).norm());

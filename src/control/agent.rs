@@ -50,10 +50,26 @@ pub struct AgentOutput {
     pub message: Message,
 }
 
+/// What an agent estimated at its last step, for plots and tests only (never fed back).
+#[derive(Clone, Debug, Default)]
+pub struct Telemetry {
+    /// ^iĥ_h at Σ_h [N; N·m].
+    pub human_wrench: Option<Vec6>,
+    /// ĥ_int,i at Σ_h [N; N·m].
+    pub internal_wrench: Option<Vec6>,
+    /// The χ_v this robot uses (the leader's own, a follower's estimate).
+    pub chi_v: Option<[Vec6; 3]>,
+}
+
 /// A controller of one robot.
 pub trait Agent: Send {
     /// One control period. `inbox` holds the neighbours' messages delivered this tick.
     fn step(&mut self, sensors: &LocalSensors, inbox: &[Message]) -> AgentOutput;
+
+    /// Its latest internal estimates.
+    fn telemetry(&self) -> Telemetry {
+        Telemetry::default()
+    }
 }
 
 /// The object model known to every robot (Assumption 2).
@@ -73,6 +89,8 @@ pub struct RobotSetup {
     /// Team size N.
     pub team_size: usize,
     pub is_leader: bool,
+    /// The leader robot.
+    pub leader: RobotId,
     /// Neighbours N_i in the communication graph.
     pub neighbours: Vec<RobotId>,
     /// The robot's own model (its URDF).

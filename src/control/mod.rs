@@ -3,9 +3,14 @@
 
 pub mod agent;
 pub mod bus;
+pub mod care;
 pub mod graph;
 pub mod hold;
+pub mod reference;
+pub mod robot_agent;
+pub mod trajectory_observer;
+pub mod wrench_observer;
 
-pub use agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup};
+pub use agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup, Telemetry};
 pub use bus::Bus;
 pub use graph::{Graph, RobotId};

@@ -1,7 +1,7 @@
 //! The scalar signals recorded every tick. One function, [`Row::fill`], both names the
 //! signals (first tick) and writes their values, so names and columns cannot drift apart.
 
-use crate::math::Vec3;
+use crate::math::{Vec3, Vec6};
 use crate::world::World;
 
 /// Per-tick quantities the run loop knows besides the world.
@@ -9,6 +9,24 @@ use crate::world::World;
 pub struct TickExtras {
     /// ‖τ_i‖ after saturation, per robot [N·m].
     pub torque_norms: Vec<f64>,
+    /// Per robot: ^iĥ_h, ‖^iĥ_h − h_h‖, ‖ĥ_int,i − h_int,i‖, ‖^iχ̂_v − χ_v‖ and the true h_int,i
+    /// (the truth of the step the agents' sensors saw).
+    pub human_est: Vec<Vec6>,
+    pub human_est_error: Vec<f64>,
+    pub internal_est_error: Vec<f64>,
+    pub chi_est_error: Vec<f64>,
+    pub internal_true: Vec<Vec6>,
+}
+
+impl TickExtras {
+    /// Sizes the per-robot estimate signals for `n` robots (zeros).
+    pub fn set_estimates(&mut self, n: usize) {
+        self.human_est = vec![Vec6::zeros(); n];
+        self.human_est_error = vec![0.0; n];
+        self.internal_est_error = vec![0.0; n];
+        self.chi_est_error = vec![0.0; n];
+        self.internal_true = vec![Vec6::zeros(); n];
+    }
 }
 
 /// One row of signals. With `names` set, each `put` also records the signal's name.
@@ -75,6 +93,25 @@ impl Row {
             self.put(|| format!("plots/robot_{r}/grasp_rotation_rad"), a);
             let tn = extras.torque_norms.get(i).copied().unwrap_or(0.0);
             self.put(|| format!("plots/robot_{r}/torque_norm"), tn);
+            let he = extras.human_est.get(i).copied().unwrap_or_default();
+            for (k, c) in ["fx", "fy", "fz"].iter().enumerate() {
+                self.put(|| format!("plots/robot_{r}/human_wrench_est/{c}"), he[k]);
+            }
+            let at = |v: &Vec<f64>| v.get(i).copied().unwrap_or(0.0);
+            self.put(
+                || format!("plots/robot_{r}/human_wrench_est_error_N"),
+                at(&extras.human_est_error),
+            );
+            self.put(
+                || format!("plots/robot_{r}/internal_wrench_est_error_N"),
+                at(&extras.internal_est_error),
+            );
+            self.put(
+                || format!("plots/robot_{r}/trajectory_est_error"),
+                at(&extras.chi_est_error),
+            );
+            let hi = extras.internal_true.get(i).copied().unwrap_or_default();
+            self.put(|| format!("plots/robot_{r}/internal_wrench_N"), hi.norm());
         }
         let res = world.truth.newton_residual;
         self.put(

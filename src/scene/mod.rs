@@ -55,6 +55,7 @@ pub struct Scene {
     pub gains: Gains,
     pub physics: Physics,
     pub record: RecordSpec,
+    pub trajectory: TrajectorySpec,
     /// Directory of the scene file, for relative paths (not a TOML key).
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -76,6 +77,7 @@ impl Default for Scene {
             gains: Gains::default(),
             physics: Physics::default(),
             record: RecordSpec::default(),
+            trajectory: TrajectorySpec::default(),
             base_dir: PathBuf::from("."),
             source: "<defaults>".into(),
         }
@@ -101,6 +103,9 @@ pub struct Team {
     /// Initial guess of the joint configuration for the inverse kinematics
     /// (base_x, base_y, j1 … j6) [m, rad].
     pub ik_seed: Vec<f64>,
+    /// Relative error of each robot's object model (mass and inertia, uniform ±, seeded;
+    /// Section 5: 3 %). The world keeps the true model.
+    pub object_model_error: f64,
 }
 
 impl Default for Team {
@@ -113,6 +118,7 @@ impl Default for Team {
             formation: Formation::default(),
             grasps_m: vec![],
             ik_seed: vec![0.0, 0.0, 0.0, 0.6, -1.6, 0.0, -0.6, 0.0],
+            object_model_error: 0.03,
         }
     }
 }
@@ -368,9 +374,34 @@ impl Default for Physics {
     }
 }
 
+/// x_r,d: the robots' desired trajectory of Σ_h (the leader's χ_v until the shared-control
+/// layer exists).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrajectorySpec {
+    /// `hold` (stay at the initial pose) or `circle` (world xy plane, constant orientation,
+    /// starting at +x of the centre).
+    pub kind: String,
+    pub centre_m: [f64; 3],
+    pub radius_m: f64,
+    pub period_s: f64,
+}
+
+impl Default for TrajectorySpec {
+    fn default() -> Self {
+        TrajectorySpec {
+            kind: "hold".into(),
+            centre_m: [0.0, 0.0, 0.94],
+            radius_m: 1.5,
+            period_s: 3.8,
+        }
+    }
+}
+
 /// What a run writes.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[allow(non_snake_case)]
 pub struct RecordSpec {
     /// Write `run.rrd` for the Rerun viewer.
     pub rrd: bool,
@@ -378,6 +409,11 @@ pub struct RecordSpec {
     pub rate_3d_hz: f64,
     /// Write `metrics.csv`.
     pub metrics: bool,
+    /// Band of the human-wrench estimate for its settling time [N] (the summary's
+    /// `human_wrench_est_settle_s`). Default 3 N: the consensus chattering √6·γ·dt·(max degree)
+    /// (1.5 N on the paper's line) plus the bias of a 3 % object-model error (≈ 1.5 N of the
+    /// 49 N weight).
+    pub estimate_band_N: f64,
 }
 
 impl Default for RecordSpec {
@@ -386,6 +422,7 @@ impl Default for RecordSpec {
             rrd: true,
             rate_3d_hz: 100.0,
             metrics: true,
+            estimate_band_N: 3.0,
         }
     }
 }

@@ -292,6 +292,7 @@ impl World {
                 id: RobotId(k),
                 team_size: scene.team.n,
                 is_leader: k == scene.team.leader - 1,
+                leader: RobotId(scene.team.leader - 1),
                 neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
                 model: model.clone(),
                 x_wr,

@@ -1,0 +1,148 @@
+//! One robot's controller as in Fig. 3: every robot runs the wrench observer (28)–(38); the
+//! leader publishes χ_v (for now x_v = x_r,d, the scene's trajectory), followers estimate it
+//! with the observer (39); the low-level law is the hold law until the adaptive controller
+//! (41)–(47) exists.
+//!
+//! The trajectory observer keeps the latest χ̂ heard from each neighbour (a lost message leaves
+//! the previous one in use); the wrench consensus uses only the messages received this tick,
+//! each against this robot's own estimate of the tick it was sent (see
+//! [`HumanWrenchConsensus::update`](super::wrench_observer::HumanWrenchConsensus::update)).
+
+use nalgebra::DVector;
+
+use super::agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup, Telemetry};
+use super::hold::HoldLaw;
+use super::reference::Reference;
+use super::trajectory_observer::{Chi, TrajectoryObserver};
+use super::wrench_observer::WrenchObserver;
+use crate::math::Vec6;
+use crate::scene::Scene;
+
+/// How many past ticks of its own estimate a robot keeps: messages older than that (a delay
+/// above 255 ticks) are not used by the consensus.
+const OWN_HISTORY: usize = 256;
+
+enum Role {
+    Leader { reference: Reference },
+    Follower { observer: TrajectoryObserver },
+}
+
+pub struct RobotAgent {
+    setup: RobotSetup,
+    hold: HoldLaw,
+    wrench: WrenchObserver,
+    role: Role,
+    /// Latest ^jχ̂_v heard from each neighbour (index into setup.neighbours).
+    heard_chi: Vec<Option<Chi>>,
+    /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
+    own_history: std::collections::VecDeque<(u64, Vec6)>,
+    telemetry: Telemetry,
+}
+
+impl RobotAgent {
+    pub fn new(scene: &Scene, setup: RobotSetup) -> Self {
+        let g = &scene.gains;
+        let hold = HoldLaw::new(&setup, &g.hold.kp, &g.hold.kd);
+        let wrench = WrenchObserver::new(
+            setup.object.clone(),
+            setup.gravity,
+            g.k_theta,
+            g.gamma,
+            setup.team_size,
+        );
+        let initial = setup
+            .operational_frame(&setup.q_initial, &vec![0.0; setup.model.ndof()])
+            .pose;
+        let reference = Reference::from_spec(&scene.trajectory, &initial);
+        let role = if setup.is_leader {
+            Role::Leader { reference }
+        } else {
+            // Followers start from the scene's reference at t = 0: it is part of the task
+            // specification every robot has; the observer then tracks the leader.
+            Role::Follower {
+                observer: TrajectoryObserver::new(g.mu1, g.mu2, reference.chi(0.0)),
+            }
+        };
+        let k = setup.neighbours.len();
+        RobotAgent {
+            setup,
+            hold,
+            wrench,
+            role,
+            heard_chi: vec![None; k],
+            own_history: std::collections::VecDeque::with_capacity(OWN_HISTORY),
+            telemetry: Telemetry::default(),
+        }
+    }
+}
+
+impl Agent for RobotAgent {
+    fn step(&mut self, s: &LocalSensors, inbox: &[Message]) -> AgentOutput {
+        let dt = self.setup.dt_s;
+        let mut leader_chi = None;
+        let mut pairs: Vec<(Vec6, Vec6)> = Vec::with_capacity(inbox.len());
+        for m in inbox {
+            let Some(k) = self.setup.neighbours.iter().position(|&j| j == m.from) else {
+                continue; // not a neighbour: the bus never does this, but be strict
+            };
+            if let Some(hj) = m.human_wrench {
+                let own = self
+                    .own_history
+                    .iter()
+                    .rev()
+                    .find(|(t, _)| *t == m.sent_tick);
+                if let Some((_, hi)) = own {
+                    pairs.push((hj, *hi));
+                }
+            }
+            if m.chi_v.is_some() {
+                self.heard_chi[k] = m.chi_v;
+            }
+        }
+        let frame = self
+            .setup
+            .operational_frame(s.q.as_slice(), s.qd.as_slice());
+        let est = self
+            .wrench
+            .step(dt, &frame.pose, &frame.twist, &s.grasp_wrench, pairs);
+        if self.own_history.len() == OWN_HISTORY {
+            self.own_history.pop_front();
+        }
+        self.own_history.push_back((s.tick, est.human));
+        let leader = self
+            .setup
+            .neighbours
+            .iter()
+            .position(|&j| j.0 == self.setup.leader.0);
+        let chi = match &mut self.role {
+            Role::Leader { reference } => reference.chi(s.time_s),
+            Role::Follower { observer } => {
+                if let Some(k) = leader {
+                    leader_chi = self.heard_chi[k];
+                }
+                let followers = self
+                    .heard_chi
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| Some(*k) != leader)
+                    .filter_map(|(_, c)| c.as_ref());
+                observer.step(dt, followers, leader_chi.as_ref());
+                observer.chi
+            }
+        };
+        let torques: DVector<f64> = self.hold.torques(&self.setup, s, &frame);
+        self.telemetry = Telemetry {
+            human_wrench: Some(est.human),
+            internal_wrench: Some(est.internal),
+            chi_v: Some(chi),
+        };
+        let mut message = self.setup.pose_message(s.tick, &frame);
+        message.human_wrench = Some(est.human);
+        message.chi_v = Some(chi);
+        AgentOutput { torques, message }
+    }
+
+    fn telemetry(&self) -> Telemetry {
+        self.telemetry.clone()
+    }
+}

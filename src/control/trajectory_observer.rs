@@ -1,0 +1,114 @@
+//! The followers' distributed observer of χ_v = [x_v; ẋ_v; ẍ_v], eq. (39), made dimensionally
+//! consistent (DESIGN.md §4):
+//!
+//! ^iχ̂̇ = A_χ ^iχ̂ − μ₁ B_χ B_χᵀ P_χ⁻¹ ν̂_i − μ₂ B_χ sign(B_χᵀ P_χ⁻¹ ν̂_i),
+//! ν̂_i = Σ_{j∈N_i, j≠l} (^iχ̂ − ^jχ̂) + b_i (^iχ̂ − χ_v),
+//!
+//! so both corrections act on the jerk, like the leader's own unknown input. The structure is
+//! per coordinate: A_χ = A₃ ⊗ I₆ (a triple integrator), B_χ = B₃ ⊗ I₆, P_χ = P₃ ⊗ I₆.
+//!
+//! Choice of P_χ: P₃⁻¹ = X, the stabilising solution of A₃ᵀX + XA₃ − XB₃B₃ᵀX + I = 0. The
+//! tracking error δ of all followers obeys δ̇ = (I ⊗ A − μ₁ H ⊗ BBᵀX)δ + (sign and leader
+//! jerk terms), H = L_followers + diag(b) symmetric positive definite for a connected graph.
+//! Each mode is A − (μ₁λ_k) B K with K = BᵀX the LQR gain, which stays Hurwitz for any scaling
+//! ≥ ½ (the LQR gain margin): the linear part is Hurwitz when μ₁ λ_min(H) ≥ ½. The sign term
+//! with μ₂ above the leader's jerk bound makes the tracking finite-time (the paper's [33]).
+//! Orientation coordinates are rotation vectors, treated linearly (valid away from ±π, as for
+//! the paper's constant orientation).
+
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+use crate::control::care::solve_care;
+use crate::math::Vec6;
+
+/// χ = [x; ẋ; ẍ], each `[p; rotation vector]` in SI units.
+pub type Chi = [Vec6; 3];
+
+/// X of the triple integrator's CARE with Q = I, R = 1 (P₃⁻¹ of the module doc).
+pub fn triple_integrator_p_inv() -> Matrix3<f64> {
+    let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+    let q = DMatrix::identity(3, 3);
+    let r = DMatrix::identity(1, 1);
+    let x = solve_care(&a, &b, &q, &r)
+        .expect("the triple integrator is controllable and observable")
+        .x;
+    Matrix3::from_fn(|i, j| x[(i, j)])
+}
+
+#[derive(Clone, Debug)]
+pub struct TrajectoryObserver {
+    pub mu1: f64,
+    pub mu2: f64,
+    /// B₃ᵀP₃⁻¹: the last row of X.
+    k: Vector3<f64>,
+    /// ^iχ̂.
+    pub chi: Chi,
+}
+
+impl TrajectoryObserver {
+    pub fn new(mu1: f64, mu2: f64, initial: Chi) -> Self {
+        let x = triple_integrator_p_inv();
+        TrajectoryObserver {
+            mu1,
+            mu2,
+            k: x.row(2).transpose(),
+            chi: initial,
+        }
+    }
+
+    /// One explicit-Euler step with the neighbours' latest estimates (followers) and, when the
+    /// leader is a neighbour, its χ_v.
+    pub fn step<'a>(
+        &mut self,
+        dt: f64,
+        followers: impl IntoIterator<Item = &'a Chi>,
+        leader: Option<&Chi>,
+    ) {
+        let mut nu: Chi = [Vec6::zeros(); 3];
+        let mut add = |other: &Chi| {
+            for d in 0..3 {
+                nu[d] += self.chi[d] - other[d];
+            }
+        };
+        for c in followers {
+            add(c);
+        }
+        if let Some(l) = leader {
+            add(l);
+        }
+        // s = B₃ᵀ P₃⁻¹ ν per coordinate.
+        let s: Vec6 = nu[0] * self.k[0] + nu[1] * self.k[1] + nu[2] * self.k[2];
+        let jerk = -self.mu1 * s - self.mu2 * crate::control::wrench_observer::sign(&s);
+        let [x, v, a] = self.chi;
+        self.chi = [x + dt * v, v + dt * a, a + dt * jerk];
+    }
+}
+
+/// ‖χ̂ − χ‖ over all 18 entries.
+pub fn chi_error(a: &Chi, b: &Chi) -> f64 {
+    ((a[0] - b[0]).norm_squared() + (a[1] - b[1]).norm_squared() + (a[2] - b[2]).norm_squared())
+        .sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn p_inv_gives_a_hurwitz_loop_at_half_gain() {
+        let x = triple_integrator_p_inv();
+        let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0);
+        let b = Vector3::new(0.0, 0.0, 1.0);
+        for c in [0.5, 1.0, 10.0, 100.0] {
+            let acl = a - c * b * (b.transpose() * x);
+            let re = acl
+                .complex_eigenvalues()
+                .iter()
+                .map(|z| z.re)
+                .fold(f64::MIN, f64::max);
+            println!("scaling {c}: max Re λ = {re:.3}");
+            assert!(re < 0.0);
+        }
+    }
+}

@@ -1,0 +1,326 @@
+//! Distributed human- and internal-wrench estimation, eqs. (28)–(38).
+//!
+//! Per robot i, from its own grasp wrench h_i, its own view of the object's motion (through its
+//! chain, Assumption 1) and the known object model (Assumption 2):
+//!
+//! * the generalized-momentum residual θ_i (28)–(30), realised at the object's COM
+//!   (DESIGN.md §2): m = [m_o v_c; I_w ω], ṁ = Σ h + h_h − g_o, α = g_o, so
+//!   θ̇_i = K_θ(Σ_{j≠i} h_j + h_h − θ_i): a first-order filter of the other robots' and the
+//!   human's wrench (bandwidth K_θ);
+//! * ξ_i = (I − Γ_iG†G_i)h_i − Γ_iG†θ_i = (1 − 1/N)h_i − θ_i/N (33) ≈ h_int,i − h_h/N (34);
+//! * the finite-time consensus (35): ż_i = γ Σ_{j∈N_i} sign(^jĥ_h − ^iĥ_h),
+//!   ^iĥ_h = z_i − Nξ_i, with z_i(0) = 0 so that on an undirected graph Σ z_i stays 0 and every
+//!   ^iĥ_h converges to −Σ_j ξ_j ≈ h_h; then ĥ_int,i = ξ_i + ^iĥ_h/N (36) and the external
+//!   contribution h_i − ĥ_int,i (38).
+//!
+//! Explicit Euler at the tick, as the paper's gains assume. The sign terms chatter with an
+//! amplitude of about γ·dt per neighbour on z_i: that is recorded, not filtered.
+//! Wrenches are `[f; moment]`, world frame, at Σ_h unless a name says `_com`.
+
+use crate::control::agent::ObjectModel;
+use crate::math::{Iso3, Vec3, Vec6, stack, transport_wrench};
+
+/// Component-wise signum with sign(0) = 0 (`f64::signum(0.0)` is 1).
+pub fn sign(v: &Vec6) -> Vec6 {
+    v.map(|x| {
+        if x > 0.0 {
+            1.0
+        } else if x < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
+    })
+}
+
+/// The object's state as one robot sees it, at its COM: momentum and gravity term.
+#[derive(Clone, Copy, Debug)]
+pub struct ObjectMomentum {
+    /// [m_o v_c; I_w ω], world [kg·m/s; kg·m²/s].
+    pub momentum: Vec6,
+    /// g_o = −(gravity wrench) at the COM [N; N·m].
+    pub gravity_term: Vec6,
+    /// COM and Σ_h positions, world [m].
+    pub com: Vec3,
+    pub p_h: Vec3,
+}
+
+impl ObjectMomentum {
+    /// From the pose and twist `[v; ω]` of Σ_h and the object model.
+    pub fn from_frame(object: &ObjectModel, gravity: &Vec3, pose_h: &Iso3, twist_h: &Vec6) -> Self {
+        let r = pose_h.rotation;
+        let p_h = pose_h.translation.vector;
+        let com = p_h + r * object.com_in_h;
+        let w = twist_h.fixed_rows::<3>(3).into_owned();
+        let v_c = twist_h.fixed_rows::<3>(0) + w.cross(&(com - p_h));
+        let rm = r.to_rotation_matrix().into_inner();
+        let i_w = rm * object.inertia * rm.transpose();
+        ObjectMomentum {
+            momentum: stack(&(object.mass_kg * v_c), &(i_w * w)),
+            gravity_term: stack(&(-object.mass_kg * gravity), &Vec3::zeros()),
+            com,
+            p_h,
+        }
+    }
+}
+
+/// The momentum residual θ (28) of one robot, at the object's COM.
+#[derive(Clone, Debug)]
+pub struct MomentumObserver {
+    /// K_θ [1/s] (scalar × I₆).
+    pub k_theta: f64,
+    integral: Vec6,
+    initial_momentum: Option<Vec6>,
+    /// θ at the COM [N; N·m].
+    pub theta_com: Vec6,
+}
+
+impl MomentumObserver {
+    pub fn new(k_theta: f64) -> Self {
+        MomentumObserver {
+            k_theta,
+            integral: Vec6::zeros(),
+            initial_momentum: None,
+            theta_com: Vec6::zeros(),
+        }
+    }
+
+    /// One step of (28): `own_wrench_com` is G_i h_i at the COM over the last step.
+    /// θ = K_θ(∫(α − h_i − θ)dτ + m(t) − m(t₀)); θ(t₀) = 0.
+    pub fn update(&mut self, dt: f64, state: &ObjectMomentum, own_wrench_com: &Vec6) -> Vec6 {
+        let Some(m0) = self.initial_momentum else {
+            // First sample: nothing has been integrated yet.
+            self.initial_momentum = Some(state.momentum);
+            return self.theta_com;
+        };
+        self.integral += dt * (state.gravity_term - own_wrench_com - self.theta_com);
+        self.theta_com = self.k_theta * (self.integral + state.momentum - m0);
+        self.theta_com
+    }
+}
+
+/// The finite-time consensus state z_i of (35).
+#[derive(Clone, Debug)]
+pub struct HumanWrenchConsensus {
+    pub gamma: f64,
+    pub team_size: usize,
+    /// z_i [N; N·m].
+    pub z: Vec6,
+}
+
+impl HumanWrenchConsensus {
+    pub fn new(gamma: f64, team_size: usize) -> Self {
+        HumanWrenchConsensus {
+            gamma,
+            team_size,
+            z: Vec6::zeros(),
+        }
+    }
+
+    /// ^iĥ_h = z_i − N ξ_i.
+    pub fn estimate(&self, xi: &Vec6) -> Vec6 {
+        self.z - self.team_size as f64 * xi
+    }
+
+    /// z_i ← z_i + dt γ Σ_j sign(^jĥ_h(τ) − ^iĥ_h(τ)), over pairs (neighbour's value, own
+    /// value) taken at the same tick τ.
+    ///
+    /// NOTE: comparing values of the same tick makes robot i's and robot j's terms exactly
+    /// opposite, so Σ_i z_i stays 0 on an undirected graph even though messages arrive a tick
+    /// (or more) late; comparing the neighbour's old value with one's current value does not,
+    /// and Σ z_i then drifts, biasing every estimate by the same amount.
+    pub fn update(&mut self, dt: f64, pairs: impl IntoIterator<Item = (Vec6, Vec6)>) {
+        let s: Vec6 = pairs.into_iter().map(|(hj, hi)| sign(&(hj - hi))).sum();
+        self.z += dt * self.gamma * s;
+    }
+}
+
+/// What the observer gives robot i at one tick (world, at Σ_h).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct WrenchEstimates {
+    /// θ_i ≈ Σ_{j≠i} h_j + h_h.
+    pub theta: Vec6,
+    /// ξ_i (33).
+    pub xi: Vec6,
+    /// ^iĥ_h (35).
+    pub human: Vec6,
+    /// ĥ_int,i (36).
+    pub internal: Vec6,
+    /// h_i − ĥ_int,i (38): robot i's estimated contribution to the object's motion.
+    pub external: Vec6,
+}
+
+/// Eqs. (28)–(38) for one robot.
+#[derive(Clone, Debug)]
+pub struct WrenchObserver {
+    pub object: ObjectModel,
+    pub gravity: Vec3,
+    pub momentum: MomentumObserver,
+    pub consensus: HumanWrenchConsensus,
+    pub last: WrenchEstimates,
+}
+
+impl WrenchObserver {
+    pub fn new(
+        object: ObjectModel,
+        gravity: Vec3,
+        k_theta: f64,
+        gamma: f64,
+        team_size: usize,
+    ) -> Self {
+        WrenchObserver {
+            object,
+            gravity,
+            momentum: MomentumObserver::new(k_theta),
+            consensus: HumanWrenchConsensus::new(gamma, team_size),
+            last: WrenchEstimates::default(),
+        }
+    }
+
+    /// Estimates for this tick from the robot's own data; the consensus state then moves on
+    /// with the pairs (^jĥ_h(τ), ^iĥ_h(τ)) of the messages just received.
+    pub fn step(
+        &mut self,
+        dt: f64,
+        pose_h: &Iso3,
+        twist_h: &Vec6,
+        own_wrench: &Vec6,
+        pairs: impl IntoIterator<Item = (Vec6, Vec6)>,
+    ) -> WrenchEstimates {
+        let n = self.consensus.team_size as f64;
+        let state = ObjectMomentum::from_frame(&self.object, &self.gravity, pose_h, twist_h);
+        let own_com = transport_wrench(own_wrench, &state.p_h, &state.com);
+        let theta_com = self.momentum.update(dt, &state, &own_com);
+        let theta = transport_wrench(&theta_com, &state.com, &state.p_h);
+        let xi = (1.0 - 1.0 / n) * own_wrench - theta / n;
+        let human = self.consensus.estimate(&xi);
+        let internal = xi + human / n;
+        self.consensus.update(dt, pairs);
+        self.last = WrenchEstimates {
+            theta,
+            xi,
+            human,
+            internal,
+            external: own_wrench - internal,
+        };
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Mat3, Quat};
+
+    fn object() -> ObjectModel {
+        ObjectModel {
+            mass_kg: 5.0,
+            inertia: Mat3::from_diagonal(&Vec3::new(1.25, 1.25, 2.5)),
+            com_in_h: Vec3::new(0.2, -0.1, 0.0),
+        }
+    }
+
+    /// A free body under a known constant wrench (plus gravity), integrated exactly: the
+    /// residual of an observer that measures nothing (h_i = 0) converges to that wrench as
+    /// 1 − e^(−K_θ t).
+    #[test]
+    fn momentum_residual_of_a_free_body_recovers_the_applied_wrench() {
+        let o = object();
+        let g = Vec3::new(0.0, 0.0, -9.81);
+        let dt = 1e-3;
+        let k = 800.0;
+        let applied_com = Vec6::new(3.0, -2.0, 60.0, 0.5, -0.3, 0.2); // at the COM, includes support
+        let mut obs = MomentumObserver::new(k);
+        let (mut v, mut w) = (Vec3::zeros(), Vec3::new(0.1, 0.0, 0.3));
+        let mut rot = Quat::identity();
+        let mut worst_late: f64 = 0.0;
+        for tick in 0..200 {
+            let rm = rot.to_rotation_matrix().into_inner();
+            let i_w = rm * o.inertia * rm.transpose();
+            let state = ObjectMomentum {
+                momentum: stack(&(o.mass_kg * v), &(i_w * w)),
+                gravity_term: stack(&(-o.mass_kg * g), &Vec3::zeros()),
+                com: Vec3::zeros(),
+                p_h: Vec3::zeros(),
+            };
+            let theta = obs.update(dt, &state, &Vec6::zeros());
+            let t = tick as f64 * dt;
+            // Closed form of the discrete filter: θ_k = (1 − (1 − K dt)^k) · wrench.
+            let want = applied_com * (1.0 - (1.0 - k * dt).powi(tick));
+            if tick > 0 {
+                let e = (theta - want).norm() / applied_com.norm();
+                if t > 0.02 {
+                    worst_late = worst_late.max((theta - applied_com).norm());
+                }
+                assert!(e < 1e-3, "tick {tick}: θ {theta:?} vs {want:?}");
+            }
+            // Exact momentum integration under the applied wrench and gravity.
+            let f = applied_com.fixed_rows::<3>(0) + o.mass_kg * g;
+            let n_c = applied_com.fixed_rows::<3>(3).into_owned();
+            v += dt * f / o.mass_kg;
+            let l = i_w * w + dt * n_c; // angular momentum
+            rot = Quat::from_scaled_axis(w * dt) * rot;
+            let rm = rot.to_rotation_matrix().into_inner();
+            w = (rm * o.inertia * rm.transpose()).try_inverse().unwrap() * l;
+        }
+        println!(
+            "momentum residual after 20 ms: |θ − w| ≤ {worst_late:.2e} (|w| = {:.1})",
+            applied_com.norm()
+        );
+        assert!(worst_late < 1e-4 * applied_com.norm());
+    }
+
+    /// Consensus with constant inputs on a fixed graph: every estimate reaches the mean of
+    /// −Nξ_i in finite time and then stays within the chattering band γ·dt·degree.
+    #[test]
+    fn consensus_with_constant_inputs_converges_to_the_mean() {
+        let n = 5;
+        let edges = [(0, 1), (1, 2), (2, 3), (3, 4)];
+        let nb: Vec<Vec<usize>> = (0..n)
+            .map(|i| {
+                edges
+                    .iter()
+                    .filter_map(|&(a, b)| {
+                        if a == i {
+                            Some(b)
+                        } else if b == i {
+                            Some(a)
+                        } else {
+                            None
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let xi: Vec<Vec6> = (0..n)
+            .map(|i| Vec6::from_fn(|r, _| ((i * 7 + r * 3) % 5) as f64 - 2.0))
+            .collect();
+        let mean: Vec6 = xi.iter().map(|x| -(n as f64) * x).sum::<Vec6>() / n as f64;
+        let (gamma, dt) = (300.0, 1e-3);
+        let mut c: Vec<HumanWrenchConsensus> = (0..n)
+            .map(|_| HumanWrenchConsensus::new(gamma, n))
+            .collect();
+        let mut settle = None;
+        for tick in 0..2000 {
+            let est: Vec<Vec6> = (0..n).map(|i| c[i].estimate(&xi[i])).collect();
+            let err = est.iter().map(|e| (e - mean).amax()).fold(0.0, f64::max);
+            if err < 2.0 * gamma * dt * 2.0 && settle.is_none() {
+                settle = Some(tick);
+            } else if err >= 2.0 * gamma * dt * 2.0 {
+                settle = None;
+            }
+            for i in 0..n {
+                let own = est[i];
+                c[i].update(dt, nb[i].iter().map(|&j| (est[j], own)));
+            }
+        }
+        let sum_z: Vec6 = c.iter().map(|c| c.z).sum();
+        println!(
+            "consensus on a line of {n}: settled at tick {settle:?} into ±{:.2}; |Σ z| = {:.1e}",
+            4.0 * gamma * dt,
+            sum_z.norm()
+        );
+        assert!(settle.is_some_and(|t| t < 1000));
+        assert!(sum_z.norm() < 1e-9);
+    }
+}
