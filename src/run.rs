@@ -129,7 +129,7 @@ pub fn build_agents(scene: &Scene, setups: Vec<RobotSetup>) -> Vec<Box<dyn Agent
         .into_iter()
         .map(|mut s| {
             let mut rng =
-                rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x0B1E_C7 + s.id.0 as u64));
+                rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x000B_1EC7 + s.id.0 as u64));
             let mut factor = || {
                 if e > 0.0 {
                     1.0 + rng.random_range(-e..e)

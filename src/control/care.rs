@@ -160,7 +160,7 @@ pub fn solve_care(
             break;
         };
         let res_new = care_residual(a, b, q, &r_inv, &x_new).norm() / scale(&x_new);
-        if !(res_new < res) {
+        if res_new.is_nan() || res_new >= res {
             break;
         }
         x = x_new;
@@ -168,7 +168,7 @@ pub fn solve_care(
     }
     let k = &r_inv * b.transpose() * &x;
     let abscissa = spectral_abscissa(&(a - b * &k));
-    if !(abscissa < 0.0) {
+    if abscissa.is_nan() || abscissa >= 0.0 {
         return Err(CareError::NotStabilising(abscissa));
     }
     Ok(CareSolution {
