@@ -145,6 +145,18 @@ impl Graph {
         l
     }
 
+    /// (λ_min, λ_max) of H = L_followers + diag(b), b_i = 1 for the leader's neighbours: the
+    /// matrix of the followers' observer (39).
+    pub fn pinned_laplacian_range(&self, leader: usize) -> (f64, f64) {
+        let followers: Vec<usize> = (0..self.n).filter(|&i| i != leader).collect();
+        let l = self.laplacian();
+        let h = DMatrix::from_fn(followers.len(), followers.len(), |a, b| {
+            l[(followers[a], followers[b])]
+        });
+        let ev = h.symmetric_eigenvalues();
+        (ev.min(), ev.max())
+    }
+
     /// Algebraic connectivity λ₂(L) (second-smallest Laplacian eigenvalue).
     pub fn algebraic_connectivity(&self) -> f64 {
         let mut ev: Vec<f64> = self

@@ -13,7 +13,7 @@ use nalgebra::DVector;
 use super::agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup, Telemetry};
 use super::hold::HoldLaw;
 use super::reference::Reference;
-use super::trajectory_observer::{Chi, TrajectoryObserver};
+use super::trajectory_observer::{Chi, TrajectoryObserver, predict};
 use super::wrench_observer::WrenchObserver;
 use crate::math::Vec6;
 use crate::scene::Scene;
@@ -32,8 +32,9 @@ pub struct RobotAgent {
     hold: HoldLaw,
     wrench: WrenchObserver,
     role: Role,
-    /// Latest ^jχ̂_v heard from each neighbour (index into setup.neighbours).
-    heard_chi: Vec<Option<Chi>>,
+    /// Latest ^jχ̂_v heard from each neighbour with the tick it is valid at (index into
+    /// setup.neighbours).
+    heard_chi: Vec<Option<(u64, Chi)>>,
     /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
     own_history: std::collections::VecDeque<(u64, Vec6)>,
     telemetry: Telemetry,
@@ -60,7 +61,12 @@ impl RobotAgent {
             // Followers start from the scene's reference at t = 0: it is part of the task
             // specification every robot has; the observer then tracks the leader.
             Role::Follower {
-                observer: TrajectoryObserver::new(g.mu1, g.mu2, reference.chi(0.0)),
+                observer: TrajectoryObserver::new(
+                    g.mu1,
+                    g.mu2,
+                    g.observer_bandwidth,
+                    reference.chi(0.0),
+                ),
             }
         };
         let k = setup.neighbours.len();
@@ -95,8 +101,8 @@ impl Agent for RobotAgent {
                     pairs.push((hj, *hi));
                 }
             }
-            if m.chi_v.is_some() {
-                self.heard_chi[k] = m.chi_v;
+            if let Some(c) = m.chi_v {
+                self.heard_chi[k] = Some((m.sent_tick, c));
             }
         }
         let frame = self
@@ -114,20 +120,27 @@ impl Agent for RobotAgent {
             .neighbours
             .iter()
             .position(|&j| j.0 == self.setup.leader.0);
+        // A message's χ is valid at the tick it was sent: carry it forward by its age.
+        let now = s.tick;
+        let aged =
+            |h: &Option<(u64, Chi)>| h.map(|(t, c)| predict(&c, (now - t.min(now)) as f64 * dt));
         let chi = match &mut self.role {
             Role::Leader { reference } => reference.chi(s.time_s),
             Role::Follower { observer } => {
+                // Publish the estimate valid now, then integrate it to the next tick.
+                let valid_now = observer.chi;
                 if let Some(k) = leader {
-                    leader_chi = self.heard_chi[k];
+                    leader_chi = aged(&self.heard_chi[k]);
                 }
-                let followers = self
+                let followers: Vec<Chi> = self
                     .heard_chi
                     .iter()
                     .enumerate()
                     .filter(|(k, _)| Some(*k) != leader)
-                    .filter_map(|(_, c)| c.as_ref());
-                observer.step(dt, followers, leader_chi.as_ref());
-                observer.chi
+                    .filter_map(|(_, c)| aged(c))
+                    .collect();
+                observer.step(dt, followers.iter(), leader_chi.as_ref());
+                valid_now
             }
         };
         let torques: DVector<f64> = self.hold.torques(&self.setup, s, &frame);

@@ -24,11 +24,16 @@ use crate::math::Vec6;
 /// χ = [x; ẋ; ẍ], each `[p; rotation vector]` in SI units.
 pub type Chi = [Vec6; 3];
 
-/// X of the triple integrator's CARE with Q = I, R = 1 (P₃⁻¹ of the module doc).
-pub fn triple_integrator_p_inv() -> Matrix3<f64> {
+/// X of the triple integrator's CARE with Q = diag(ω⁶, ω⁴, ω²), R = 1 (P₃⁻¹ of the module
+/// doc): the weights of a loop of bandwidth about ω [rad/s].
+pub fn triple_integrator_p_inv(omega: f64) -> Matrix3<f64> {
     let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
     let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
-    let q = DMatrix::identity(3, 3);
+    let q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+        omega.powi(6),
+        omega.powi(4),
+        omega.powi(2),
+    ]));
     let r = DMatrix::identity(1, 1);
     let x = solve_care(&a, &b, &q, &r)
         .expect("the triple integrator is controllable and observable")
@@ -47,8 +52,8 @@ pub struct TrajectoryObserver {
 }
 
 impl TrajectoryObserver {
-    pub fn new(mu1: f64, mu2: f64, initial: Chi) -> Self {
-        let x = triple_integrator_p_inv();
+    pub fn new(mu1: f64, mu2: f64, omega: f64, initial: Chi) -> Self {
+        let x = triple_integrator_p_inv(omega);
         TrajectoryObserver {
             mu1,
             mu2,
@@ -85,6 +90,13 @@ impl TrajectoryObserver {
     }
 }
 
+/// χ carried forward by `age` seconds with the observer's own model (constant ẍ): a message
+/// says when it was valid, so a receiver can compensate its delay.
+pub fn predict(chi: &Chi, age: f64) -> Chi {
+    let [x, v, a] = *chi;
+    [x + v * age + a * (0.5 * age * age), v + a * age, a]
+}
+
 /// ‖χ̂ − χ‖ over all 18 entries.
 pub fn chi_error(a: &Chi, b: &Chi) -> f64 {
     ((a[0] - b[0]).norm_squared() + (a[1] - b[1]).norm_squared() + (a[2] - b[2]).norm_squared())
@@ -97,7 +109,7 @@ mod tests {
 
     #[test]
     fn p_inv_gives_a_hurwitz_loop_at_half_gain() {
-        let x = triple_integrator_p_inv();
+        let x = triple_integrator_p_inv(3.0);
         let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0);
         let b = Vector3::new(0.0, 0.0, 1.0);
         for c in [0.5, 1.0, 10.0, 100.0] {

@@ -84,8 +84,35 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             return err(key, p);
         }
     }
-    Graph::from_spec(&s.graph, s.team.n, s.team.leader - 1)
+    let graph = Graph::from_spec(&s.graph, s.team.n, s.team.leader - 1)
         .map_err(|(key, msg)| SceneError::new(&s.source, key, msg))?;
+    positive("gains.observer_bandwidth", s.gains.observer_bandwidth)?;
+    // The followers' observer (39) is integrated explicitly: its fastest mode, μ₁ λ_max(H) k₃,
+    // must stay well inside the explicit-Euler limit 2/dt.
+    let (lmin, lmax) = graph.pinned_laplacian_range(s.team.leader - 1);
+    let k3 =
+        crate::control::trajectory_observer::triple_integrator_p_inv(s.gains.observer_bandwidth)
+            [(2, 2)];
+    let fastest = s.gains.mu1 * lmax * k3 * s.physics.dt_s;
+    if fastest > 1.5 {
+        return err(
+            "gains.observer_bandwidth",
+            format!(
+                "the followers' observer would be unstable at dt = {} s: μ₁·λ_max(H)·k₃·dt = {fastest:.2} > 1.5 \
+                 (λ_max(H) = {lmax:.2} for this graph); lower gains.observer_bandwidth or gains.mu1",
+                s.physics.dt_s
+            ),
+        );
+    }
+    if s.gains.mu1 * lmin < 0.5 {
+        return err(
+            "gains.mu1",
+            format!(
+                "μ₁·λ_min(H) = {:.3} < 0.5: the followers' observer (39) is not guaranteed to converge",
+                s.gains.mu1 * lmin
+            ),
+        );
+    }
     if !(0.0..1.0).contains(&s.graph.loss_probability) {
         return err(
             "graph.loss_probability",

@@ -54,3 +54,53 @@ pub fn out_dir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).expect("create test output dir");
     d
 }
+
+/// metrics.csv as (header, rows).
+pub struct Metrics {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Metrics {
+    pub fn read(path: &std::path::Path) -> Metrics {
+        let text = std::fs::read_to_string(path).expect("metrics.csv");
+        let mut lines = text.lines();
+        let header = lines
+            .next()
+            .unwrap()
+            .split(',')
+            .map(str::to_owned)
+            .collect();
+        let rows = lines
+            .map(|l| {
+                l.split(',')
+                    .map(|v| v.parse::<f64>().expect("a number"))
+                    .collect()
+            })
+            .collect();
+        Metrics { header, rows }
+    }
+
+    pub fn column(&self, name: &str) -> Vec<f64> {
+        let k = self
+            .header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"));
+        self.rows.iter().map(|r| r[k]).collect()
+    }
+
+    pub fn time(&self) -> Vec<f64> {
+        self.column("time_s")
+    }
+}
+
+/// Runs the paper scene with overrides into target/test-runs/<name>; returns summary and metrics.
+pub fn run_paper(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metrics) {
+    let scene = paper_scene(overrides);
+    let dir = out_dir(name);
+    let outputs = comanip::record::Outputs::new(&dir, false, true);
+    let s = comanip::run::run(&scene, &outputs, &comanip::run::RunOptions::default()).expect("run");
+    let m = Metrics::read(outputs.metrics.as_ref().unwrap());
+    (s, m)
+}
