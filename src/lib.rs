@@ -8,6 +8,7 @@
 //! its URDF), [`world`] (rapier: robots, object, grasps, human, sensors), [`control`] (agents
 //! and the bus), [`record`] (Rerun `.rrd`, metrics, summary), [`run`] (the tick).
 
+pub mod analytic;
 pub mod bench;
 pub mod control;
 pub mod math;

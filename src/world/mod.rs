@@ -76,6 +76,12 @@ pub struct World {
     pub human: HumanModel,
     /// Root placements (world ← root).
     pub placements: Vec<Iso3>,
+    /// Per grasp: the grasp frame in the end-effector body (X_EG) and in the object (X_OG).
+    pub grasp_frames: Vec<(Iso3, Iso3)>,
+    /// Index of the body carrying the grasp.
+    pub ee_body: usize,
+    /// Viscous joint friction [N·m·s/rad or N·s/m].
+    pub joint_friction: f64,
     pub truth: Truth,
     pub tick: u64,
     pub dt: f64,
@@ -198,6 +204,9 @@ impl World {
                 spec: scene.human.clone(),
             },
             placements: vec![],
+            grasp_frames: vec![],
+            ee_body,
+            joint_friction: scene.physics.joint_friction,
             truth: Truth::default(),
             tick: 0,
             dt: scene.physics.dt_s,
@@ -286,6 +295,7 @@ impl World {
             let ee = rb.links[ee_body];
             let jh = world.impulse_joints.insert(ee, world.object, joint, true);
             world.grasps.push(jh);
+            world.grasp_frames.push((x_eg, x_og));
             world.robots.push(rb);
             world.placements.push(x_wr);
             setups.push(RobotSetup {
@@ -528,6 +538,14 @@ impl World {
                 .expect("robot multibody"),
             &self.bodies,
         )
+    }
+
+    /// Sets the object's pose and COM twist (tests).
+    pub fn set_object_state(&mut self, x_wo: &Iso3, v: &Vec3, w: &Vec3) {
+        let rb = &mut self.bodies[self.object];
+        rb.set_position(pose_from_na(x_wo), true);
+        rb.set_linvel(vec_from_na(v), true);
+        rb.set_angvel(vec_from_na(w), true);
     }
 
     /// Mass properties (mass, world COM) of a rapier body.
