@@ -43,6 +43,19 @@ enum Command {
         #[arg(long)]
         realtime: bool,
     },
+    /// Run a scene in rapier and compare, every tick, its grasp wrenches with the analytic
+    /// (Udwadia–Kalaba) ones at the same state and torques.
+    Compare {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        duration: Option<f64>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        #[arg(long)]
+        force: bool,
+    },
     /// Validate a scene and print it with every default resolved.
     Check {
         scene: PathBuf,
@@ -102,59 +115,21 @@ fn real_main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.command {
+        Command::Compare {
+            scene,
+            out,
+            duration,
+            set,
+            force,
+        } => run_command(scene, out, duration, set, force, false, true),
         Command::Run {
             scene,
             out,
             duration,
-            mut set,
+            set,
             force,
             realtime,
-        } => {
-            if let Some(d) = duration {
-                set.push(format!("duration_s={d}"));
-            }
-            let scene = Scene::load(&scene, &set)?;
-            let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&scene.name));
-            prepare_out_dir(&dir, force)?;
-            let outputs = Outputs::new(&dir, scene.record.rrd, scene.record.metrics);
-            let stop = Arc::new(AtomicBool::new(false));
-            let flag = stop.clone();
-            // Ctrl-C stops at the next tick so the recording is closed properly.
-            ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-                .context("installing the Ctrl-C handler")?;
-            let opts = RunOptions {
-                realtime,
-                progress: std::io::stderr().is_terminal(),
-                stop: Some(stop),
-            };
-            tracing::info!(
-                "running {} ({} robots, {} s) into {}",
-                scene.name,
-                scene.team.n,
-                scene.duration_s,
-                dir.display()
-            );
-            let s = run(&scene, &outputs, &opts)?;
-            println!(
-                "{}: {} ticks ({:.3} s simulated) in {:.2} s wall, {:.1}x real time; max grasp separation {:.2e} m; object moved {:.2e} m",
-                s.status,
-                s.ticks,
-                s.sim_time_s,
-                s.wall_time_s,
-                s.real_time_factor,
-                s.max_grasp_separation_m,
-                s.max_object_displacement_m
-            );
-            println!("wrote {}", dir.display());
-            match s.status.as_str() {
-                "failed" => bail!("run failed: {}", s.error.unwrap_or_default()),
-                "interrupted" => bail!(
-                    "run interrupted at t = {:.3} s; outputs are readable",
-                    s.sim_time_s
-                ),
-                _ => Ok(()),
-            }
-        }
+        } => run_command(scene, out, duration, set, force, realtime, false),
         Command::Check { scene, set } => {
             let scene = Scene::load(&scene, &set)?;
             // Building the world also checks that every grasp is reachable.
@@ -173,5 +148,72 @@ fn real_main() -> anyhow::Result<()> {
             record,
             set,
         } => comanip::bench::run_bench(&scene, seconds, &teams, record, &set),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_command(
+    scene: PathBuf,
+    out: Option<PathBuf>,
+    duration: Option<f64>,
+    mut set: Vec<String>,
+    force: bool,
+    realtime: bool,
+    compare: bool,
+) -> anyhow::Result<()> {
+    if let Some(d) = duration {
+        set.push(format!("duration_s={d}"));
+    }
+    let scene = Scene::load(&scene, &set)?;
+    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&scene.name));
+    prepare_out_dir(&dir, force)?;
+    let outputs = Outputs::new(&dir, scene.record.rrd, scene.record.metrics);
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    // Ctrl-C stops at the next tick so the recording is closed properly.
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let opts = RunOptions {
+        realtime,
+        progress: std::io::stderr().is_terminal(),
+        stop: Some(stop),
+        compare,
+    };
+    tracing::info!(
+        "running {} ({} robots, {} s) into {}",
+        scene.name,
+        scene.team.n,
+        scene.duration_s,
+        dir.display()
+    );
+    let s = run(&scene, &outputs, &opts)?;
+    println!(
+        "{}: {} ticks ({:.3} s simulated) in {:.2} s wall, {:.1}x real time; max grasp separation {:.2e} m; object moved {:.2e} m",
+        s.status,
+        s.ticks,
+        s.sim_time_s,
+        s.wall_time_s,
+        s.real_time_factor,
+        s.max_grasp_separation_m,
+        s.max_object_displacement_m
+    );
+    println!("wrote {}", dir.display());
+    if let Some(c) = &s.compare {
+        println!(
+            "rapier vs analytic, worst grasp (relative to its RMS wrench): force RMS {:.2e}, max {:.2e}; moment RMS {:.2e}, max {:.2e}; internal RMS {:.3e} N",
+            c.compare_force_rms_rel,
+            c.compare_force_max_rel,
+            c.compare_moment_rms_rel,
+            c.compare_moment_max_rel,
+            c.compare_internal_rms_N
+        );
+    }
+    match s.status.as_str() {
+        "failed" => bail!("run failed: {}", s.error.unwrap_or_default()),
+        "interrupted" => bail!(
+            "run interrupted at t = {:.3} s; outputs are readable",
+            s.sim_time_s
+        ),
+        _ => Ok(()),
     }
 }

@@ -55,6 +55,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Set from outside (Ctrl-C) to stop at the next tick.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Evaluate the analytic (Udwadia–Kalaba) grasp wrenches at every tick and compare
+    /// (`comanip compare`).
+    pub compare: bool,
 }
 
 /// Mean wall time per tick of each phase [µs].
@@ -118,6 +121,9 @@ pub struct Summary {
     pub message_loss_probability: f64,
     pub phase_us_per_tick: PhaseTimes,
     pub realtime: Option<RealtimeStats>,
+    /// rapier vs analytic grasp wrenches (`comanip compare` only).
+    #[serde(flatten)]
+    pub compare: Option<crate::analytic::compare::CompareSummary>,
 }
 
 /// Builds the agents of a scene. Each robot's object model carries the scene's seeded error
@@ -250,6 +256,14 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let leader = scene.team.leader - 1;
     let mut est_stats = EstimateStats::default();
     let last_second_from = ticks.saturating_sub((1.0 / scene.physics.dt_s).round() as u64);
+    let mut comparison = opts
+        .compare
+        .then(|| crate::analytic::compare::Comparison::new(&world));
+    if comparison.is_some() {
+        extras.compare = Some(Default::default());
+        extras.compare.as_mut().unwrap().force_error = vec![0.0; n];
+        extras.compare.as_mut().unwrap().moment_error = vec![0.0; n];
+    }
     let names = Row::signal_names(&world, &extras, &initial);
     let io = |p: &Path| {
         let path = p.display().to_string();
@@ -344,8 +358,14 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         // 4. human
         world.apply_human();
         let t4 = Instant::now();
+        if let Some(c) = comparison.as_mut() {
+            c.before_step(&world, &torques);
+        }
         // 5. physics
         let stepped = world.step();
+        if let Some(c) = comparison.as_mut() {
+            extras.compare = Some(c.after_step(&world));
+        }
         let t5 = Instant::now();
         // 6. record (also the failing tick, so the recording shows what went wrong)
         row.fill(&world, &extras, &initial);
@@ -488,6 +508,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         message_loss_probability: scene.graph.loss_probability,
         phase_us_per_tick: phase,
         realtime,
+        compare: comparison.as_ref().and_then(|c| c.summary()),
     };
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     std::fs::write(&outputs.summary, json + "\n").map_err(io(&outputs.summary))?;

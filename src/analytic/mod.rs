@@ -12,6 +12,7 @@
 //! reported. The constraint force is M(q̈ − a) = Aᵀλ; the grasp joint applies −λ_i on the
 //! object (force at the grasp point, couple) and J_gᵀλ_i on the robot.
 
+pub mod compare;
 pub mod integrator;
 
 use nalgebra::{DMatrix, DVector};

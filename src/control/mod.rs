@@ -8,6 +8,7 @@ pub mod graph;
 pub mod hold;
 pub mod reference;
 pub mod robot_agent;
+pub mod tracking;
 pub mod trajectory_observer;
 pub mod wrench_observer;
 

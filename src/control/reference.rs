@@ -15,6 +15,8 @@ pub enum Reference {
         radius: f64,
         period: f64,
         orientation: Vec3,
+        /// The angular rate ramps linearly from 0 over this time [s] (0: starts at full speed).
+        ramp: f64,
     },
 }
 
@@ -27,6 +29,7 @@ impl Reference {
                 radius: spec.radius_m,
                 period: spec.period_s,
                 orientation: rotation_log(&initial.rotation),
+                ramp: spec.ramp_s,
             },
             _ => Reference::Hold { pose: *initial },
         }
@@ -45,14 +48,27 @@ impl Reference {
                 radius,
                 period,
                 orientation,
+                ramp,
             } => {
                 let w = 2.0 * std::f64::consts::PI / period;
-                let (s, c) = (w * t).sin_cos();
+                // Phase φ(t) with φ̇ ramping from 0 to ω over `ramp`, then constant.
+                let t = t.max(0.0);
+                let (phi, phid, phidd) = if t < *ramp {
+                    (0.5 * w * t * t / ramp, w * t / ramp, w / ramp)
+                } else {
+                    (w * (t - 0.5 * ramp), w, 0.0)
+                };
+                let (s, c) = phi.sin_cos();
                 let z = Vec3::zeros();
+                let r = *radius;
                 [
-                    stack(&(centre + *radius * Vec3::new(c, s, 0.0)), orientation),
-                    stack(&(*radius * w * Vec3::new(-s, c, 0.0)), &z),
-                    stack(&(-*radius * w * w * Vec3::new(c, s, 0.0)), &z),
+                    stack(&(centre + r * Vec3::new(c, s, 0.0)), orientation),
+                    stack(&(r * phid * Vec3::new(-s, c, 0.0)), &z),
+                    stack(
+                        &(r * phidd * Vec3::new(-s, c, 0.0)
+                            - r * phid * phid * Vec3::new(c, s, 0.0)),
+                        &z,
+                    ),
                 ]
             }
         }

@@ -13,6 +13,7 @@ use nalgebra::DVector;
 use super::agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup, Telemetry};
 use super::hold::HoldLaw;
 use super::reference::Reference;
+use super::tracking::TrackingLaw;
 use super::trajectory_observer::{Chi, TrajectoryObserver, predict};
 use super::wrench_observer::WrenchObserver;
 use crate::math::Vec6;
@@ -27,9 +28,18 @@ enum Role {
     Follower { observer: TrajectoryObserver },
 }
 
+/// The low-level law.
+enum LowLevel {
+    Hold(HoldLaw),
+    Track {
+        law: TrackingLaw,
+        reference: Reference,
+    },
+}
+
 pub struct RobotAgent {
     setup: RobotSetup,
-    hold: HoldLaw,
+    low_level: LowLevel,
     wrench: WrenchObserver,
     role: Role,
     /// Latest ^jχ̂_v heard from each neighbour with the tick it is valid at (index into
@@ -55,6 +65,14 @@ impl RobotAgent {
             .operational_frame(&setup.q_initial, &vec![0.0; setup.model.ndof()])
             .pose;
         let reference = Reference::from_spec(&scene.trajectory, &initial);
+        let low_level = if scene.team.low_level == "track" {
+            LowLevel::Track {
+                law: TrackingLaw::new(&setup),
+                reference: reference.clone(),
+            }
+        } else {
+            LowLevel::Hold(hold)
+        };
         let role = if setup.is_leader {
             Role::Leader { reference }
         } else {
@@ -72,7 +90,7 @@ impl RobotAgent {
         let k = setup.neighbours.len();
         RobotAgent {
             setup,
-            hold,
+            low_level,
             wrench,
             role,
             heard_chi: vec![None; k],
@@ -143,7 +161,10 @@ impl Agent for RobotAgent {
                 valid_now
             }
         };
-        let torques: DVector<f64> = self.hold.torques(&self.setup, s, &frame);
+        let torques: DVector<f64> = match &mut self.low_level {
+            LowLevel::Hold(h) => h.torques(&self.setup, s, &frame),
+            LowLevel::Track { law, reference } => law.torques(&self.setup, s, &frame, reference),
+        };
         self.telemetry = Telemetry {
             human_wrench: Some(est.human),
             internal_wrench: Some(est.internal),

@@ -16,6 +16,8 @@ pub struct TickExtras {
     pub internal_est_error: Vec<f64>,
     pub chi_est_error: Vec<f64>,
     pub internal_true: Vec<Vec6>,
+    /// rapier vs analytic errors of this tick (`comanip compare`).
+    pub compare: Option<crate::analytic::compare::CompareTick>,
 }
 
 impl TickExtras {
@@ -112,6 +114,14 @@ impl Row {
             );
             let hi = extras.internal_true.get(i).copied().unwrap_or_default();
             self.put(|| format!("plots/robot_{r}/internal_wrench_N"), hi.norm());
+        }
+        if let Some(c) = &extras.compare {
+            for (i, (f, m)) in c.force_error.iter().zip(&c.moment_error).enumerate() {
+                let r = i + 1;
+                self.put(|| format!("plots/compare/robot_{r}/force_error_N"), *f);
+                self.put(|| format!("plots/compare/robot_{r}/moment_error_Nm"), *m);
+            }
+            self.put(|| "plots/compare/internal_error_N".into(), c.internal_error);
         }
         let res = world.truth.newton_residual;
         self.put(

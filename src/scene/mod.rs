@@ -103,6 +103,9 @@ pub struct Team {
     /// Initial guess of the joint configuration for the inverse kinematics
     /// (base_x, base_y, j1 … j6) [m, rad].
     pub ik_seed: Vec<f64>,
+    /// Low-level law until the adaptive controller exists: `hold` (stay at the initial
+    /// configuration) or `track` (joint-space tracking of `trajectory` through differential IK).
+    pub low_level: String,
     /// Relative error of each robot's object model (mass and inertia, uniform ±, seeded;
     /// Section 5: 3 %). The world keeps the true model.
     pub object_model_error: f64,
@@ -119,6 +122,7 @@ impl Default for Team {
             grasps_m: vec![],
             ik_seed: vec![0.0, 0.0, 0.0, 0.6, -1.6, 0.0, -0.6, 0.0],
             object_model_error: 0.03,
+            low_level: "hold".into(),
         }
     }
 }
@@ -390,6 +394,8 @@ pub struct TrajectorySpec {
     pub centre_m: [f64; 3],
     pub radius_m: f64,
     pub period_s: f64,
+    /// The circle's angular rate ramps up from 0 over this time [s].
+    pub ramp_s: f64,
 }
 
 impl Default for TrajectorySpec {
@@ -399,6 +405,7 @@ impl Default for TrajectorySpec {
             centre_m: [0.0, 0.0, 0.94],
             radius_m: 1.5,
             period_s: 3.8,
+            ramp_s: 0.0,
         }
     }
 }

@@ -1,0 +1,165 @@
+//! rapier vs the analytic reference, tick by tick: at rapier's state and with the same torques
+//! and human force, the Udwadia–Kalaba grasp wrenches against the ones rapier's joint impulses
+//! give over the step that follows.
+
+use serde::Serialize;
+
+use super::{ChainModel, ChainState, UkSolution, internal_wrenches, solve};
+use crate::math::{Vec3, Vec6};
+use crate::world::World;
+use nalgebra::DVector;
+
+/// Per-tick errors, per grasp.
+#[derive(Clone, Debug, Default)]
+pub struct CompareTick {
+    /// ‖f_rapier − f_analytic‖ [N] and ‖m_rapier − m_analytic‖ [N·m] at Σ_h, per grasp.
+    pub force_error: Vec<f64>,
+    pub moment_error: Vec<f64>,
+    /// ‖h_int,rapier − h_int,analytic‖ worst grasp.
+    pub internal_error: f64,
+}
+
+/// Accumulated comparison figures (the summary's `compare_*` keys).
+#[derive(Clone, Debug, Default)]
+pub struct CompareStats {
+    ticks: u64,
+    force_sq: Vec<f64>,
+    force_max: Vec<f64>,
+    force_mag_sq: Vec<f64>,
+    moment_sq: Vec<f64>,
+    moment_max: Vec<f64>,
+    moment_mag_sq: Vec<f64>,
+    internal_sq: f64,
+    pub min_rank_deficit: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+#[allow(non_snake_case)]
+pub struct CompareSummary {
+    pub compare_force_rms_rel: f64,
+    pub compare_force_max_rel: f64,
+    pub compare_moment_rms_rel: f64,
+    pub compare_moment_max_rel: f64,
+    pub compare_internal_rms_N: f64,
+    /// Ticks at which the constraint Jacobian was rank deficient (a singular chain).
+    pub compare_singular_ticks: u64,
+}
+
+/// The comparison of one run.
+pub struct Comparison {
+    chain: ChainModel,
+    pending: Option<(UkSolution, Vec3)>,
+    pub stats: CompareStats,
+    singular_ticks: u64,
+}
+
+impl Comparison {
+    pub fn new(world: &World) -> Self {
+        Comparison {
+            chain: ChainModel::from_world(world),
+            pending: None,
+            stats: CompareStats::default(),
+            singular_ticks: 0,
+        }
+    }
+
+    /// Before the physics step: the analytic solution at rapier's state and torques.
+    pub fn before_step(&mut self, world: &World, torques: &[DVector<f64>]) {
+        let f_h = world.truth.human_wrench.fixed_rows::<3>(0).into_owned();
+        let sol = solve(
+            &self.chain,
+            &ChainState::from_world(world),
+            torques,
+            &f_h,
+            None,
+        );
+        if sol.singular() {
+            if self.singular_ticks == 0 {
+                tracing::warn!(
+                    "tick {}: the grasp constraint Jacobian has rank {} < {} (singular chain)",
+                    world.tick,
+                    sol.rank,
+                    sol.rows
+                );
+            }
+            self.singular_ticks += 1;
+        }
+        self.pending = Some((sol, world.human_point().0));
+    }
+
+    /// After the step: compare with what rapier measured.
+    pub fn after_step(&mut self, world: &World) -> CompareTick {
+        let Some((sol, p_h)) = self.pending.take() else {
+            return CompareTick::default();
+        };
+        let analytic = sol.wrenches_at(&p_h);
+        let rapier = &world.truth.grasp_wrenches;
+        let n = rapier.len();
+        let s = &mut self.stats;
+        if s.force_sq.is_empty() {
+            for v in [
+                &mut s.force_sq,
+                &mut s.force_max,
+                &mut s.force_mag_sq,
+                &mut s.moment_sq,
+                &mut s.moment_max,
+                &mut s.moment_mag_sq,
+            ] {
+                *v = vec![0.0; n];
+            }
+        }
+        let top = |h: &Vec6| h.fixed_rows::<3>(0).into_owned();
+        let bot = |h: &Vec6| h.fixed_rows::<3>(3).into_owned();
+        let mut tick = CompareTick::default();
+        for i in 0..n {
+            let fe = (top(&rapier[i]) - top(&analytic[i])).norm();
+            let me = (bot(&rapier[i]) - bot(&analytic[i])).norm();
+            s.force_sq[i] += fe * fe;
+            s.moment_sq[i] += me * me;
+            s.force_max[i] = s.force_max[i].max(fe);
+            s.moment_max[i] = s.moment_max[i].max(me);
+            s.force_mag_sq[i] += top(&rapier[i]).norm_squared();
+            s.moment_mag_sq[i] += bot(&rapier[i]).norm_squared();
+            tick.force_error.push(fe);
+            tick.moment_error.push(me);
+        }
+        let ir = internal_wrenches(rapier);
+        let ia = internal_wrenches(&analytic);
+        tick.internal_error = ir
+            .iter()
+            .zip(&ia)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        s.internal_sq += tick.internal_error * tick.internal_error;
+        s.ticks += 1;
+        tick
+    }
+
+    pub fn summary(&self) -> Option<CompareSummary> {
+        let s = &self.stats;
+        if s.ticks == 0 {
+            return None;
+        }
+        let t = s.ticks as f64;
+        let worst = |err: &[f64], mag: &[f64], max: bool| {
+            (0..err.len())
+                .map(|i| {
+                    let rms_mag = (mag[i] / t).sqrt().max(1e-12);
+                    if max {
+                        err[i] / rms_mag
+                    } else {
+                        (err[i] / t).sqrt() / rms_mag
+                    }
+                })
+                .fold(0.0, f64::max)
+        };
+        Some(CompareSummary {
+            compare_force_rms_rel: worst(&s.force_sq, &s.force_mag_sq, false),
+            compare_force_max_rel: worst(&s.force_max, &s.force_mag_sq, true),
+            compare_moment_rms_rel: worst(&s.moment_sq, &s.moment_mag_sq, false),
+            compare_moment_max_rel: worst(&s.moment_max, &s.moment_mag_sq, true),
+            compare_internal_rms_N: (s.internal_sq / t).sqrt(),
+            compare_singular_ticks: self.singular_ticks,
+        })
+    }
+}
