@@ -69,6 +69,8 @@ pub struct PhaseTimes {
     pub human_us: f64,
     pub physics_us: f64,
     pub record_us: f64,
+    /// The analytic reference of `comanip compare` (0 otherwise).
+    pub compare_us: f64,
     pub total_us: f64,
 }
 
@@ -292,7 +294,8 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     };
 
     let mut row = Row::new();
-    let mut times = [Duration::ZERO; 6];
+    // sense, agents, actuate, human, physics, record, comparison
+    let mut times = [Duration::ZERO; 7];
     let mut tick_times_us: Vec<f64> = vec![];
     let mut missed = 0u64;
     let mut max_sep: f64 = 0.0;
@@ -358,15 +361,19 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         // 4. human
         world.apply_human();
         let t4 = Instant::now();
+        // (comparison only) the analytic wrenches at this state; timed apart from physics
         if let Some(c) = comparison.as_mut() {
             c.before_step(&world, &torques);
         }
+        let t4b = Instant::now();
         // 5. physics
         let stepped = world.step();
+        let t5 = Instant::now();
         if let Some(c) = comparison.as_mut() {
             extras.compare = Some(c.after_step(&world));
         }
-        let t5 = Instant::now();
+        let t5b = Instant::now();
+        times[6] += (t4b - t4) + (t5b - t5);
         // 6. record (also the failing tick, so the recording shows what went wrong)
         row.fill(&world, &extras, &initial);
         if let Some(c) = csv.as_mut() {
@@ -398,8 +405,8 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             (t1, t2),
             (t2, t3),
             (t3, t4),
-            (t4, t5),
-            (t5, t6),
+            (t4b, t5),
+            (t5b, t6),
         ]
         .iter()
         .enumerate()
@@ -454,6 +461,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         human_us: per_tick(times[3]),
         physics_us: per_tick(times[4]),
         record_us: per_tick(times[5]),
+        compare_us: per_tick(times[6]),
         total_us: per_tick(times.iter().sum()),
     };
     let realtime = opts.realtime.then(|| {

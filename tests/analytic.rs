@@ -5,7 +5,7 @@
 mod common;
 
 use comanip::analytic::integrator::AnalyticSim;
-use comanip::analytic::{ChainModel, ChainState, internal_wrenches, solve};
+use comanip::analytic::{ChainModel, ChainState, solve};
 use comanip::math::{Vec3, Vec6};
 use comanip::run::build_agents;
 use comanip::world::World;
@@ -103,4 +103,151 @@ fn static_team_both_methods_balance_the_weight_and_agree() {
         assert!(closure < 1e-9 && closure_rapier < 1e-9);
         assert!(diff / scale < 1e-6);
     }
+}
+
+/// Overrides for a circular motion of Σ_h of radius `r` and period `t`, starting where the
+/// object is (the circle's centre is r to the −x side), ramped in over 1 s.
+fn circle(r: f64, t: f64) -> Vec<String> {
+    vec![
+        "team.low_level=\"track\"".into(),
+        "trajectory.kind=\"circle\"".into(),
+        format!("trajectory.centre_m=[{},0.0,0.94]", -r),
+        format!("trajectory.radius_m={r}"),
+        format!("trajectory.period_s={t}"),
+        "trajectory.ramp_s=1.0".into(),
+        "duration_s=4.0".into(),
+    ]
+}
+
+#[test]
+fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
+    println!(
+        "{:>2} {:>22} {:>10} {:>10} {:>10} {:>10} {:>11}",
+        "N", "motion", "f RMS", "f max", "m RMS", "m max", "int RMS [N]"
+    );
+    for n in [2usize, 3, 6] {
+        for (r, t, label) in [
+            (0.1, 4.0, "slow: r 0.1 m, T 4 s"),
+            (0.5, 3.8, "r 0.5 m, T 3.8 s"),
+            (1.5, 3.8, "paper: r 1.5 m, T 3.8 s"),
+        ] {
+            let mut o = circle(r, t);
+            o.push(format!("team.n={n}"));
+            if n > 3 {
+                o.push("object.mass_kg=10.0".into());
+            }
+            let o: Vec<&str> = o.iter().map(String::as_str).collect();
+            let scene = common::paper_scene(&o);
+            let dir = common::out_dir(&format!("compare_{n}_{r}"));
+            let outputs = comanip::record::Outputs::new(&dir, false, false);
+            let opts = comanip::run::RunOptions {
+                compare: true,
+                ..Default::default()
+            };
+            let s = comanip::run::run(&scene, &outputs, &opts).unwrap();
+            assert_eq!(s.status, "completed");
+            let c = s.compare.unwrap();
+            println!(
+                "{n:>2} {label:>22} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>11.3e}",
+                c.compare_force_rms_rel,
+                c.compare_force_max_rel,
+                c.compare_moment_rms_rel,
+                c.compare_moment_max_rel,
+                c.compare_internal_rms_N
+            );
+            // The aim of the issue: RMS below 1 %, max below 5 % of the RMS wrench.
+            assert!(c.compare_force_rms_rel < 0.01 && c.compare_moment_rms_rel < 0.01);
+            assert!(c.compare_force_max_rel < 0.05 && c.compare_moment_max_rel < 0.05);
+            assert_eq!(c.compare_singular_ticks, 0);
+        }
+    }
+}
+
+/// The analytic integrator and rapier from the same state with the same torques, over 1 s of
+/// the paper's circle; and the analytic integrator's energy balance.
+#[test]
+fn analytic_integrator_follows_rapier_and_balances_energy() {
+    let o = circle(1.5, 3.8);
+    let o: Vec<&str> = o.iter().map(String::as_str).collect();
+    let mut sim: Option<AnalyticSim> = None;
+    let mut worst_pos: f64 = 0.0;
+    let mut worst_q: f64 = 0.0;
+    let (mut work, mut e0, mut e1) = (0.0, 0.0, 0.0);
+    drive(&o, 1000, |tick, w, tau, f_h, stepped| {
+        let sim = sim.get_or_insert_with(|| {
+            AnalyticSim::new(ChainModel::from_world(w), ChainState::from_world(w), w.dt)
+        });
+        if !stepped {
+            if tick == 0 {
+                let (k, p) = sim.energy();
+                e0 = k + p;
+            }
+            // Power of the joint torques and of the human over the step (velocities after the
+            // step: the semi-implicit scheme's own work).
+            sim.step(tau, f_h);
+            let s = &sim.state;
+            let joint_power: f64 = tau.iter().zip(&s.qd).map(|(t, qd)| t.dot(qd)).sum();
+            let (_, v_h) = sim.human_point();
+            work += (joint_power + f_h.dot(&v_h)) * sim.dt;
+            let (k, p) = sim.energy();
+            e1 = k + p;
+        } else {
+            let st = ChainState::from_world(w);
+            worst_pos = worst_pos
+                .max((st.x_wo.translation.vector - sim.state.x_wo.translation.vector).norm());
+            for (a, b) in st.q.iter().zip(&sim.state.q) {
+                worst_q = worst_q.max((a - b).amax());
+            }
+        }
+    });
+    let moved = sim.as_ref().unwrap().state.x_wo.translation.vector - Vec3::new(0.0, 0.0, 0.94);
+    println!(
+        "over 1 s of the paper's circle (object moved {:.3} m): |p_o,rapier − p_o,analytic| ≤ {worst_pos:.2e} m (limit 1e-3), \
+         joints ≤ {worst_q:.2e} (limit 1e-2); energy: ΔE = {:.3} J vs work {work:.3} J, mismatch {:.2e} J = {:.2e} of the work (limit 2 %)",
+        moved.norm(),
+        e1 - e0,
+        (e1 - e0 - work).abs(),
+        (e1 - e0 - work).abs() / work.abs()
+    );
+    assert!(worst_pos < 1e-3 && worst_q < 1e-2);
+    assert!((e1 - e0 - work).abs() < 0.02 * work.abs());
+}
+
+/// The analytic engine runs a scene end to end with the same sensors, agents, recording and
+/// summary, and gives the same findings as rapier.
+#[test]
+fn analytic_engine_runs_the_scene_like_rapier() {
+    let common_o = ["duration_s=3.0", "human.desired_position_m=[0.2,-0.1,0.94]"];
+    let (r, _) = common::run_paper("engine_rapier", &common_o);
+    let mut o = common_o.to_vec();
+    o.push("physics.engine=\"analytic\"");
+    let (a, m) = common::run_paper("engine_analytic", &o);
+    println!(
+        "rapier / analytic: object moved {:.3e} / {:.3e} m; separation {:.1e} / {:.1e} m; Newton residual {:.1e} / {:.1e} N; \
+         ĥ_h error final {:.3?} / {:.3?} N; ĥ_int error {:.3?} / {:.3?}; RTF {:.1} / {:.1}",
+        r.max_object_displacement_m,
+        a.max_object_displacement_m,
+        r.max_grasp_separation_m,
+        a.max_grasp_separation_m,
+        r.max_newton_residual_force_N,
+        a.max_newton_residual_force_N,
+        r.human_wrench_est_error_final_N,
+        a.human_wrench_est_error_final_N,
+        r.internal_wrench_est_error_final_N,
+        a.internal_wrench_est_error_final_N,
+        r.real_time_factor,
+        a.real_time_factor
+    );
+    assert_eq!(a.status, "completed");
+    assert!(a.max_grasp_separation_m < 1e-6 && a.max_newton_residual_force_N < 1e-6);
+    assert!(
+        (a.max_object_displacement_m - r.max_object_displacement_m).abs()
+            < 0.1 * r.max_object_displacement_m
+    );
+    let (eh_r, eh_a) = (
+        r.human_wrench_est_error_final_N.unwrap(),
+        a.human_wrench_est_error_final_N.unwrap(),
+    );
+    assert!(eh_a < 3.0 && (eh_a - eh_r).abs() < 0.5);
+    assert!(m.rows.iter().all(|row| row.iter().all(|v| v.is_finite())));
 }

@@ -43,7 +43,13 @@ pub struct CompareSummary {
     pub compare_internal_rms_N: f64,
     /// Ticks at which the constraint Jacobian was rank deficient (a singular chain).
     pub compare_singular_ticks: u64,
+    /// The statistics skip this first stretch [s]: rapier's PGS starts without warm-start
+    /// impulses, and its first few steps are off by up to ~1 N·m (the plots show them).
+    pub compare_warmup_s: f64,
 }
+
+/// Length of the warm-up the statistics skip [s].
+pub const WARMUP_S: f64 = 0.05;
 
 /// The comparison of one run.
 pub struct Comparison {
@@ -88,6 +94,7 @@ impl Comparison {
     }
 
     /// After the step: compare with what rapier measured.
+    #[allow(clippy::needless_range_loop)] // grasps index parallel arrays
     pub fn after_step(&mut self, world: &World) -> CompareTick {
         let Some((sol, p_h)) = self.pending.take() else {
             return CompareTick::default();
@@ -114,12 +121,6 @@ impl Comparison {
         for i in 0..n {
             let fe = (top(&rapier[i]) - top(&analytic[i])).norm();
             let me = (bot(&rapier[i]) - bot(&analytic[i])).norm();
-            s.force_sq[i] += fe * fe;
-            s.moment_sq[i] += me * me;
-            s.force_max[i] = s.force_max[i].max(fe);
-            s.moment_max[i] = s.moment_max[i].max(me);
-            s.force_mag_sq[i] += top(&rapier[i]).norm_squared();
-            s.moment_mag_sq[i] += bot(&rapier[i]).norm_squared();
             tick.force_error.push(fe);
             tick.moment_error.push(me);
         }
@@ -130,6 +131,18 @@ impl Comparison {
             .zip(&ia)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
+        if world.time_s() <= WARMUP_S {
+            return tick;
+        }
+        for i in 0..n {
+            let (fe, me) = (tick.force_error[i], tick.moment_error[i]);
+            s.force_sq[i] += fe * fe;
+            s.moment_sq[i] += me * me;
+            s.force_max[i] = s.force_max[i].max(fe);
+            s.moment_max[i] = s.moment_max[i].max(me);
+            s.force_mag_sq[i] += top(&rapier[i]).norm_squared();
+            s.moment_mag_sq[i] += bot(&rapier[i]).norm_squared();
+        }
         s.internal_sq += tick.internal_error * tick.internal_error;
         s.ticks += 1;
         tick
@@ -160,6 +173,7 @@ impl Comparison {
             compare_moment_max_rel: worst(&s.moment_max, &s.moment_mag_sq, true),
             compare_internal_rms_N: (s.internal_sq / t).sqrt(),
             compare_singular_ticks: self.singular_ticks,
+            compare_warmup_s: WARMUP_S,
         })
     }
 }

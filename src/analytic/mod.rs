@@ -150,6 +150,8 @@ pub fn solve(
     let w = state.w_o;
     let mut max_sep: (f64, f64) = (0.0, 0.0);
     let zero = vec![0.0; n];
+    // NOTE: robots index parallel arrays (state, torques, grasps, rows of A).
+    #[allow(clippy::needless_range_loop)]
     for i in 0..nr {
         let qi = state.q[i].as_slice();
         let qdi = state.qd[i].as_slice();

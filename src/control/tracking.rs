@@ -2,8 +2,8 @@
 //! to drive the comparison with the analytic reference through real motions):
 //! q_d follows x_r,d of Σ_h by differential IK (damped pseudo-inverse, base and arm together,
 //! q̇_d = J⁺(ẋ_d + K_ik e)), and τ = M(q)(q̈_d + K_d(q̇_d − q̇) + K_p(q_d − q)) + C q̇ + g + η q̇
-//! + J_hᵀ h_share with h_share = (1/N)·(the object's inertial and gravity wrench at Σ_h for
-//! the desired motion).
+//! plus J_hᵀ h_share with h_share = (1/N)·(the object's inertial and gravity wrench at Σ_h
+//! for the desired motion).
 
 use nalgebra::{DMatrix, DVector};
 

@@ -359,7 +359,9 @@ impl Default for HoldGains {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Physics {
-    /// `rapier` (the only engine of the simulator core).
+    /// `rapier`, or `analytic`: the Udwadia–Kalaba closed chain integrated semi-implicitly with
+    /// Baumgarte-stabilised grasps (the paper's own method; `substeps` and `pgs_iterations`
+    /// are then unused).
     pub engine: String,
     /// Tick = control period = physics step [s].
     pub dt_s: f64,

@@ -122,10 +122,13 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
-    if s.physics.engine != "rapier" {
+    if !matches!(s.physics.engine.as_str(), "rapier" | "analytic") {
         return err(
             "physics.engine",
-            format!("expected \"rapier\", found {:?}", s.physics.engine),
+            format!(
+                "expected \"rapier\" or \"analytic\", found {:?}",
+                s.physics.engine
+            ),
         );
     }
     if s.physics.substeps < 1 {

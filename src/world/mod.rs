@@ -86,6 +86,12 @@ pub struct World {
     pub tick: u64,
     pub dt: f64,
     substeps: usize,
+    /// `physics.engine = "analytic"`: the Udwadia–Kalaba integrator steps the chain and its
+    /// state is written back into the rapier bodies, which then only hold the state (so sensors,
+    /// recording and checks are the same code for both engines).
+    analytic: Option<Box<crate::analytic::integrator::AnalyticSim>>,
+    /// Joint torques applied this tick, per robot (what the analytic engine integrates).
+    applied_torques: Vec<DVector<f64>>,
 }
 
 /// Loads the robot model a scene names.
@@ -211,6 +217,8 @@ impl World {
             tick: 0,
             dt: scene.physics.dt_s,
             substeps: scene.physics.substeps,
+            analytic: None,
+            applied_torques: vec![],
         };
 
         let i_o = &object_spec.inertia;
@@ -324,6 +332,15 @@ impl World {
             separations: vec![(0.0, 0.0); world.robots.len()],
             ..Truth::default()
         };
+        world.applied_torques = vec![DVector::zeros(n); world.robots.len()];
+        if scene.physics.engine == "analytic" {
+            use crate::analytic::{ChainModel, ChainState, integrator::AnalyticSim};
+            world.analytic = Some(Box::new(AnalyticSim::new(
+                ChainModel::from_world(&world),
+                ChainState::from_world(&world),
+                world.dt,
+            )));
+        }
         Ok((world, setups))
     }
 
@@ -362,6 +379,7 @@ impl World {
         }
         let parents: Vec<Option<usize>> = self.model.joints.iter().map(|j| j.parent).collect();
         self.robots[i].apply_torques(tau, &mut self.bodies, &parents);
+        self.applied_torques[i].copy_from(tau);
         saturated
     }
 
@@ -422,6 +440,9 @@ impl World {
         let x0 = self.object_pose();
         let com0 = x0.translation.vector;
         let (p_h0, _) = self.human_point();
+        if self.analytic.is_some() {
+            return self.step_analytic(&p_h0, com0, (v0, w0), &x0);
+        }
         self.pipeline.step(
             vec_from_na(&self.gravity),
             &self.params,
@@ -464,6 +485,58 @@ impl World {
             applied += w.about(&com0);
         }
         applied += crate::math::transport_wrench(&self.truth.human_wrench, &p_h0, &com0);
+        let inertial = stack(
+            &(m * (v1 - v0) / self.dt),
+            &(i_w * (w1 - w0) / self.dt + w0.cross(&(i_w * w0))),
+        );
+        self.truth.newton_residual = inertial - applied;
+        self.check_finite()
+    }
+
+    /// The analytic engine's step: integrate, write the state back, fill the truth.
+    fn step_analytic(
+        &mut self,
+        p_h0: &Vec3,
+        com0: Vec3,
+        (v0, w0): (Vec3, Vec3),
+        x0: &Iso3,
+    ) -> Result<(), NonFinite> {
+        let f_h = self.truth.human_wrench.fixed_rows::<3>(0).into_owned();
+        let sim = self.analytic.as_mut().expect("analytic engine");
+        let sol = sim.step(&self.applied_torques, &f_h);
+        let state = sim.state.clone();
+        self.tick += 1;
+        if !state
+            .q
+            .iter()
+            .chain(&state.qd)
+            .all(|v| v.iter().all(|x| x.is_finite()))
+        {
+            return Err(NonFinite {
+                tick: self.tick,
+                time_s: self.time_s(),
+                quantity: "joint state (analytic engine)".into(),
+            });
+        }
+        for i in 0..self.robots.len() {
+            self.set_joint_state(i, state.q[i].as_slice(), state.qd[i].as_slice());
+        }
+        self.set_object_state(&state.x_wo, &state.v_o, &state.w_o);
+        self.truth.grasp_wrenches = sol.wrenches_at(p_h0);
+        self.truth.separations = self
+            .grasp_frames()
+            .iter()
+            .map(|(a, b)| separation(a, b))
+            .collect();
+        let m = self.object_spec.mass_kg;
+        let r = x0.rotation.to_rotation_matrix().into_inner();
+        let i_w = r * self.object_spec.inertia * r.transpose();
+        let mut applied = stack(&(m * self.gravity), &Vec3::zeros());
+        for g in &sol.grasp {
+            applied += g.about(&com0);
+        }
+        applied += crate::math::transport_wrench(&self.truth.human_wrench, p_h0, &com0);
+        let (v1, w1) = (state.v_o, state.w_o);
         let inertial = stack(
             &(m * (v1 - v0) / self.dt),
             &(i_w * (w1 - w0) / self.dt + w0.cross(&(i_w * w0))),
