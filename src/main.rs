@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, bail};
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 
 use comanip::record::Outputs;
 use comanip::run::{RunOptions, run};
@@ -26,19 +26,8 @@ struct Cli {
 enum Command {
     /// Simulate a scene headless; writes run.rrd, metrics.csv and summary.json.
     Run {
-        scene: PathBuf,
-        /// Output directory (default: runs/<scene name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override the scene's duration [s].
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Override any scene key, e.g. --set team.n=6 --set graph.topology=ring.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Replace the files of a non-empty output directory.
-        #[arg(long)]
-        force: bool,
+        #[command(flatten)]
+        run: RunArgs,
         /// Pace the ticks to the wall clock and report missed deadlines.
         #[arg(long)]
         realtime: bool,
@@ -46,15 +35,8 @@ enum Command {
     /// Run a scene in rapier and compare, every tick, its grasp wrenches with the analytic
     /// (Udwadia–Kalaba) ones at the same state and torques.
     Compare {
-        scene: PathBuf,
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        duration: Option<f64>,
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        #[arg(long)]
-        force: bool,
+        #[command(flatten)]
+        run: RunArgs,
     },
     /// Validate a scene and print it with every default resolved.
     Check {
@@ -79,6 +61,24 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+}
+
+/// What `run` and `compare` share.
+#[derive(Args)]
+struct RunArgs {
+    scene: PathBuf,
+    /// Output directory (default: runs/<scene name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override the scene's duration [s].
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Override any scene key, e.g. --set team.n=6 --set graph.topology=ring.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Replace the files of a non-empty output directory.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Refuses to write into a non-empty directory unless `force`; creates it otherwise.
@@ -115,21 +115,8 @@ fn real_main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.command {
-        Command::Compare {
-            scene,
-            out,
-            duration,
-            set,
-            force,
-        } => run_command(scene, out, duration, set, force, false, true),
-        Command::Run {
-            scene,
-            out,
-            duration,
-            set,
-            force,
-            realtime,
-        } => run_command(scene, out, duration, set, force, realtime, false),
+        Command::Compare { run } => run_command(run, false, true),
+        Command::Run { run, realtime } => run_command(run, realtime, false),
         Command::Check { scene, set } => {
             let scene = Scene::load(&scene, &set)?;
             // Building the world also checks that every grasp is reachable.
@@ -151,16 +138,14 @@ fn real_main() -> anyhow::Result<()> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_command(
-    scene: PathBuf,
-    out: Option<PathBuf>,
-    duration: Option<f64>,
-    mut set: Vec<String>,
-    force: bool,
-    realtime: bool,
-    compare: bool,
-) -> anyhow::Result<()> {
+fn run_command(args: RunArgs, realtime: bool, compare: bool) -> anyhow::Result<()> {
+    let RunArgs {
+        scene,
+        out,
+        duration,
+        mut set,
+        force,
+    } = args;
     if let Some(d) = duration {
         set.push(format!("duration_s={d}"));
     }

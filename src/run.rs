@@ -26,7 +26,7 @@ use crate::control::bus::Bus;
 use crate::control::graph::Graph;
 use crate::control::robot_agent::RobotAgent;
 use crate::control::trajectory_observer::chi_error;
-use crate::math::{Vec3, Vec6};
+use crate::math::Vec6;
 use crate::record::rrd::{RecordError, RrdWriter};
 use crate::record::signals::TickExtras;
 use crate::record::{MetricsCsv, Outputs, Row};
@@ -486,10 +486,15 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         robots: n,
         status: status.into(),
         error: failure.as_ref().map(|e| e.to_string()),
-        controller:
-            "wrench observer (28)-(38), leader publishes x_v = x_r,d, followers observer (39); \
-                     low level: hold (joint PD + gravity compensation + 1/N of the object's weight)"
-                .into(),
+        controller: format!(
+            "wrench observer (28)-(38); leader publishes x_v = x_r,d (no shared-control layer yet); \
+             followers: observer (39); low level: {}",
+            if scene.team.low_level == "track" {
+                "joint-space tracking of x_r,d (differential IK + computed torque)"
+            } else {
+                "hold (joint PD + gravity compensation + 1/N of the object's weight)"
+            }
+        ),
         ticks: done,
         sim_time_s: sim_time,
         wall_time_s: wall,
@@ -521,9 +526,4 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     std::fs::write(&outputs.summary, json + "\n").map_err(io(&outputs.summary))?;
     Ok(summary)
-}
-
-/// Object start position helper for tests.
-pub fn initial_object_position(scene: &Scene) -> Vec3 {
-    Vec3::from(scene.object.position_m)
 }

@@ -7,37 +7,6 @@ mod common;
 use comanip::analytic::integrator::AnalyticSim;
 use comanip::analytic::{ChainModel, ChainState, solve};
 use comanip::math::{Vec3, Vec6};
-use comanip::run::build_agents;
-use comanip::world::World;
-use nalgebra::DVector;
-
-/// Steps the team `ticks` times with its agents; calls `each(tick, world, torques, f_h,
-/// stepped)` before every physics step (`stepped = false`) and after it (`true`).
-fn drive(
-    overrides: &[&str],
-    ticks: usize,
-    mut each: impl FnMut(usize, &World, &[DVector<f64>], &Vec3, bool),
-) {
-    let scene = common::paper_scene(overrides);
-    let (mut world, setups) = World::build(&scene).unwrap();
-    let n = world.robots.len();
-    let mut agents = build_agents(&scene, setups);
-    for tick in 0..ticks {
-        let sensors: Vec<_> = (0..n).map(|i| world.sense(i)).collect();
-        world.clear_forces();
-        let mut torques = vec![];
-        for (i, a) in agents.iter_mut().enumerate() {
-            let mut tau = a.step(&sensors[i], &[]).torques;
-            world.actuate(i, &mut tau);
-            torques.push(tau);
-        }
-        world.apply_human();
-        let f_h = world.truth.human_wrench.fixed_rows::<3>(0).into_owned();
-        each(tick, &world, &torques, &f_h, false);
-        world.step().unwrap();
-        each(tick, &world, &torques, &f_h, true);
-    }
-}
 
 #[test]
 fn static_team_both_methods_balance_the_weight_and_agree() {
@@ -50,7 +19,7 @@ fn static_team_both_methods_balance_the_weight_and_agree() {
         let (mut balance_analytic, mut balance_rapier, mut closure, mut closure_rapier) =
             (0.0, 0.0, 0.0, 0.0);
         let mut chain = None;
-        drive(
+        common::drive(
             &[
                 &n_s,
                 &mass,
@@ -173,7 +142,7 @@ fn analytic_integrator_follows_rapier_and_balances_energy() {
     let mut worst_pos: f64 = 0.0;
     let mut worst_q: f64 = 0.0;
     let (mut work, mut e0, mut e1) = (0.0, 0.0, 0.0);
-    drive(&o, 1000, |tick, w, tau, f_h, stepped| {
+    common::drive(&o, 1000, |tick, w, tau, f_h, stepped| {
         let sim = sim.get_or_insert_with(|| {
             AnalyticSim::new(ChainModel::from_world(w), ChainState::from_world(w), w.dt)
         });

@@ -9,9 +9,7 @@ use comanip::control::reference::Reference;
 use comanip::control::trajectory_observer::{Chi, TrajectoryObserver, predict};
 use comanip::control::wrench_observer::HumanWrenchConsensus;
 use comanip::math::{Iso3, Vec6};
-use comanip::run::build_agents;
 use comanip::scene::TrajectorySpec;
-use comanip::world::World;
 use rand::{Rng, SeedableRng};
 
 /// The paper's band for the human-wrench estimate, from the scene (3 N by default).
@@ -120,26 +118,22 @@ fn human_wrench_estimate_follows_a_ramp_and_the_papers_spring_damper() {
 
 #[test]
 fn internal_wrenches_sum_to_zero() {
-    let scene = common::paper_scene(&["human.desired_position_m=[0.2,-0.1,0.94]"]);
-    let (mut world, setups) = World::build(&scene).unwrap();
-    let mut agents = build_agents(&scene, setups);
     let mut worst_sum: f64 = 0.0;
     let mut scale: f64 = 0.0;
-    for _ in 0..500 {
-        let sensors: Vec<_> = (0..3).map(|i| world.sense(i)).collect();
-        world.clear_forces();
-        for (i, a) in agents.iter_mut().enumerate() {
-            let mut tau = a.step(&sensors[i], &[]).torques;
-            world.actuate(i, &mut tau);
-        }
-        world.apply_human();
-        world.step().unwrap();
-        let h = &world.truth.grasp_wrenches;
-        let mean: Vec6 = h.iter().sum::<Vec6>() / 3.0;
-        let sum: Vec6 = h.iter().map(|hi| hi - mean).sum();
-        worst_sum = worst_sum.max(sum.norm());
-        scale = scale.max(h.iter().map(|x| x.norm()).fold(0.0, f64::max));
-    }
+    common::drive(
+        &["human.desired_position_m=[0.2,-0.1,0.94]"],
+        500,
+        |_, w, _, _, stepped| {
+            if !stepped {
+                return;
+            }
+            let h = &w.truth.grasp_wrenches;
+            let mean: Vec6 = h.iter().sum::<Vec6>() / h.len() as f64;
+            let sum: Vec6 = h.iter().map(|hi| hi - mean).sum();
+            worst_sum = worst_sum.max(sum.norm());
+            scale = scale.max(h.iter().map(|x| x.norm()).fold(0.0, f64::max));
+        },
+    );
     println!(
         "|Σ h_int,i| ≤ {worst_sum:.2e} with |h_i| up to {scale:.1} (rounding: 1e-12 relative)"
     );

@@ -10,7 +10,7 @@ use std::sync::atomic::AtomicBool;
 
 use comanip::math::Vec3;
 use comanip::record::Outputs;
-use comanip::run::{RunOptions, build_agents, run};
+use comanip::run::{RunOptions, run};
 use comanip::world::World;
 
 fn rerun_verify(path: &std::path::Path) {
@@ -95,21 +95,11 @@ fn paper_scene_holds_still_for_20_s_and_its_recording_reads_back() {
 
 /// Steps the hold team for `ticks` ticks, calling `each` after every step.
 fn hold_run(overrides: &[&str], ticks: usize, mut each: impl FnMut(usize, &World)) {
-    let scene = common::paper_scene(overrides);
-    let (mut world, setups) = World::build(&scene).unwrap();
-    let n = world.robots.len();
-    let mut agents = build_agents(&scene, setups);
-    for tick in 0..ticks {
-        let sensors: Vec<_> = (0..n).map(|i| world.sense(i)).collect();
-        world.clear_forces();
-        for (i, a) in agents.iter_mut().enumerate() {
-            let mut tau = a.step(&sensors[i], &[]).torques;
-            world.actuate(i, &mut tau);
+    common::drive(overrides, ticks, |tick, w, _, _, stepped| {
+        if stepped {
+            each(tick, w)
         }
-        world.apply_human();
-        world.step().unwrap();
-        each(tick, &world);
-    }
+    });
 }
 
 /// Σ f_i + f_h + m g (world) after the last step [N].

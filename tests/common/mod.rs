@@ -104,3 +104,32 @@ pub fn run_paper(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metr
     let m = Metrics::read(outputs.metrics.as_ref().unwrap());
     (s, m)
 }
+
+/// Steps the paper scene (with overrides) `ticks` times with its agents, without the bus (the
+/// agents see empty inboxes); calls `each(tick, world, torques, f_h, stepped)` before every
+/// physics step (`stepped = false`) and after it (`true`).
+pub fn drive(
+    overrides: &[&str],
+    ticks: usize,
+    mut each: impl FnMut(usize, &comanip::world::World, &[nalgebra::DVector<f64>], &Vec3, bool),
+) {
+    let scene = paper_scene(overrides);
+    let (mut world, setups) = comanip::world::World::build(&scene).unwrap();
+    let n = world.robots.len();
+    let mut agents = comanip::run::build_agents(&scene, setups);
+    for tick in 0..ticks {
+        let sensors: Vec<_> = (0..n).map(|i| world.sense(i)).collect();
+        world.clear_forces();
+        let mut torques = vec![];
+        for (i, a) in agents.iter_mut().enumerate() {
+            let mut tau = a.step(&sensors[i], &[]).torques;
+            world.actuate(i, &mut tau);
+            torques.push(tau);
+        }
+        world.apply_human();
+        let f_h = world.truth.human_wrench.fixed_rows::<3>(0).into_owned();
+        each(tick, &world, &torques, &f_h, false);
+        world.step().unwrap();
+        each(tick, &world, &torques, &f_h, true);
+    }
+}
