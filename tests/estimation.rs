@@ -244,7 +244,7 @@ fn followers_track_the_leaders_circle_in_finite_time_on_a_line_of_six() {
     let (mu1, mu2, dt) = (30.0, 25.0, 1e-3);
     // Followers start from rest at the origin: 1.8 m and 2.5 m/s away from the leader.
     let mut obs: Vec<TrajectoryObserver> = (1..n)
-        .map(|_| TrajectoryObserver::new(mu1, mu2, 3.0, [Vec6::zeros(); 3]))
+        .map(|_| TrajectoryObserver::new(mu1, mu2, 5.0, [Vec6::zeros(); 3]))
         .collect();
     // λ_min(H), H = L_followers + diag(b): the linear part is Hurwitz when μ₁ λ_min ≥ ½.
     let mut h = g.laplacian().view((1, 1), (n - 1, n - 1)).into_owned();
@@ -298,7 +298,7 @@ fn followers_track_the_leaders_circle_in_finite_time_on_a_line_of_six() {
          worst after 10 s {floor:.3} m (circle r = 1.5 m at 2.5 m/s)"
     );
     assert!(last_out < 3.0);
-    assert!(floor < 0.15);
+    assert!(floor < 0.06);
 }
 
 #[test]

@@ -21,6 +21,9 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 use crate::control::care::solve_care;
 use crate::math::Vec6;
 
+/// Explicit-Euler substeps of the observer per tick.
+pub const SUBSTEPS: usize = 10;
+
 /// χ = [x; ẋ; ẍ], each `[p; rotation vector]` in SI units.
 pub type Chi = [Vec6; 3];
 

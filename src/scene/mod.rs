@@ -288,7 +288,7 @@ pub struct Gains {
     /// Follower observer gains μ₁, μ₂ (eq. 39).
     pub mu1: f64,
     pub mu2: f64,
-    /// Bandwidth ω of the weights that choose P_χ of (39) [rad/s]: P₃⁻¹ solves the triple
+    /// Bandwidth ω of the weights that choose P_χ of (39) [rad/s] (default 5): P₃⁻¹ solves the triple
     /// integrator's Riccati equation with Q = diag(ω⁶, ω⁴, ω²) (not in the paper, which only
     /// asks P_χ > 0).
     pub observer_bandwidth: f64,
@@ -326,7 +326,7 @@ impl Default for Gains {
             gamma: 300.0,
             mu1: 30.0,
             mu2: 25.0,
-            observer_bandwidth: 3.0,
+            observer_bandwidth: 5.0,
             k_f: 0.5,
             k_c: 1.0,
             k_p: 1.0,

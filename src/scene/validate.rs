@@ -93,14 +93,14 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     let k3 =
         crate::control::trajectory_observer::triple_integrator_p_inv(s.gains.observer_bandwidth)
             [(2, 2)];
-    let fastest = s.gains.mu1 * lmax * k3 * s.physics.dt_s;
+    let h = s.physics.dt_s / crate::control::trajectory_observer::SUBSTEPS as f64;
+    let fastest = s.gains.mu1 * lmax * k3 * h;
     if fastest > 1.5 {
         return err(
             "gains.observer_bandwidth",
             format!(
-                "the followers' observer would be unstable at dt = {} s: μ₁·λ_max(H)·k₃·dt = {fastest:.2} > 1.5 \
-                 (λ_max(H) = {lmax:.2} for this graph); lower gains.observer_bandwidth or gains.mu1",
-                s.physics.dt_s
+                "the followers' observer would be unstable at its substep {h} s: μ₁·λ_max(H)·k₃·h = {fastest:.2} > 1.5 \
+                 (λ_max(H) = {lmax:.2} for this graph); lower gains.observer_bandwidth or gains.mu1"
             ),
         );
     }
