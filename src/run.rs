@@ -26,7 +26,7 @@ use crate::control::bus::Bus;
 use crate::control::graph::Graph;
 use crate::control::robot_agent::RobotAgent;
 use crate::control::trajectory_observer::chi_error;
-use crate::math::Vec6;
+use crate::math::{Vec3, Vec6};
 use crate::record::rrd::{RecordError, RrdWriter};
 use crate::record::signals::TickExtras;
 use crate::record::{MetricsCsv, Outputs, Row};
@@ -114,6 +114,12 @@ pub struct Summary {
     pub human_wrench_est_band_N: f64,
     /// Worst robot, mean of ‖ĥ_int,i − h_int,i‖ over the last second [N, N·m mixed norm].
     pub internal_wrench_est_error_final_N: Option<f64>,
+    /// First time the leader's confidence index I_c became 1 [s] (null: never, or no
+    /// shared-control layer).
+    pub t_confidence_s: Option<f64>,
+    /// Largest of ‖k̂_h − k_h‖/‖k_h‖, ‖d̂_h − d_h‖/‖d_h‖, ‖p̂_h,d − p_h,d‖/‖p_h,d‖, averaged over
+    /// the last second.
+    pub human_params_rel_error_final: Option<f64>,
     /// Worst follower, mean of ‖^iχ̂_v − χ_v‖ over the last second (all 18 entries; the
     /// acceleration entries chatter by about μ₂·dt).
     pub trajectory_est_error_final: Option<f64>,
@@ -193,6 +199,15 @@ fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> E
     e
 }
 
+/// max(‖k̂ − k‖/‖k‖, ‖d̂ − d‖/‖d‖, ‖p̂_h,d − p_h,d‖/‖p_h,d‖) for π = [d; k; K p_h,d].
+pub fn human_params_rel_error(pi_hat: &[f64; 9], truth: &[f64; 9]) -> f64 {
+    use crate::control::human_rls::{Pi, split};
+    let (kh, dh, ph) = split(&Pi::from_column_slice(pi_hat));
+    let (k, d, p) = split(&Pi::from_column_slice(truth));
+    let rel = |a: Vec3, b: Vec3| (a - b).norm() / b.norm().max(1e-12);
+    rel(kh, k).max(rel(dh, d)).max(rel(ph, p))
+}
+
 /// Accumulates the summary's estimation figures.
 #[derive(Default)]
 struct EstimateStats {
@@ -257,6 +272,15 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     extras.set_estimates(n);
     let leader = scene.team.leader - 1;
     let mut est_stats = EstimateStats::default();
+    let (mut params_err_sum, mut params_ticks) = (0.0, 0u64);
+    // The leader's layer is named from the first tick on, so its signals exist from the start.
+    if let Some(l) = agents[leader]
+        .telemetry()
+        .leader
+        .or_else(|| (scene.team.leader_layer == "shared_control").then(Default::default))
+    {
+        extras.leader = Some((l, world.human.parameters(0.0), Vec6::zeros()));
+    }
     let last_second_from = ticks.saturating_sub((1.0 / scene.physics.dt_s).round() as u64);
     let mut comparison = opts
         .compare
@@ -348,6 +372,15 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         extras.chi_est_error = errors.chi;
         extras.human_est = errors.human_est;
         extras.internal_true = errors.internal_true;
+        let lt = agents[leader].telemetry();
+        if let (Some(l), Some(chi)) = (lt.leader, lt.chi_v) {
+            let truth = world.human.parameters(world.time_s());
+            if tick >= last_second_from {
+                params_err_sum += human_params_rel_error(&l.pi_hat, &truth);
+                params_ticks += 1;
+            }
+            extras.leader = Some((l, truth, chi[0]));
+        }
         let t2 = Instant::now();
         // 3. actuate
         world.clear_forces();
@@ -522,6 +555,9 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         phase_us_per_tick: phase,
         realtime,
         compare: comparison.as_ref().and_then(|c| c.summary()),
+        t_confidence_s: agents[leader].telemetry().t_confidence,
+        human_params_rel_error_final: (params_ticks > 0)
+            .then(|| params_err_sum / params_ticks as f64),
     };
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     std::fs::write(&outputs.summary, json + "\n").map_err(io(&outputs.summary))?;

@@ -79,6 +79,7 @@ fn static_team_both_methods_balance_the_weight_and_agree() {
 fn circle(r: f64, t: f64) -> Vec<String> {
     vec![
         "team.low_level=\"track\"".into(),
+        "team.leader_layer=\"reference\"".into(),
         "trajectory.kind=\"circle\"".into(),
         format!("trajectory.centre_m=[{},0.0,0.94]", -r),
         format!("trajectory.radius_m={r}"),

@@ -59,6 +59,10 @@ pub struct Telemetry {
     pub internal_wrench: Option<Vec6>,
     /// The χ_v this robot uses (the leader's own, a follower's estimate).
     pub chi_v: Option<[Vec6; 3]>,
+    /// The leader's shared-control layer.
+    pub leader: Option<crate::control::shared_control::SharedControlTelemetry>,
+    /// First time the leader's confidence index became 1 [s].
+    pub t_confidence: Option<f64>,
 }
 
 /// A controller of one robot.

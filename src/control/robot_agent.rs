@@ -13,6 +13,7 @@ use nalgebra::DVector;
 use super::agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup, Telemetry};
 use super::hold::HoldLaw;
 use super::reference::Reference;
+use super::shared_control::SharedControl;
 use super::tracking::TrackingLaw;
 use super::trajectory_observer::{Chi, TrajectoryObserver, predict};
 use super::wrench_observer::WrenchObserver;
@@ -24,17 +25,20 @@ use crate::scene::Scene;
 const OWN_HISTORY: usize = 256;
 
 enum Role {
-    Leader { reference: Reference },
-    Follower { observer: TrajectoryObserver },
+    Leader {
+        reference: Reference,
+        /// The shared-control layer (8)–(25); `None`: x_v = x_r,d.
+        shared: Option<Box<SharedControl>>,
+    },
+    Follower {
+        observer: TrajectoryObserver,
+    },
 }
 
 /// The low-level law.
 enum LowLevel {
     Hold(HoldLaw),
-    Track {
-        law: TrackingLaw,
-        reference: Reference,
-    },
+    Track(TrackingLaw),
 }
 
 pub struct RobotAgent {
@@ -45,6 +49,8 @@ pub struct RobotAgent {
     /// Latest ^jχ̂_v heard from each neighbour with the tick it is valid at (index into
     /// setup.neighbours).
     heard_chi: Vec<Option<(u64, Chi)>>,
+    /// `leader_layer = "reference"`: x_v = x_r,d, known to every robot.
+    track_reference: Option<Reference>,
     /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
     own_history: std::collections::VecDeque<(u64, Vec6)>,
     telemetry: Telemetry,
@@ -66,25 +72,37 @@ impl RobotAgent {
             .pose;
         let reference = Reference::from_spec(&scene.trajectory, &initial);
         let low_level = if scene.team.low_level == "track" {
-            LowLevel::Track {
-                law: TrackingLaw::new(&setup),
-                reference: reference.clone(),
-            }
+            LowLevel::Track(TrackingLaw::new(&setup))
         } else {
             LowLevel::Hold(hold)
         };
         let role = if setup.is_leader {
-            Role::Leader { reference }
+            let shared = (scene.team.leader_layer == "shared_control").then(|| {
+                let x0 = crate::math::stack(
+                    &initial.translation.vector,
+                    &crate::math::rotation_log(&initial.rotation),
+                );
+                Box::new(SharedControl::new(scene, reference.clone(), x0))
+            });
+            Role::Leader { reference, shared }
         } else {
-            // Followers start from the scene's reference at t = 0: it is part of the task
-            // specification every robot has; the observer then tracks the leader.
+            // Followers start from what the leader publishes at t = 0, which every robot can
+            // compute: x_r,d(0) when the leader publishes the reference, the object's pose at
+            // rest when it runs the virtual object. The observer then tracks the leader.
+            let start = if scene.team.leader_layer == "reference" {
+                reference.chi(0.0)
+            } else {
+                [
+                    crate::math::stack(
+                        &initial.translation.vector,
+                        &crate::math::rotation_log(&initial.rotation),
+                    ),
+                    crate::math::Vec6::zeros(),
+                    crate::math::Vec6::zeros(),
+                ]
+            };
             Role::Follower {
-                observer: TrajectoryObserver::new(
-                    g.mu1,
-                    g.mu2,
-                    g.observer_bandwidth,
-                    reference.chi(0.0),
-                ),
+                observer: TrajectoryObserver::new(g.mu1, g.mu2, g.observer_bandwidth, start),
             }
         };
         let k = setup.neighbours.len();
@@ -94,6 +112,8 @@ impl RobotAgent {
             wrench,
             role,
             heard_chi: vec![None; k],
+            track_reference: (scene.team.leader_layer == "reference")
+                .then(|| Reference::from_spec(&scene.trajectory, &initial)),
             own_history: std::collections::VecDeque::with_capacity(OWN_HISTORY),
             telemetry: Telemetry::default(),
         }
@@ -143,7 +163,14 @@ impl Agent for RobotAgent {
         let aged =
             |h: &Option<(u64, Chi)>| h.map(|(t, c)| predict(&c, (now - t.min(now)) as f64 * dt));
         let chi = match &mut self.role {
-            Role::Leader { reference } => reference.chi(s.time_s),
+            Role::Leader { reference, shared } => match shared {
+                Some(sc) => {
+                    let p_h = frame.pose.translation.vector;
+                    let v_h = frame.twist.fixed_rows::<3>(0).into_owned();
+                    sc.step(s.time_s, dt, &p_h, &v_h, &est.human)
+                }
+                None => reference.chi(s.time_s),
+            },
             Role::Follower { observer } => {
                 // Publish the estimate valid now, then integrate it to the next tick.
                 let valid_now = observer.chi;
@@ -163,12 +190,28 @@ impl Agent for RobotAgent {
         };
         let torques: DVector<f64> = match &mut self.low_level {
             LowLevel::Hold(h) => h.torques(&self.setup, s, &frame),
-            LowLevel::Track { law, reference } => law.torques(&self.setup, s, &frame, reference),
+            LowLevel::Track(law) => {
+                // With x_v = x_r,d every robot knows its target exactly (the task is common
+                // knowledge); otherwise it tracks its own χ_v (the leader's, or its estimate).
+                let target = match (&self.role, self.track_reference.as_ref()) {
+                    (_, Some(r)) => r.chi(s.time_s),
+                    _ => chi,
+                };
+                law.torques(&self.setup, s, &frame, &target)
+            }
+        };
+        let (leader, t_confidence) = match &self.role {
+            Role::Leader {
+                shared: Some(sc), ..
+            } => (Some(sc.telemetry.clone()), sc.t_confidence),
+            _ => (None, None),
         };
         self.telemetry = Telemetry {
             human_wrench: Some(est.human),
             internal_wrench: Some(est.internal),
             chi_v: Some(chi),
+            leader,
+            t_confidence,
         };
         let mut message = self.setup.pose_message(s.tick, &frame);
         message.human_wrench = Some(est.human);

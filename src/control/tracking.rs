@@ -1,6 +1,6 @@
 //! A joint-space tracking law (a stand-in until the adaptive controller (41)–(47) exists, used
-//! to drive the comparison with the analytic reference through real motions):
-//! q_d follows x_r,d of Σ_h by differential IK (damped pseudo-inverse, base and arm together,
+//! to drive the comparison with the analytic reference through real motions, and as the
+//! "ideal tracker" of x_v): q_d follows the robot's χ_v of Σ_h by differential IK (damped pseudo-inverse, base and arm together,
 //! q̇_d = J⁺(ẋ_d + K_ik e)), and τ = M(q)(q̈_d + K_d(q̇_d − q̇) + K_p(q_d − q)) + C q̇ + g + η q̇
 //! plus J_hᵀ h_share with h_share = (1/N)·(the object's inertial and gravity wrench at Σ_h
 //! for the desired motion).
@@ -8,7 +8,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::agent::{LocalSensors, RobotSetup};
-use super::reference::Reference;
+use super::trajectory_observer::{Chi, predict};
 use crate::math::{Vec6, stack};
 use crate::model::dynamics::{crba, rnea};
 use crate::model::ik::pose_error;
@@ -37,17 +37,18 @@ impl TrackingLaw {
         }
     }
 
-    /// Advances q_d by one tick towards the reference at `t` and returns the joint torques.
+    /// Advances q_d by one tick towards `chi_now` (the robot's χ_v, valid now) and returns the
+    /// joint torques.
     pub fn torques(
         &mut self,
         setup: &RobotSetup,
         s: &LocalSensors,
         frame: &FrameState,
-        reference: &Reference,
+        chi_now: &Chi,
     ) -> DVector<f64> {
         let dt = setup.dt_s;
         let n = setup.model.ndof();
-        let chi = reference.chi(s.time_s + dt);
+        let chi = predict(chi_now, dt);
         let target = crate::math::Iso3::from_parts(
             chi[0].fixed_rows::<3>(0).into_owned().into(),
             crate::math::Quat::from_scaled_axis(chi[0].fixed_rows::<3>(3).into_owned()),
@@ -73,7 +74,7 @@ impl TrackingLaw {
         let acc = &self.qdd_d + (&self.qd_d - &s.qd) * kd + (&self.q_d - &s.q) * kp;
         // The object's wrench for the desired motion at Σ_h, shared equally (orientation fixed).
         let o = &setup.object;
-        let a_d = chi[2].fixed_rows::<3>(0).into_owned();
+        let a_d = chi_now[2].fixed_rows::<3>(0).into_owned();
         let f = o.mass_kg * (a_d - setup.gravity);
         let r_hc = frame.pose.rotation * o.com_in_h;
         let share: Vec6 = stack(&f, &r_hc.cross(&f)) / setup.team_size as f64;

@@ -18,6 +18,12 @@ pub struct TickExtras {
     pub internal_true: Vec<Vec6>,
     /// rapier vs analytic errors of this tick (`comanip compare`).
     pub compare: Option<crate::analytic::compare::CompareTick>,
+    /// The leader's shared-control layer, with the true π_h(t) beside its estimate.
+    pub leader: Option<(
+        crate::control::shared_control::SharedControlTelemetry,
+        [f64; 9],
+        Vec6,
+    )>,
 }
 
 impl TickExtras {
@@ -114,6 +120,33 @@ impl Row {
             );
             let hi = extras.internal_true.get(i).copied().unwrap_or_default();
             self.put(|| format!("plots/robot_{r}/internal_wrench_N"), hi.norm());
+        }
+        if let Some((l, truth, x_v)) = &extras.leader {
+            const NAMES: [&str; 9] = [
+                "d_x", "d_y", "d_z", "k_x", "k_y", "k_z", "kp_x", "kp_y", "kp_z",
+            ];
+            for k in 0..9 {
+                self.put(|| format!("plots/leader/pi_hat/{}", NAMES[k]), l.pi_hat[k]);
+                self.put(|| format!("plots/leader/pi_true/{}", NAMES[k]), truth[k]);
+            }
+            self.put(
+                || "plots/leader/confidence".into(),
+                if l.confident { 1.0 } else { 0.0 },
+            );
+            self.put(|| "plots/leader/rls_error_N".into(), l.rls_error.min(1e9));
+            self.put(|| "plots/leader/excitation".into(), l.excitation);
+            self.put3("plots/leader/x_v", &x_v.fixed_rows::<3>(0).into_owned());
+            self.put3("plots/leader/x_rd", &l.x_rd.fixed_rows::<3>(0).into_owned());
+            for (j, axis) in ["x", "y", "z"].iter().enumerate() {
+                self.put(
+                    || format!("plots/leader/lqt_gain/pos_{axis}"),
+                    l.gains[j][0],
+                );
+                self.put(
+                    || format!("plots/leader/lqt_gain/vel_{axis}"),
+                    l.gains[j][1],
+                );
+            }
         }
         if let Some(c) = &extras.compare {
             for (i, (f, m)) in c.force_error.iter().zip(&c.moment_error).enumerate() {

@@ -103,6 +103,9 @@ pub struct Team {
     /// Initial guess of the joint configuration for the inverse kinematics
     /// (base_x, base_y, j1 … j6) [m, rad].
     pub ik_seed: Vec<f64>,
+    /// What the leader publishes as χ_v: `shared_control` (the virtual object of eqs. 8–25)
+    /// or `reference` (x_v = x_r,d).
+    pub leader_layer: String,
     /// Low-level law until the adaptive controller exists: `hold` (stay at the initial
     /// configuration) or `track` (joint-space tracking of `trajectory` through differential IK).
     pub low_level: String,
@@ -123,6 +126,7 @@ impl Default for Team {
             ik_seed: vec![0.0, 0.0, 0.0, 0.6, -1.6, 0.0, -0.6, 0.0],
             object_model_error: 0.03,
             low_level: "hold".into(),
+            leader_layer: "shared_control".into(),
         }
     }
 }
@@ -187,6 +191,9 @@ pub struct Human {
     pub desired_position_m: [f64; 3],
     /// Stiffness k_h per axis [N/m].
     pub stiffness: AxisSchedules,
+    /// Relative standard deviation of the leader's initial estimate of π_h: each entry is the
+    /// true one plus N(0, σ|π_h,i|), seeded (Section 5: 0.3).
+    pub initial_estimate_error: f64,
     /// Damping d_h per axis [N·s/m].
     pub damping: AxisSchedules,
 }
@@ -198,6 +205,7 @@ impl Default for Human {
             grasp_point_m: [0.0; 3],
             desired_position_m: [0.0, 0.0, 0.94],
             stiffness: AxisSchedules::constant([50.0, 50.0, 50.0]),
+            initial_estimate_error: 0.3,
             damping: AxisSchedules::constant([20.0, 20.0, 20.0]),
         }
     }
@@ -300,6 +308,19 @@ pub struct Gains {
     pub k_p: f64,
     /// Velocity-error gain K_s (eq. 45), scalar times I₆.
     pub k_s: f64,
+    /// How v of (24) is computed: `exosystem` (exact, for the circle or a constant target) or
+    /// `quasi_static`.
+    pub lqt_feedforward: String,
+    /// The leader ignores its human-wrench estimate for this long after the start [s]: the
+    /// finite time T_h of Lemma 2 in which the observer converges (measured ≈ 30 ms).
+    pub observer_settle_s: f64,
+    /// Relative change of the LQT weights that triggers a new Riccati solve.
+    pub lqt_resolve_tolerance: f64,
+    /// Once the confidence index (17) has risen it stays 1 (see `control::human_rls`);
+    /// `false` is the literal reading of (17).
+    pub confidence_latch: bool,
+    /// Use the true human parameters in the LQT (the paper's p_v*, for comparison).
+    pub lqt_true_human: bool,
     /// The hold controller of the simulator core (joint PD + gravity compensation).
     pub hold: HoldGains,
 }
@@ -331,6 +352,11 @@ impl Default for Gains {
             k_c: 1.0,
             k_p: 1.0,
             k_s: 1.0,
+            lqt_feedforward: "exosystem".into(),
+            lqt_resolve_tolerance: 1e-3,
+            observer_settle_s: 0.05,
+            lqt_true_human: false,
+            confidence_latch: true,
             hold: HoldGains::default(),
         }
     }
