@@ -65,6 +65,7 @@ pub fn run_bench(
     println!(
         "(µs per tick by phase, one core; RTF = simulated / wall time; rrd MB for {seconds} s; object 5·N/3 kg for N > 3)"
     );
+    bench_care();
     Ok(())
 }
 
@@ -72,4 +73,64 @@ fn tempdir(n: usize) -> anyhow::Result<std::path::PathBuf> {
     let d = std::env::temp_dir().join(format!("comanip-bench-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&d)?;
     Ok(d)
+}
+
+/// µs per Riccati solve: the paper's 12-state virtual-object LQT by the general solver, and
+/// the same problem by the per-axis closed form the leader uses.
+fn bench_care() {
+    use crate::control::care::solve_care;
+    use crate::control::lqt::{Feedforward, Lqt, LqtWeights};
+    use crate::control::reference::Reference;
+    use nalgebra::DMatrix;
+    let g = crate::scene::Gains::default();
+    let w = LqtWeights {
+        q_rd: g.q_rd,
+        r_v: g.r_v,
+        m_v: g.m_v,
+        w_hd: g.w_hd,
+        r_h: g.r_h,
+        k_h: crate::math::Vec3::from_element(50.0),
+        d_h: crate::math::Vec3::from_element(20.0),
+        p_hd: crate::math::Vec3::new(0.0, 0.0, 0.94),
+    };
+    let spec = crate::scene::TrajectorySpec {
+        kind: "circle".into(),
+        ..Default::default()
+    };
+    let reference = Reference::from_spec(&spec, &crate::math::Iso3::identity());
+    let Ok(lqt) = Lqt::solve(&w, &reference, Feedforward::Exosystem) else {
+        return;
+    };
+    let (mut a, mut b, mut q) = (
+        DMatrix::zeros(12, 12),
+        DMatrix::zeros(12, 6),
+        DMatrix::zeros(12, 12),
+    );
+    for (j, ax) in lqt.axes.iter().enumerate() {
+        a[(j, 6 + j)] = 1.0;
+        b[(6 + j, j)] = ax.problem.b;
+        q[(j, j)] = ax.problem.q[(0, 0)];
+        q[(j, 6 + j)] = ax.problem.q[(0, 1)];
+        q[(6 + j, j)] = ax.problem.q[(1, 0)];
+        q[(6 + j, 6 + j)] = ax.problem.q[(1, 1)];
+    }
+    let r = DMatrix::identity(6, 6) * w.r_v;
+    let n = 50;
+    let t0 = std::time::Instant::now();
+    for _ in 0..n {
+        std::hint::black_box(solve_care(&a, &b, &q, &r).ok());
+    }
+    let general = t0.elapsed().as_secs_f64() * 1e6 / n as f64;
+    let m = 20_000;
+    let t0 = std::time::Instant::now();
+    for _ in 0..m {
+        std::hint::black_box(
+            Lqt::solve(std::hint::black_box(&w), &reference, Feedforward::Exosystem).ok(),
+        );
+    }
+    let axis = t0.elapsed().as_secs_f64() * 1e6 / m as f64;
+    println!(
+        "CARE, the paper's 12-state LQT: general solver (matrix sign + Newton) {general:.0} µs per solve; \
+         per-axis closed form with the exosystem Sylvester equations {axis:.1} µs per solve"
+    );
 }

@@ -8,7 +8,7 @@
 //! Numerical care: the 3 × 3 innovation matrix is inverted through its Cholesky factor (it is
 //! SPD while P is); P is symmetrised after each update; and, because with λ < 1 and no
 //! excitation P grows as λ⁻ᵏ in the unexcited directions (covariance wind-up), its eigenvalues
-//! are clipped at P₀.
+//! are clipped at P₀ whenever a diagonal entry exceeds 2P₀.
 //!
 //! Excitation test (16): ‖P_{k−1}Y_kᵀ‖_F > α. Confidence index (17), as DESIGN.md §4 reads it:
 //! I_c = 1 when ‖e_k‖ < ε̄ and there has been a window of length ≥ Δ in which (16) held at every
@@ -117,8 +117,9 @@ impl HumanRls {
             let p = (self.p - l * (y * self.p)) / self.lambda;
             self.p = (p + p.transpose()) * 0.5;
             // Anti-wind-up: clip P's eigenvalues at P₀ (only the unexcited directions grow; a
-            // uniform rescaling would also freeze the excited ones).
-            if self.p.diagonal().max() > self.p_max {
+            // uniform rescaling would also freeze the excited ones). Checked against 2 P₀ so
+            // the decomposition runs once every ~350 unexcited ticks, not every tick.
+            if self.p.diagonal().max() > 2.0 * self.p_max {
                 let eig = self.p.symmetric_eigen();
                 let clipped = eig.eigenvalues.map(|l| l.min(self.p_max));
                 self.p = eig.eigenvectors
