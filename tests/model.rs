@@ -231,3 +231,33 @@ fn model_agrees_with_rapier_multibody() {
         }
     }
 }
+
+/// The Slotine-Li regressor: Y π = M q̈_r + C(q, q̇) q̇_r + g + F q̇_r with the Christoffel C,
+/// against CRBA, the analytic C and RNEA's gravity; and the O(n) pass against the same.
+#[test]
+fn slotine_li_regressor_matches_the_model() {
+    use comanip::model::regressor::{parameters, regressor, slotine_li_torques};
+    let m = common::model();
+    let x_wr = common::placement();
+    let friction = 0.7;
+    let pi = parameters(&m, friction);
+    assert_eq!(pi.len(), 11 * m.ndof());
+    for seed in SEEDS {
+        let (q, qd, qdd_r) = common::random_state(&m, seed);
+        let (_, qd_r, _) = common::random_state(&m, seed + 100);
+        let mm = crba(&m, &x_wr, &q);
+        let (_, c) = mass_matrix_dot_and_coriolis(&m, &x_wr, &q, &qd);
+        let g = gravity(&m, &x_wr, &q);
+        let qdr = DVector::from_column_slice(&qd_r);
+        let want = &mm * DVector::from_column_slice(&qdd_r) + &c * &qdr + &g + &qdr * friction;
+        let y = regressor(&m, &x_wr, &q, &qd, &qd_r, &qdd_r);
+        let got = &y * &pi;
+        let e = (&got - &want).amax() / want.amax();
+        let fast = slotine_li_torques(&m, &x_wr, &q, &qd, &qd_r, &qdd_r) + &qdr * friction;
+        let e_fast = (&fast - &want).amax() / want.amax();
+        println!(
+            "seed {seed}: |Yπ − (Mq̈_r + Cq̇_r + g + Fq̇_r)|/|τ| = {e:.2e}; O(n) pass {e_fast:.2e} (tolerance 1e-9)"
+        );
+        assert!(e < 1e-9 && e_fast < 1e-9);
+    }
+}

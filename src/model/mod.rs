@@ -10,6 +10,7 @@
 pub mod dynamics;
 pub mod ik;
 pub mod kinematics;
+pub mod regressor;
 mod urdf;
 
 use crate::math::{Iso3, Mat3, Vec3};

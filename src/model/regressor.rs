@@ -1,0 +1,183 @@
+//! The Slotine-Li regressor Y(q, q̇, q̇_r, q̈_r) with Y π = M(q) q̈_r + C(q, q̇) q̇_r + g(q) + F q̇_r,
+//! for the Christoffel-consistent C of [`super::dynamics`] (so Ṁ − 2C is skew-symmetric, which
+//! the adaptive law's Lyapunov argument needs).
+//!
+//! Parameters: per moving body, 10 inertial parameters about its joint (body) frame, in
+//! Pinocchio's order π_b = [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz] (I about
+//! the body origin, body axes), then one viscous friction coefficient per joint: 11 n in all.
+//!
+//! Algorithm: a modified recursive Newton–Euler pass in world Plücker coordinates
+//! (Echeandia & Wensing 2021): a_r,b = a_r,λ + S_b q̈_r,b + (V_b × S_b) q̇_r,b from
+//! a_r,0 = −[0; g], and the body force f_b = I_b a_r,b + B(V_b, I_b) V_r,b with
+//! B(V, I) V_r = ½[V ×* (I V_r) − I (V × V_r) + V_r ×* (I V)], which yields exactly the
+//! Christoffel-consistent C q̇_r; τ_j = S_jᵀ Σ_{b ∈ subtree(j)} f_b. Every f_b is linear in I_b,
+//! hence in π_b: the regressor's columns come from the same pass with I_b replaced by each
+//! parameter's basis inertia.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::Model;
+use super::kinematics::Kinematics;
+use crate::math::{Iso3, Mat3, Mat6, Vec3, Vec6, force_cross, motion_cross, skew, stack};
+
+/// Number of regressor columns per body.
+pub const PARAMS_PER_BODY: usize = 10;
+
+/// The model's true parameter vector π (11 n): inertial parameters then friction.
+pub fn parameters(model: &Model, friction: f64) -> DVector<f64> {
+    let n = model.ndof();
+    let mut pi = DVector::zeros(11 * n);
+    for (b, body) in model.bodies.iter().enumerate() {
+        let (m, c) = (body.mass, body.com);
+        // Parallel axis: I_O = I_c + m(|c|² I − c cᵀ).
+        let i_o = body.inertia + m * (c.norm_squared() * Mat3::identity() - c * c.transpose());
+        let p = [
+            m,
+            m * c.x,
+            m * c.y,
+            m * c.z,
+            i_o[(0, 0)],
+            i_o[(0, 1)],
+            i_o[(1, 1)],
+            i_o[(0, 2)],
+            i_o[(1, 2)],
+            i_o[(2, 2)],
+        ];
+        pi.rows_mut(PARAMS_PER_BODY * b, PARAMS_PER_BODY)
+            .copy_from_slice(&p);
+    }
+    pi.rows_mut(PARAMS_PER_BODY * n, n).fill(friction);
+    pi
+}
+
+/// Spatial inertia (Plücker `[ω; v]` about the body origin, body axes) of parameters π_b.
+fn body_inertia(p: &[f64]) -> Mat6 {
+    let m = p[0];
+    let h = Vec3::new(p[1], p[2], p[3]);
+    let i_o = Mat3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
+    let hx = skew(&h);
+    let mut s = Mat6::zeros();
+    s.fixed_view_mut::<3, 3>(0, 0).copy_from(&i_o);
+    s.fixed_view_mut::<3, 3>(0, 3).copy_from(&hx);
+    s.fixed_view_mut::<3, 3>(3, 0).copy_from(&hx.transpose());
+    s.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(m * Mat3::identity()));
+    s
+}
+
+/// Plücker motion transform world → body frame with pose `x` (world ← body).
+fn world_to_body(x: &Iso3) -> Mat6 {
+    let r = x.rotation.to_rotation_matrix().into_inner();
+    let rt = r.transpose();
+    let mut t = Mat6::zeros();
+    t.fixed_view_mut::<3, 3>(0, 0).copy_from(&rt);
+    t.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&(-rt * skew(&x.translation.vector)));
+    t.fixed_view_mut::<3, 3>(3, 3).copy_from(&rt);
+    t
+}
+
+/// The pass's per-body kinematic quantities: V_b, V_r,b, a_r,b (world Plücker).
+struct ReferencePass {
+    k: Kinematics,
+    v_r: Vec<Vec6>,
+    a_r: Vec<Vec6>,
+}
+
+fn reference_pass(
+    model: &Model,
+    x_wr: &Iso3,
+    q: &[f64],
+    qd: &[f64],
+    qd_r: &[f64],
+    qdd_r: &[f64],
+) -> ReferencePass {
+    let n = model.ndof();
+    let k = Kinematics::new(model, x_wr, q, qd, &vec![0.0; n]);
+    let a0 = stack(&Vec3::zeros(), &(-model.gravity));
+    let mut v_r: Vec<Vec6> = Vec::with_capacity(n);
+    let mut a_r: Vec<Vec6> = Vec::with_capacity(n);
+    for (i, j) in model.joints.iter().enumerate() {
+        let (vp, ap) = j.parent.map_or((Vec6::zeros(), a0), |p| (v_r[p], a_r[p]));
+        v_r.push(vp + k.s[i] * qd_r[i]);
+        a_r.push(ap + k.s[i] * qdd_r[i] + motion_cross(&k.v[i]) * k.s[i] * qd_r[i]);
+    }
+    ReferencePass { k, v_r, a_r }
+}
+
+/// f = I a_r + ½[V ×* (I V_r) − I (V × V_r) + V_r ×* (I V)] for a world spatial inertia I.
+fn body_force(i: &Mat6, v: &Vec6, v_r: &Vec6, a_r: &Vec6) -> Vec6 {
+    i * a_r
+        + 0.5
+            * (force_cross(v) * (i * v_r) - i * (motion_cross(v) * v_r)
+                + force_cross(v_r) * (i * v))
+}
+
+/// The regressor Y (n × 11 n) at (q, q̇, q̇_r, q̈_r).
+pub fn regressor(
+    model: &Model,
+    x_wr: &Iso3,
+    q: &[f64],
+    qd: &[f64],
+    qd_r: &[f64],
+    qdd_r: &[f64],
+) -> DMatrix<f64> {
+    let n = model.ndof();
+    let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let mut y = DMatrix::zeros(n, 11 * n);
+    let mut basis = [0.0; PARAMS_PER_BODY];
+    for b in 0..n {
+        let x = world_to_body(&pass.k.x_wb[b]);
+        for p in 0..PARAMS_PER_BODY {
+            basis.fill(0.0);
+            basis[p] = 1.0;
+            // Off-diagonal inertia entries appear twice in I_O: the basis has both.
+            let i_w = x.transpose() * body_inertia(&basis) * x;
+            let f = body_force(&i_w, &pass.k.v[b], &pass.v_r[b], &pass.a_r[b]);
+            let col = PARAMS_PER_BODY * b + p;
+            // τ_j = S_jᵀ f for every joint j supporting b.
+            let mut j = Some(b);
+            while let Some(jj) = j {
+                y[(jj, col)] = pass.k.s[jj].dot(&f);
+                j = model.joints[jj].parent;
+            }
+        }
+    }
+    for i in 0..n {
+        y[(i, PARAMS_PER_BODY * n + i)] = qd_r[i];
+    }
+    y
+}
+
+/// M q̈_r + C(q, q̇) q̇_r + g by the same modified pass with the model's own inertias (no
+/// friction): an O(n) evaluation of what Y π gives.
+pub fn slotine_li_torques(
+    model: &Model,
+    x_wr: &Iso3,
+    q: &[f64],
+    qd: &[f64],
+    qd_r: &[f64],
+    qdd_r: &[f64],
+) -> DVector<f64> {
+    let n = model.ndof();
+    let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let pi = parameters(model, 0.0);
+    let mut f: Vec<Vec6> = (0..n)
+        .map(|b| {
+            let x = world_to_body(&pass.k.x_wb[b]);
+            let i_w = x.transpose()
+                * body_inertia(&pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)])
+                * x;
+            body_force(&i_w, &pass.k.v[b], &pass.v_r[b], &pass.a_r[b])
+        })
+        .collect();
+    let mut tau = DVector::zeros(n);
+    for b in (0..n).rev() {
+        tau[b] = pass.k.s[b].dot(&f[b]);
+        if let Some(p) = model.joints[b].parent {
+            let fb = f[b];
+            f[p] += fb;
+        }
+    }
+    tau
+}
