@@ -206,3 +206,43 @@ fn defaults_are_the_papers_table_2() {
     assert_eq!(p.gains.q_rd, s.gains.q_rd);
     assert_eq!(p.gains.m_v, s.gains.m_v);
 }
+
+#[test]
+fn unknown_choice_names_the_allowed_values() {
+    let e = rejected(&["team.low_level=\"pid\""]);
+    assert!(
+        e.contains("`team.low_level`") && e.contains("\"adaptive\""),
+        "{e}"
+    );
+    let e = rejected(&["team.leader_layer=\"human\""]);
+    assert!(
+        e.contains("`team.leader_layer`") && e.contains("\"shared_control\""),
+        "{e}"
+    );
+    let e = rejected(&["trajectory.kind=\"square\""]);
+    assert!(
+        e.contains("`trajectory.kind`") && e.contains("\"circle\""),
+        "{e}"
+    );
+}
+
+#[test]
+fn inconsistent_gains() {
+    let e = rejected(&["trajectory.kind=\"circle\"", "trajectory.ramp_s=1.0"]);
+    assert!(
+        e.contains("`gains.lqt_feedforward`") && e.contains("ramp_s"),
+        "{e}"
+    );
+    let e = rejected(&["gains.k_theta=2000.0"]);
+    assert!(
+        e.contains("`gains.k_theta`") && e.contains("oscillate"),
+        "{e}"
+    );
+    let e = rejected(&["gains.lambda=1.5"]);
+    assert!(e.contains("`gains.lambda`"), "{e}");
+    let e = rejected(&["gains.observer_bandwidth=200.0"]);
+    assert!(
+        e.contains("`gains.observer_bandwidth`") && e.contains("unstable"),
+        "{e}"
+    );
+}

@@ -1,6 +1,7 @@
 //! The controllers: one [`Agent`] per robot, talking only through the [`Bus`] along the
 //! communication [`Graph`].
 
+pub mod adaptive;
 pub mod agent;
 pub mod bus;
 pub mod care;

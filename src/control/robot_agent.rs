@@ -10,6 +10,7 @@
 
 use nalgebra::DVector;
 
+use super::adaptive::{AdaptiveLaw, NeighbourState};
 use super::agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup, Telemetry};
 use super::hold::HoldLaw;
 use super::reference::Reference;
@@ -39,6 +40,7 @@ enum Role {
 enum LowLevel {
     Hold(HoldLaw),
     Track(TrackingLaw),
+    Adaptive(Box<AdaptiveLaw>),
 }
 
 pub struct RobotAgent {
@@ -49,6 +51,8 @@ pub struct RobotAgent {
     /// Latest ^jχ̂_v heard from each neighbour with the tick it is valid at (index into
     /// setup.neighbours).
     heard_chi: Vec<Option<(u64, Chi)>>,
+    /// Latest pose `[p; rotation vector]` and twist heard from each neighbour.
+    heard_state: Vec<Option<NeighbourState>>,
     /// `leader_layer = "reference"`: x_v = x_r,d, known to every robot.
     track_reference: Option<Reference>,
     /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
@@ -71,10 +75,10 @@ impl RobotAgent {
             .operational_frame(&setup.q_initial, &vec![0.0; setup.model.ndof()])
             .pose;
         let reference = Reference::from_spec(&scene.trajectory, &initial);
-        let low_level = if scene.team.low_level == "track" {
-            LowLevel::Track(TrackingLaw::new(&setup))
-        } else {
-            LowLevel::Hold(hold)
+        let low_level = match scene.team.low_level.as_str() {
+            "track" => LowLevel::Track(TrackingLaw::new(&setup)),
+            "adaptive" => LowLevel::Adaptive(Box::new(AdaptiveLaw::new(scene, &setup))),
+            _ => LowLevel::Hold(hold),
         };
         let role = if setup.is_leader {
             let shared = (scene.team.leader_layer == "shared_control").then(|| {
@@ -112,6 +116,7 @@ impl RobotAgent {
             wrench,
             role,
             heard_chi: vec![None; k],
+            heard_state: vec![None; k],
             track_reference: (scene.team.leader_layer == "reference")
                 .then(|| Reference::from_spec(&scene.trajectory, &initial)),
             own_history: std::collections::VecDeque::with_capacity(OWN_HISTORY),
@@ -142,6 +147,13 @@ impl Agent for RobotAgent {
             if let Some(c) = m.chi_v {
                 self.heard_chi[k] = Some((m.sent_tick, c));
             }
+            self.heard_state[k] = Some(NeighbourState {
+                x: crate::math::stack(
+                    &m.pose.translation.vector,
+                    &crate::math::rotation_log(&m.pose.rotation),
+                ),
+                xd: m.twist,
+            });
         }
         let frame = self
             .setup
@@ -198,6 +210,23 @@ impl Agent for RobotAgent {
                     _ => chi,
                 };
                 law.torques(&self.setup, s, &frame, &target)
+            }
+            LowLevel::Adaptive(law) => {
+                let target = match self.track_reference.as_ref() {
+                    Some(r) => r.chi(s.time_s),
+                    None => chi,
+                };
+                let neighbours: Vec<NeighbourState> =
+                    self.heard_state.iter().flatten().copied().collect();
+                law.torques(
+                    &self.setup,
+                    s,
+                    &frame,
+                    &target,
+                    &neighbours,
+                    &est,
+                    &crate::math::Vec6::zeros(),
+                )
             }
         };
         let (leader, t_confidence) = match &self.role {

@@ -321,6 +321,13 @@ pub struct Gains {
     pub confidence_latch: bool,
     /// Use the true human parameters in the LQT (the paper's p_v*, for comparison).
     pub lqt_true_human: bool,
+    /// The adaptive law (41)–(47): adaptation on/off, K_π⁻¹ (scalar × I), the robust gain κ
+    /// of (46) (held constant at its bound) [N·s/m], and each robot's initial model error
+    /// (uniform ±, seeded; Section 5: 5 %).
+    pub adaptation: bool,
+    pub k_pi_inv: f64,
+    pub kappa: f64,
+    pub robot_model_error: f64,
     /// The hold controller of the simulator core (joint PD + gravity compensation).
     pub hold: HoldGains,
 }
@@ -357,6 +364,10 @@ impl Default for Gains {
             observer_settle_s: 0.05,
             lqt_true_human: false,
             confidence_latch: true,
+            adaptation: true,
+            k_pi_inv: 1e-3,
+            kappa: 300.0,
+            robot_model_error: 0.05,
             hold: HoldGains::default(),
         }
     }

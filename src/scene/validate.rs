@@ -157,5 +157,122 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             return err(key, "expected finite gains ≥ 0".into());
         }
     }
+    let one_of = |key: &str, v: &str, allowed: &[&str]| -> Result<(), SceneError> {
+        if allowed.contains(&v) {
+            Ok(())
+        } else {
+            err(key, format!("expected one of {allowed:?}, found {v:?}"))
+        }
+    };
+    one_of(
+        "team.low_level",
+        &s.team.low_level,
+        &["hold", "track", "adaptive"],
+    )?;
+    one_of(
+        "team.leader_layer",
+        &s.team.leader_layer,
+        &["shared_control", "reference"],
+    )?;
+    one_of("trajectory.kind", &s.trajectory.kind, &["hold", "circle"])?;
+    one_of(
+        "gains.lqt_feedforward",
+        &s.gains.lqt_feedforward,
+        &["exosystem", "quasi_static"],
+    )?;
+    if s.trajectory.kind == "circle" {
+        positive("trajectory.radius_m", s.trajectory.radius_m)?;
+        positive("trajectory.period_s", s.trajectory.period_s)?;
+    }
+    if s.trajectory.ramp_s.is_nan() || s.trajectory.ramp_s < 0.0 {
+        return err(
+            "trajectory.ramp_s",
+            format!("expected a time ≥ 0, found {}", s.trajectory.ramp_s),
+        );
+    }
+    if s.team.leader_layer == "shared_control"
+        && s.gains.lqt_feedforward == "exosystem"
+        && s.trajectory.kind == "circle"
+        && s.trajectory.ramp_s > 0.0
+    {
+        return err(
+            "gains.lqt_feedforward",
+            "the exosystem feedforward needs a pure circle: set trajectory.ramp_s = 0 or use \"quasi_static\"".into(),
+        );
+    }
+    for (key, v) in [
+        ("team.object_model_error", s.team.object_model_error),
+        ("gains.robot_model_error", s.gains.robot_model_error),
+    ] {
+        if !(0.0..0.5).contains(&v) {
+            return err(
+                key,
+                format!("expected a relative error in [0, 0.5), found {v}"),
+            );
+        }
+    }
+    for (key, v) in [
+        ("gains.k_theta", s.gains.k_theta),
+        ("gains.gamma", s.gains.gamma),
+        ("gains.mu1", s.gains.mu1),
+        ("gains.mu2", s.gains.mu2),
+        ("gains.r_v", s.gains.r_v),
+        ("gains.r_h", s.gains.r_h),
+        ("gains.p0", s.gains.p0),
+        ("gains.alpha", s.gains.alpha),
+        ("gains.eps_bar", s.gains.eps_bar),
+        ("gains.delta_s", s.gains.delta_s),
+        ("gains.lqt_resolve_tolerance", s.gains.lqt_resolve_tolerance),
+        ("record.estimate_band_N", s.record.estimate_band_N),
+    ] {
+        positive(key, v)?;
+    }
+    for (key, v) in [
+        ("gains.k_f", s.gains.k_f),
+        ("gains.k_c", s.gains.k_c),
+        ("gains.k_p", s.gains.k_p),
+        ("gains.k_s", s.gains.k_s),
+        ("gains.k_pi_inv", s.gains.k_pi_inv),
+        ("gains.kappa", s.gains.kappa),
+        ("gains.observer_settle_s", s.gains.observer_settle_s),
+        (
+            "human.initial_estimate_error",
+            s.human.initial_estimate_error,
+        ),
+    ] {
+        if v.is_nan() || v < 0.0 {
+            return err(key, format!("expected a number ≥ 0, found {v}"));
+        }
+    }
+    if s.gains.k_theta * s.physics.dt_s >= 1.0 {
+        return err(
+            "gains.k_theta",
+            format!(
+                "K_θ·dt = {} ≥ 1 makes the explicit momentum filter oscillate; keep K_θ < {} 1/s",
+                s.gains.k_theta * s.physics.dt_s,
+                1.0 / s.physics.dt_s
+            ),
+        );
+    }
+    if !(s.gains.lambda > 0.0 && s.gains.lambda <= 1.0) {
+        return err(
+            "gains.lambda",
+            format!(
+                "expected a forgetting factor in (0, 1], found {}",
+                s.gains.lambda
+            ),
+        );
+    }
+    for (k, m) in s.gains.m_v.iter().enumerate() {
+        positive(&format!("gains.m_v[{k}]"), *m)?;
+    }
+    for (k, q) in s.gains.q_rd.iter().enumerate() {
+        if q.is_nan() || *q < 0.0 {
+            return err(
+                &format!("gains.q_rd[{k}]"),
+                format!("expected a weight ≥ 0, found {q}"),
+            );
+        }
+    }
     Ok(())
 }

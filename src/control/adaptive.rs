@@ -1,0 +1,169 @@
+//! The distributed adaptive low-level law, eqs. (41)–(47), realised in joint space
+//! (DESIGN.md §4) so that the adaptation stays linear in the parameters.
+//!
+//! Per robot i, with x_i the pose of Σ_h through its own chain (orientation differences by
+//! the log map), x̂_v its estimate of the object trajectory and x_j, ẋ_j its neighbours':
+//! e_x = (x̂_v − x_i) + k_c ∫Σ_j(x_j − x_i) (42); Δ̂u_f = k_f ∫(h_int^d − ĥ_int,i) (44);
+//! ζ = ẋ̂_v + k_c Σ_j(x_j − x_i) + k_p e_x, ρ = ζ + Δ̂u_f, s = ρ − ẋ_i (43).
+//! Joint references: q̇_r = J⁺ρ + (I − J⁺J)q̇₀ with a damped pseudo-inverse and the posture
+//! task q̇₀ = −k₀(q − q_home); q̈_r = J⁺(ρ̇ − J̇q̇) − (I − J⁺J)k₀q̇ (the derivatives of J⁺ and of
+//! the projector are neglected); s_q = q̇_r − q̇ (so J s_q = s away from singularities).
+//! τ = Y(q, q̇, q̇_r, q̈_r)π̂ + Jᵀ(K_s s + Δu) − d₀(I − J⁺J)q̇ with (46)
+//! Δu = κ s + h_int^d + Δ̂u_f + (1/N)h_i + (1/N)θ_i − (1/N)^iĥ_h, and π̂̇ = K_π⁻¹Yᵀs_q (47).
+//!
+//! Choices (documented, not the paper's): κ is constant (`gains.kappa`, the paper's bounded
+//! κ_i(t) at its bound); K_π⁻¹ = `gains.k_pi_inv`·I; the Δ̂u_f of (44) enters ρ and Δu with the
+//! same number, as in the paper (k_f then carries the units that make both sums consistent).
+
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+
+use super::agent::{LocalSensors, RobotSetup};
+use super::trajectory_observer::Chi;
+use super::wrench_observer::WrenchEstimates;
+use crate::math::{Vec6, orientation_error, stack};
+use crate::model::kinematics::FrameState;
+use crate::model::regressor::{parameters, regressor};
+use crate::scene::Scene;
+
+/// x_a − x_b for poses as `[p; rotation vector]`: position difference and log map.
+pub fn pose_difference(a: &Vec6, b: &Vec6) -> Vec6 {
+    let qa = crate::math::Quat::from_scaled_axis(a.fixed_rows::<3>(3).into_owned());
+    let qb = crate::math::Quat::from_scaled_axis(b.fixed_rows::<3>(3).into_owned());
+    stack(
+        &(a.fixed_rows::<3>(0) - b.fixed_rows::<3>(0)),
+        &orientation_error(&qa, &qb),
+    )
+}
+
+/// A neighbour's pose `[p; rotation vector]` and twist.
+#[derive(Clone, Copy, Debug)]
+pub struct NeighbourState {
+    pub x: Vec6,
+    pub xd: Vec6,
+}
+
+pub struct AdaptiveLaw {
+    /// π̂ (11 n).
+    pub pi_hat: DVector<f64>,
+    adapt: bool,
+    k_pi_inv: f64,
+    kappa: f64,
+    k_s: f64,
+    k_c: f64,
+    k_p: f64,
+    k_f: f64,
+    k_null: f64,
+    d_null: f64,
+    q_home: DVector<f64>,
+    /// ∫Σ_j(x_j − x_i) and Δ̂u_f.
+    sync_integral: Vec6,
+    pub du_f: Vec6,
+    /// Last s_i (task space) for plots.
+    pub s: Vec6,
+}
+
+impl AdaptiveLaw {
+    pub fn new(scene: &Scene, setup: &RobotSetup) -> Self {
+        let g = &scene.gains;
+        let truth = parameters(&setup.model, setup.joint_friction);
+        // Initial estimate: the true parameters with a seeded uniform ±5 % error (Section 5).
+        let mut rng =
+            rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x00AD_A97E + setup.id.0 as u64));
+        let e = g.robot_model_error;
+        let pi_hat = truth.map(|p| {
+            p * if e > 0.0 {
+                1.0 + rng.random_range(-e..e)
+            } else {
+                1.0
+            }
+        });
+        AdaptiveLaw {
+            pi_hat,
+            adapt: g.adaptation,
+            k_pi_inv: g.k_pi_inv,
+            kappa: g.kappa,
+            k_s: g.k_s,
+            k_c: g.k_c,
+            k_p: g.k_p,
+            k_f: g.k_f,
+            k_null: 2.0,
+            d_null: 50.0,
+            q_home: DVector::from_column_slice(&setup.q_initial),
+            sync_integral: Vec6::zeros(),
+            du_f: Vec6::zeros(),
+            s: Vec6::zeros(),
+        }
+    }
+
+    /// Joint torques for this tick.
+    #[allow(clippy::too_many_arguments)]
+    pub fn torques(
+        &mut self,
+        setup: &RobotSetup,
+        sensors: &LocalSensors,
+        frame: &FrameState,
+        chi: &Chi,
+        neighbours: &[NeighbourState],
+        est: &WrenchEstimates,
+        h_int_desired: &Vec6,
+    ) -> DVector<f64> {
+        let dt = setup.dt_s;
+        let n = setup.model.ndof();
+        let nn = setup.team_size as f64;
+        let x_i = stack(
+            &frame.pose.translation.vector,
+            &crate::math::rotation_log(&frame.pose.rotation),
+        );
+        let xd_i = frame.twist;
+        let sync: Vec6 = neighbours
+            .iter()
+            .map(|nb| pose_difference(&nb.x, &x_i))
+            .sum();
+        let sync_d: Vec6 = neighbours.iter().map(|nb| nb.xd - xd_i).sum();
+        self.sync_integral += dt * sync;
+        let e_int = h_int_desired - est.internal;
+        self.du_f += dt * self.k_f * e_int;
+        let e_x = pose_difference(&chi[0], &x_i) + self.k_c * self.sync_integral;
+        let rho = chi[1] + self.k_c * sync + self.k_p * e_x + self.du_f;
+        let rho_d = chi[2]
+            + self.k_c * sync_d
+            + self.k_p * (chi[1] - xd_i + self.k_c * sync)
+            + self.k_f * e_int;
+        let s = rho - xd_i;
+        self.s = s;
+        // Damped pseudo-inverse and null-space projector.
+        let j = &frame.jacobian;
+        let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-4;
+        let Some(chol) = jjt.cholesky() else {
+            return DVector::zeros(n);
+        };
+        let pinv = j.transpose() * chol.inverse();
+        let null = DMatrix::identity(n, n) - &pinv * j;
+        let q = &sensors.q;
+        let qd = &sensors.qd;
+        let qd_r = &pinv * DVector::from_column_slice(rho.as_slice())
+            - &null * ((q - &self.q_home) * self.k_null);
+        let qdd_r = &pinv * DVector::from_column_slice((rho_d - frame.jdot_qd).as_slice())
+            - &null * (qd * self.k_null);
+        let s_q = &qd_r - qd;
+        let y = regressor(
+            &setup.model,
+            &setup.x_wr,
+            q.as_slice(),
+            qd.as_slice(),
+            qd_r.as_slice(),
+            qdd_r.as_slice(),
+        );
+        let du = self.kappa * s
+            + h_int_desired
+            + self.du_f
+            + (sensors.grasp_wrench + est.theta - est.human) / nn;
+        let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
+        let tau = &y * &self.pi_hat + j.transpose() * task - &null * (qd * self.d_null);
+        if self.adapt {
+            self.pi_hat += (y.transpose() * &s_q) * (self.k_pi_inv * dt);
+        }
+        tau
+    }
+}
