@@ -53,6 +53,7 @@ pub struct AdaptiveLaw {
     k_c: f64,
     k_p: f64,
     k_f: f64,
+    k_fv: f64,
     k_null: f64,
     d_null: f64,
     q_home: DVector<f64>,
@@ -61,6 +62,9 @@ pub struct AdaptiveLaw {
     pub du_f: Vec6,
     /// Last s_i (task space) for plots.
     pub s: Vec6,
+    /// Term c of (46), low-pass filtered with time constant `c_filter_s`.
+    c_term: Vec6,
+    c_filter_s: f64,
 }
 
 impl AdaptiveLaw {
@@ -87,12 +91,15 @@ impl AdaptiveLaw {
             k_c: g.k_c,
             k_p: g.k_p,
             k_f: g.k_f,
+            k_fv: g.k_f_velocity,
             k_null: 2.0,
             d_null: 50.0,
             q_home: DVector::from_column_slice(&setup.q_initial),
             sync_integral: Vec6::zeros(),
             du_f: Vec6::zeros(),
             s: Vec6::zeros(),
+            c_term: Vec6::zeros(),
+            c_filter_s: g.external_share_filter_s,
         }
     }
 
@@ -125,11 +132,14 @@ impl AdaptiveLaw {
         let e_int = h_int_desired - est.internal;
         self.du_f += dt * self.k_f * e_int;
         let e_x = pose_difference(&chi[0], &x_i) + self.k_c * self.sync_integral;
-        let rho = chi[1] + self.k_c * sync + self.k_p * e_x + self.du_f;
+        // Δ̂u_f is an integral of a force: in the velocity reference ρ it enters through the
+        // admittance `k_fv` [m/(N·s)] (the paper adds it with unit weight, which in SI turns a
+        // 10 N·s integral into 5 m/s and destabilises the chain: measured).
+        let rho = chi[1] + self.k_c * sync + self.k_p * e_x + self.k_fv * self.du_f;
         let rho_d = chi[2]
             + self.k_c * sync_d
             + self.k_p * (chi[1] - xd_i + self.k_c * sync)
-            + self.k_f * e_int;
+            + self.k_fv * self.k_f * e_int;
         let s = rho - xd_i;
         self.s = s;
         // Damped pseudo-inverse and null-space projector.
@@ -155,10 +165,11 @@ impl AdaptiveLaw {
             qd_r.as_slice(),
             qdd_r.as_slice(),
         );
-        let du = self.kappa * s
-            + h_int_desired
-            + self.du_f
-            + (sensors.grasp_wrench + est.theta - est.human) / nn;
+        // Term c of (46): the robot's share of the external wrench, from measurements.
+        let c_raw = (sensors.grasp_wrench + est.theta - est.human) / nn;
+        let a = (dt / self.c_filter_s.max(dt)).min(1.0);
+        self.c_term += a * (c_raw - self.c_term);
+        let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
         let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
         let tau = &y * &self.pi_hat + j.transpose() * task - &null * (qd * self.d_null);
         if self.adapt {

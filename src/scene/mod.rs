@@ -328,6 +328,12 @@ pub struct Gains {
     pub k_pi_inv: f64,
     pub kappa: f64,
     pub robot_model_error: f64,
+    /// Weight of Δ̂u_f in the velocity reference ρ of (43) [m/(N·s)] (0: only in Δu).
+    pub k_f_velocity: f64,
+    /// Time constant of the low-pass on term c of (46), the measured external share [s]:
+    /// unfiltered, that unit-gain wrench feedback through the rigid grasps, one tick late,
+    /// oscillates and saturates the joints (measured).
+    pub external_share_filter_s: f64,
     /// The hold controller of the simulator core (joint PD + gravity compensation).
     pub hold: HoldGains,
 }
@@ -368,6 +374,8 @@ impl Default for Gains {
             k_pi_inv: 1e-3,
             kappa: 300.0,
             robot_model_error: 0.05,
+            k_f_velocity: 0.0,
+            external_share_filter_s: 0.02,
             hold: HoldGains::default(),
         }
     }
