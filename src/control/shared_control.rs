@@ -166,10 +166,10 @@ impl SharedControl {
             }
             match &self.lqt {
                 Some((l, _)) => l.input(t, &self.virt.x, &self.virt.xd, &self.reference, &g.q_rd),
-                None => self.admittance(human_wrench),
+                None => self.admittance(human_wrench, t),
             }
         } else {
-            self.admittance(human_wrench)
+            self.admittance(human_wrench, t)
         };
         let chi = self.virt.chi(&u);
         self.virt.step(dt, &u);
@@ -188,8 +188,11 @@ impl SharedControl {
     }
 
     /// u_v = −D_v ẋ_v + γ(h_h) (18)–(19).
-    fn admittance(&self, h: &Vec6) -> Vec6 {
+    fn admittance(&self, h: &Vec6, t: f64) -> Vec6 {
         let g = &self.scene.gains;
-        -Vec6::from(g.d_v).component_mul(&self.virt.xd) + dead_zone(h, g.k_gamma, g.t_h)
+        // The human's input fades in over `human_input_ramp_s` after the observer has settled,
+        // so the virtual object does not ask the team for a step in acceleration.
+        let fade = ((t - g.observer_settle_s) / g.human_input_ramp_s.max(1e-9)).clamp(0.0, 1.0);
+        -Vec6::from(g.d_v).component_mul(&self.virt.xd) + fade * dead_zone(h, g.k_gamma, g.t_h)
     }
 }

@@ -314,6 +314,9 @@ pub struct Gains {
     /// The leader ignores its human-wrench estimate for this long after the start [s]: the
     /// finite time T_h of Lemma 2 in which the observer converges (measured ≈ 30 ms).
     pub observer_settle_s: f64,
+    /// The admittance's human input fades in linearly over this time after
+    /// `observer_settle_s` [s] (0: a step).
+    pub human_input_ramp_s: f64,
     /// Relative change of the LQT weights that triggers a new Riccati solve.
     pub lqt_resolve_tolerance: f64,
     /// Once the confidence index (17) has risen it stays 1 (see `control::human_rls`);
@@ -368,6 +371,7 @@ impl Default for Gains {
             lqt_feedforward: "exosystem".into(),
             lqt_resolve_tolerance: 1e-3,
             observer_settle_s: 0.05,
+            human_input_ramp_s: 0.0,
             lqt_true_human: false,
             confidence_latch: true,
             adaptation: true,

@@ -1,0 +1,70 @@
+//! The adaptive law (41)–(47), first version, in the rapier closed loop with x_v = x_r,d
+//! (`team.leader_layer = "reference"`): it holds the team and tracks the paper's circle.
+//! (The full shared-control loop with this law is not stable yet: see the README.)
+
+mod common;
+
+fn tracking_error(
+    m: &common::Metrics,
+    t0: f64,
+    r: f64,
+    period: f64,
+    ramp: f64,
+    centre_x: f64,
+) -> f64 {
+    let t = m.time();
+    let (x, y) = (
+        m.column("plots/object/position/x"),
+        m.column("plots/object/position/y"),
+    );
+    let w = 2.0 * std::f64::consts::PI / period;
+    t.iter()
+        .zip(x.iter().zip(&y))
+        .filter(|(t, _)| **t >= t0)
+        .map(|(t, (x, y))| {
+            // x_r,d one tick ahead of the recorded state (the state after the step).
+            let phi = if *t < ramp {
+                0.5 * w * t * t / ramp
+            } else {
+                w * (t - 0.5 * ramp)
+            };
+            ((x - (centre_x + r * phi.cos())).powi(2) + (y - r * phi.sin()).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn adaptive_law_holds_the_team_and_tracks_the_circle() {
+    let base = [
+        "team.low_level=\"adaptive\"",
+        "team.leader_layer=\"reference\"",
+    ];
+    let mut o = base.to_vec();
+    o.push("duration_s=3.0");
+    let (s, _) = common::run_paper("adaptive_hold", &o);
+    println!(
+        "hold: object moved {:.3e} m, saturated ticks {:?}, ĥ_int error final {:.2?}",
+        s.max_object_displacement_m, s.saturation_ticks, s.internal_wrench_est_error_final_N
+    );
+    assert!(s.max_object_displacement_m < 0.02);
+    assert!(s.saturation_ticks.iter().all(|&k| k == 0));
+    for adaptation in [true, false] {
+        let mut o = base.to_vec();
+        let a = format!("gains.adaptation={adaptation}");
+        o.extend_from_slice(&[
+            "duration_s=6.0",
+            "trajectory.kind=\"circle\"",
+            "trajectory.centre_m=[-1.5,0.0,0.94]",
+            "trajectory.ramp_s=1.0",
+            &a,
+        ]);
+        let (s, m) = common::run_paper(&format!("adaptive_circle_{adaptation}"), &o);
+        let e = tracking_error(&m, 1.0, 1.5, 3.8, 1.0, -1.5);
+        println!(
+            "circle r 1.5 m, T 3.8 s, adaptation {adaptation}: object within {e:.3} m of x_r,d after 1 s; saturated ticks {:?}",
+            s.saturation_ticks
+        );
+        assert_eq!(s.status, "completed");
+        assert!(e < 0.05);
+    }
+}
