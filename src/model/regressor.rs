@@ -113,6 +113,15 @@ fn body_force(i: &Mat6, v: &Vec6, v_r: &Vec6, a_r: &Vec6) -> Vec6 {
                 + force_cross(v_r) * (i * v))
 }
 
+impl ReferencePass {
+    /// f_b of body `b` for the body-frame parameters `params` (10), world Plücker.
+    fn force(&self, b: usize, params: &[f64]) -> Vec6 {
+        let x = world_to_body(&self.k.x_wb[b]);
+        let i_w = x.transpose() * body_inertia(params) * x;
+        body_force(&i_w, &self.k.v[b], &self.v_r[b], &self.a_r[b])
+    }
+}
+
 /// The regressor Y (n × 11 n) at (q, q̇, q̇_r, q̈_r).
 pub fn regressor(
     model: &Model,
@@ -127,13 +136,11 @@ pub fn regressor(
     let mut y = DMatrix::zeros(n, 11 * n);
     let mut basis = [0.0; PARAMS_PER_BODY];
     for b in 0..n {
-        let x = world_to_body(&pass.k.x_wb[b]);
         for p in 0..PARAMS_PER_BODY {
             basis.fill(0.0);
             basis[p] = 1.0;
             // Off-diagonal inertia entries appear twice in I_O: the basis has both.
-            let i_w = x.transpose() * body_inertia(&basis) * x;
-            let f = body_force(&i_w, &pass.k.v[b], &pass.v_r[b], &pass.a_r[b]);
+            let f = pass.force(b, &basis);
             let col = PARAMS_PER_BODY * b + p;
             // τ_j = S_jᵀ f for every joint j supporting b.
             let mut j = Some(b);
@@ -164,11 +171,10 @@ pub fn slotine_li_torques(
     let pi = parameters(model, 0.0);
     let mut f: Vec<Vec6> = (0..n)
         .map(|b| {
-            let x = world_to_body(&pass.k.x_wb[b]);
-            let i_w = x.transpose()
-                * body_inertia(&pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)])
-                * x;
-            body_force(&i_w, &pass.k.v[b], &pass.v_r[b], &pass.a_r[b])
+            pass.force(
+                b,
+                &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
+            )
         })
         .collect();
     let mut tau = DVector::zeros(n);
