@@ -68,3 +68,35 @@ fn adaptive_law_holds_the_team_and_tracks_the_circle() {
         assert!(e < 0.05);
     }
 }
+
+/// The paper's shared-control study closes in rapier when the leader's layer reads the true
+/// human force (a diagnostic) and term c of (46) comes from the object model: the confidence
+/// index rises at the paper's time, every robot's estimates stay accurate, the followers
+/// track x_v. (With the leader reading its own ^lĥ_h the loop still diverges: README.)
+#[test]
+fn shared_control_loop_closes_with_the_true_human_force() {
+    let (s, _) = common::run_paper(
+        "adaptive_shared_oracle",
+        &[
+            "team.low_level=\"adaptive\"",
+            "trajectory.kind=\"circle\"",
+            "object.position_m=[1.5,0.0,0.94]",
+            "gains.external_share=\"model\"",
+            "gains.leader_true_human_force=true",
+            "duration_s=10.0",
+        ],
+    );
+    println!(
+        "t_c {:?} s; ĥ_h error final {:.3?} N, ĥ_int {:.3?}, follower pose error {:.4?}; saturated ticks {:?}; object moved {:.2} m",
+        s.t_confidence_s,
+        s.human_wrench_est_error_final_N,
+        s.internal_wrench_est_error_final_N,
+        s.trajectory_est_pose_error_final,
+        s.saturation_ticks,
+        s.max_object_displacement_m
+    );
+    assert!(s.t_confidence_s.is_some_and(|t| (0.15..=0.4).contains(&t)));
+    assert!(s.human_wrench_est_error_final_N.unwrap() < 3.0);
+    assert!(s.trajectory_est_pose_error_final.unwrap() < 0.05);
+    assert!(s.max_object_displacement_m > 1.0);
+}

@@ -65,6 +65,8 @@ pub struct AdaptiveLaw {
     /// Term c of (46), low-pass filtered with time constant `c_filter_s`.
     c_term: Vec6,
     c_filter_s: f64,
+    /// Term c from the object model instead of the measurements (`gains.external_share`).
+    model_share: bool,
 }
 
 impl AdaptiveLaw {
@@ -100,6 +102,7 @@ impl AdaptiveLaw {
             s: Vec6::zeros(),
             c_term: Vec6::zeros(),
             c_filter_s: g.external_share_filter_s,
+            model_share: g.external_share == "model",
         }
     }
 
@@ -166,7 +169,16 @@ impl AdaptiveLaw {
             qdd_r.as_slice(),
         );
         // Term c of (46): the robot's share of the external wrench, from measurements.
-        let c_raw = (sensors.grasp_wrench + est.theta - est.human) / nn;
+        let c_raw = if self.model_share {
+            // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
+            // measured wrenches or of the human estimate.
+            let o = &setup.object;
+            let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - setup.gravity);
+            let r_hc = frame.pose.rotation * o.com_in_h;
+            stack(&f, &r_hc.cross(&f)) / nn
+        } else {
+            (sensors.grasp_wrench + est.theta - est.human) / nn
+        };
         let a = (dt / self.c_filter_s.max(dt)).min(1.0);
         self.c_term += a * (c_raw - self.c_term);
         let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;

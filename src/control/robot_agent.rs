@@ -55,6 +55,8 @@ pub struct RobotAgent {
     heard_state: Vec<Option<NeighbourState>>,
     /// `leader_layer = "reference"`: x_v = x_r,d, known to every robot.
     track_reference: Option<Reference>,
+    /// `gains.leader_true_human_force` (a diagnostic): the leader reads the scripted human.
+    oracle_human: Option<crate::world::human::HumanModel>,
     /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
     own_history: std::collections::VecDeque<(u64, Vec6)>,
     telemetry: Telemetry,
@@ -117,6 +119,11 @@ impl RobotAgent {
             role,
             heard_chi: vec![None; k],
             heard_state: vec![None; k],
+            oracle_human: scene.gains.leader_true_human_force.then(|| {
+                crate::world::human::HumanModel {
+                    spec: scene.human.clone(),
+                }
+            }),
             track_reference: (scene.team.leader_layer == "reference")
                 .then(|| Reference::from_spec(&scene.trajectory, &initial)),
             own_history: std::collections::VecDeque::with_capacity(OWN_HISTORY),
@@ -179,7 +186,15 @@ impl Agent for RobotAgent {
                 Some(sc) => {
                     let p_h = frame.pose.translation.vector;
                     let v_h = frame.twist.fixed_rows::<3>(0).into_owned();
-                    sc.step(s.time_s, dt, &p_h, &v_h, &est.human)
+                    // Diagnostic only: the true human force instead of ^lĥ_h.
+                    let h = match &self.oracle_human {
+                        Some(human) => crate::math::stack(
+                            &human.force(s.time_s, &p_h, &v_h),
+                            &crate::math::Vec3::zeros(),
+                        ),
+                        None => est.human,
+                    };
+                    sc.step(s.time_s, dt, &p_h, &v_h, &h)
                 }
                 None => reference.chi(s.time_s),
             },

@@ -337,6 +337,12 @@ pub struct Gains {
     /// unfiltered, that unit-gain wrench feedback through the rigid grasps, one tick late,
     /// oscillates and saturates the joints (measured).
     pub external_share_filter_s: f64,
+    /// Term c of (46): `measured` ((h_i + θ_i − ^iĥ_h)/N, the paper's) or `model` ((1/N)·the
+    /// object's wrench for ẍ̂_v from its model).
+    pub external_share: String,
+    /// Diagnostic: the leader's layer reads the true human force instead of ^lĥ_h (the agent
+    /// then knows more than the paper allows; for isolating the estimation loop).
+    pub leader_true_human_force: bool,
     /// The hold controller of the simulator core (joint PD + gravity compensation).
     pub hold: HoldGains,
 }
@@ -380,6 +386,8 @@ impl Default for Gains {
             robot_model_error: 0.05,
             k_f_velocity: 0.0,
             external_share_filter_s: 0.02,
+            external_share: "measured".into(),
+            leader_true_human_force: false,
             hold: HoldGains::default(),
         }
     }

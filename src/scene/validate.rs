@@ -180,6 +180,11 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         &s.gains.lqt_feedforward,
         &["exosystem", "quasi_static"],
     )?;
+    one_of(
+        "gains.external_share",
+        &s.gains.external_share,
+        &["measured", "model"],
+    )?;
     if s.trajectory.kind == "circle" {
         positive("trajectory.radius_m", s.trajectory.radius_m)?;
         positive("trajectory.period_s", s.trajectory.period_s)?;
