@@ -82,6 +82,11 @@ pub fn bottom(v: &Vec6) -> Vec3 {
     v.fixed_rows::<3>(3).into_owned()
 }
 
+/// A pose as the 6-vector `[p; rotation vector]` (the paper's x = [p; φ] with φ the log map).
+pub fn pose_vector(x: &Iso3) -> Vec6 {
+    stack(&x.translation.vector, &rotation_log(&x.rotation))
+}
+
 /// Pose from a URDF-style `xyz` and roll-pitch-yaw (fixed axes X, then Y, then Z).
 pub fn pose_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Iso3 {
     Iso3::from_parts(

@@ -121,10 +121,7 @@ impl AdaptiveLaw {
         let dt = setup.dt_s;
         let n = setup.model.ndof();
         let nn = setup.team_size as f64;
-        let x_i = stack(
-            &frame.pose.translation.vector,
-            &crate::math::rotation_log(&frame.pose.rotation),
-        );
+        let x_i = crate::math::pose_vector(&frame.pose);
         let xd_i = frame.twist;
         let sync: Vec6 = neighbours
             .iter()

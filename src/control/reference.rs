@@ -38,11 +38,9 @@ impl Reference {
     /// χ(t).
     pub fn chi(&self, t: f64) -> Chi {
         match self {
-            Reference::Hold { pose } => [
-                stack(&pose.translation.vector, &rotation_log(&pose.rotation)),
-                Vec6::zeros(),
-                Vec6::zeros(),
-            ],
+            Reference::Hold { pose } => {
+                [crate::math::pose_vector(pose), Vec6::zeros(), Vec6::zeros()]
+            }
             Reference::Circle {
                 centre,
                 radius,

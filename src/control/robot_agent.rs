@@ -1,7 +1,7 @@
 //! One robot's controller as in Fig. 3: every robot runs the wrench observer (28)–(38); the
-//! leader publishes χ_v (for now x_v = x_r,d, the scene's trajectory), followers estimate it
-//! with the observer (39); the low-level law is the hold law until the adaptive controller
-//! (41)–(47) exists.
+//! leader publishes χ_v (from its shared-control layer (8)–(25), or x_v = x_r,d), followers
+//! estimate it with the observer (39); the low-level law is `hold`, `track` (stand-ins) or
+//! the adaptive law (41)–(47).
 //!
 //! The trajectory observer keeps the latest χ̂ heard from each neighbour (a lost message leaves
 //! the previous one in use); the wrench consensus uses only the messages received this tick,
@@ -84,10 +84,7 @@ impl RobotAgent {
         };
         let role = if setup.is_leader {
             let shared = (scene.team.leader_layer == "shared_control").then(|| {
-                let x0 = crate::math::stack(
-                    &initial.translation.vector,
-                    &crate::math::rotation_log(&initial.rotation),
-                );
+                let x0 = crate::math::pose_vector(&initial);
                 Box::new(SharedControl::new(scene, reference.clone(), x0))
             });
             Role::Leader { reference, shared }
@@ -99,10 +96,7 @@ impl RobotAgent {
                 reference.chi(0.0)
             } else {
                 [
-                    crate::math::stack(
-                        &initial.translation.vector,
-                        &crate::math::rotation_log(&initial.rotation),
-                    ),
+                    crate::math::pose_vector(&initial),
                     crate::math::Vec6::zeros(),
                     crate::math::Vec6::zeros(),
                 ]
@@ -155,10 +149,7 @@ impl Agent for RobotAgent {
                 self.heard_chi[k] = Some((m.sent_tick, c));
             }
             self.heard_state[k] = Some(NeighbourState {
-                x: crate::math::stack(
-                    &m.pose.translation.vector,
-                    &crate::math::rotation_log(&m.pose.rotation),
-                ),
+                x: crate::math::pose_vector(&m.pose),
                 xd: m.twist,
             });
         }
