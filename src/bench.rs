@@ -81,18 +81,13 @@ fn bench_care() {
     use crate::control::care::solve_care;
     use crate::control::lqt::{Feedforward, Lqt, LqtWeights};
     use crate::control::reference::Reference;
-    use nalgebra::DMatrix;
     let g = crate::scene::Gains::default();
-    let w = LqtWeights {
-        q_rd: g.q_rd,
-        r_v: g.r_v,
-        m_v: g.m_v,
-        w_hd: g.w_hd,
-        r_h: g.r_h,
-        k_h: crate::math::Vec3::from_element(50.0),
-        d_h: crate::math::Vec3::from_element(20.0),
-        p_hd: crate::math::Vec3::new(0.0, 0.0, 0.94),
-    };
+    let w = LqtWeights::from_gains(
+        &g,
+        crate::math::Vec3::from_element(50.0),
+        crate::math::Vec3::from_element(20.0),
+        crate::math::Vec3::new(0.0, 0.0, 0.94),
+    );
     let spec = crate::scene::TrajectorySpec {
         kind: "circle".into(),
         ..Default::default()
@@ -101,20 +96,7 @@ fn bench_care() {
     let Ok(lqt) = Lqt::solve(&w, &reference, Feedforward::Exosystem) else {
         return;
     };
-    let (mut a, mut b, mut q) = (
-        DMatrix::zeros(12, 12),
-        DMatrix::zeros(12, 6),
-        DMatrix::zeros(12, 12),
-    );
-    for (j, ax) in lqt.axes.iter().enumerate() {
-        a[(j, 6 + j)] = 1.0;
-        b[(6 + j, j)] = ax.problem.b;
-        q[(j, j)] = ax.problem.q[(0, 0)];
-        q[(j, 6 + j)] = ax.problem.q[(0, 1)];
-        q[(6 + j, j)] = ax.problem.q[(1, 0)];
-        q[(6 + j, 6 + j)] = ax.problem.q[(1, 1)];
-    }
-    let r = DMatrix::identity(6, 6) * w.r_v;
+    let (a, b, q, r) = lqt.stacked_problem();
     let n = 50;
     let t0 = std::time::Instant::now();
     for _ in 0..n {

@@ -399,19 +399,7 @@ fn care_solver_on_random_stabilisable_problems_up_to_24_states() {
     let spec = TrajectorySpec::default();
     let reference = Reference::from_spec(&spec, &Iso3::identity());
     let lqt = Lqt::solve(&w, &reference, Feedforward::Exosystem).unwrap();
-    let mut a = DMatrix::zeros(12, 12);
-    let mut b = DMatrix::zeros(12, 6);
-    let mut q = DMatrix::zeros(12, 12);
-    for j in 0..6 {
-        a[(j, 6 + j)] = 1.0;
-        b[(6 + j, j)] = lqt.axes[j].problem.b;
-        let qa = lqt.axes[j].problem.q;
-        q[(j, j)] = qa[(0, 0)];
-        q[(j, 6 + j)] = qa[(0, 1)];
-        q[(6 + j, j)] = qa[(1, 0)];
-        q[(6 + j, 6 + j)] = qa[(1, 1)];
-    }
-    let r = DMatrix::identity(6, 6) * w.r_v;
+    let (a, b, q, r) = lqt.stacked_problem();
     let general = solve_care(&a, &b, &q, &r).unwrap();
     let mut worst: f64 = 0.0;
     for j in 0..6 {

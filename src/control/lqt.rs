@@ -214,6 +214,20 @@ pub struct LqtWeights {
 }
 
 impl LqtWeights {
+    /// The scene's weights (Table 2) with a human estimate (k_h, d_h, p_h,d).
+    pub fn from_gains(g: &crate::scene::Gains, k_h: Vec3, d_h: Vec3, p_hd: Vec3) -> Self {
+        LqtWeights {
+            q_rd: g.q_rd,
+            r_v: g.r_v,
+            m_v: g.m_v,
+            w_hd: g.w_hd,
+            r_h: g.r_h,
+            k_h,
+            d_h,
+            p_hd,
+        }
+    }
+
     /// Q₁ + Q₂ of coordinate j and the constant part Q₂ r₂.
     fn axis(&self, j: usize) -> (Matrix2<f64>, Matrix2<f64>) {
         let q1 = Matrix2::new(self.q_rd[j], 0.0, 0.0, self.q_rd[6 + j]);
@@ -295,6 +309,29 @@ impl Lqt {
             mode,
             solves: 1,
         })
+    }
+
+    /// The same problem stacked as the 12-state (A, B, Q, R) of (25), (11) (state
+    /// [x_v; ẋ_v]), for the general solver.
+    pub fn stacked_problem(&self) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let (mut a, mut b, mut q) = (
+            DMatrix::zeros(12, 12),
+            DMatrix::zeros(12, 6),
+            DMatrix::zeros(12, 12),
+        );
+        for (j, ax) in self.axes.iter().enumerate() {
+            a[(j, 6 + j)] = 1.0;
+            b[(6 + j, j)] = ax.problem.b;
+            q[(j, j)] = ax.problem.q[(0, 0)];
+            q[(j, 6 + j)] = ax.problem.q[(0, 1)];
+            q[(6 + j, j)] = ax.problem.q[(1, 0)];
+            q[(6 + j, 6 + j)] = ax.problem.q[(1, 1)];
+        }
+        let r = DMatrix::from_diagonal(&DVector::from_iterator(
+            6,
+            self.axes.iter().map(|ax| ax.problem.r),
+        ));
+        (a, b, q, r)
     }
 
     /// u_v = −K x̄_v + R_v⁻¹Bᵀv at time `t`; `q1_r1` gives Q₁r₁(t) per coordinate for the

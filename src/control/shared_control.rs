@@ -138,16 +138,7 @@ impl SharedControl {
             } else {
                 here
             };
-            let w = LqtWeights {
-                q_rd: g.q_rd,
-                r_v: g.r_v,
-                m_v: g.m_v,
-                w_hd: g.w_hd,
-                r_h: g.r_h,
-                k_h,
-                d_h,
-                p_hd,
-            };
+            let w = LqtWeights::from_gains(g, k_h, d_h, p_hd);
             let stale = self
                 .lqt
                 .as_ref()
