@@ -120,6 +120,20 @@ pub struct Summary {
     /// Largest of ‖k̂_h − k_h‖/‖k_h‖, ‖d̂_h − d_h‖/‖d_h‖, ‖p̂_h,d − p_h,d‖/‖p_h,d‖, averaged over
     /// the last second.
     pub human_params_rel_error_final: Option<f64>,
+    /// ‖h_int − h_int^d‖ over the stacked internal wrenches (h_int^d = 0), mean over the last
+    /// second and RMS over the run [N, N·m mixed].
+    pub internal_wrench_error_final_N: Option<f64>,
+    pub internal_wrench_error_rms_N: Option<f64>,
+    /// ‖p_v − p_o‖ and ‖ṗ_v − ṗ_o‖ of Σ_h (the leader's x_v against the object), mean over the
+    /// last second and RMS over the run.
+    pub tracking_error_pos_final_m: Option<f64>,
+    pub tracking_error_vel_final_mps: Option<f64>,
+    pub tracking_error_pos_rms_m: Option<f64>,
+    pub tracking_error_vel_rms_mps: Option<f64>,
+    /// Largest ‖τ_i‖ applied (after saturation) over robots and ticks [N·m, N mixed].
+    pub control_norm_max: f64,
+    /// The adaptive law's parameter update is on (`team.low_level = "adaptive"` only).
+    pub adaptation: Option<bool>,
     /// Worst follower, mean of ‖^iχ̂_v − χ_v‖ over the last second (all 18 entries; the
     /// acceleration entries chatter by about μ₂·dt).
     pub trajectory_est_error_final: Option<f64>,
@@ -208,6 +222,37 @@ pub fn human_params_rel_error(pi_hat: &[f64; 9], truth: &[f64; 9]) -> f64 {
     rel(kh, k).max(rel(dh, d)).max(rel(ph, p))
 }
 
+/// Accumulates the tracking and internal-wrench figures: [position, velocity, ‖h_int‖].
+#[derive(Default)]
+struct TrackingStats {
+    sum_sq: [f64; 3],
+    ticks: u64,
+    last_sum: [f64; 3],
+    last_ticks: u64,
+    control_norm_max: f64,
+}
+
+impl TrackingStats {
+    fn add(&mut self, e_p: f64, e_v: f64, h_int: f64, last_second: bool) {
+        for (k, v) in [e_p, e_v, h_int].into_iter().enumerate() {
+            self.sum_sq[k] += v * v;
+            if last_second {
+                self.last_sum[k] += v;
+            }
+        }
+        self.ticks += 1;
+        if last_second {
+            self.last_ticks += 1;
+        }
+    }
+    fn final_mean(&self, k: usize) -> Option<f64> {
+        (self.last_ticks > 0).then(|| self.last_sum[k] / self.last_ticks as f64)
+    }
+    fn rms(&self, k: usize) -> Option<f64> {
+        (self.ticks > 0).then(|| (self.sum_sq[k] / self.ticks as f64).sqrt())
+    }
+}
+
 /// Accumulates the summary's estimation figures.
 #[derive(Default)]
 struct EstimateStats {
@@ -273,6 +318,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let leader = scene.team.leader - 1;
     let mut est_stats = EstimateStats::default();
     let (mut params_err_sum, mut params_ticks) = (0.0, 0u64);
+    let mut track = TrackingStats::default();
     // The leader's layer is named from the first tick on, so its signals exist from the start.
     if let Some(l) = agents[leader]
         .telemetry()
@@ -381,6 +427,19 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             }
             extras.leader = Some((l, truth, chi[0]));
         }
+        if let Some(chi) = lt.chi_v {
+            // x_o: Σ_h of the object, at the state the agents saw this tick.
+            let (p_h, v_h) = world.human_point();
+            let e_p = (chi[0].fixed_rows::<3>(0) - p_h).norm();
+            let e_v = (chi[1].fixed_rows::<3>(0) - v_h).norm();
+            let h_int: f64 = extras
+                .internal_true
+                .iter()
+                .map(|h| h.norm_squared())
+                .sum::<f64>()
+                .sqrt();
+            track.add(e_p, e_v, h_int, tick >= last_second_from);
+        }
         let t2 = Instant::now();
         // 3. actuate
         world.clear_forces();
@@ -389,6 +448,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
                 saturation_ticks[i] += 1;
             }
             extras.torque_norms[i] = tau.norm();
+            track.control_norm_max = track.control_norm_max.max(extras.torque_norms[i]);
         }
         let t3 = Instant::now();
         // 4. human
@@ -556,6 +616,14 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         realtime,
         compare: comparison.as_ref().and_then(|c| c.summary()),
         t_confidence_s: agents[leader].telemetry().t_confidence,
+        internal_wrench_error_final_N: track.final_mean(2),
+        internal_wrench_error_rms_N: track.rms(2),
+        tracking_error_pos_final_m: track.final_mean(0),
+        tracking_error_vel_final_mps: track.final_mean(1),
+        tracking_error_pos_rms_m: track.rms(0),
+        tracking_error_vel_rms_mps: track.rms(1),
+        control_norm_max: track.control_norm_max,
+        adaptation: (scene.team.low_level == "adaptive").then_some(scene.gains.adaptation),
         human_params_rel_error_final: (params_ticks > 0)
             .then(|| params_err_sum / params_ticks as f64),
     };

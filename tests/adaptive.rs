@@ -66,6 +66,18 @@ fn adaptive_law_holds_the_team_and_tracks_the_circle() {
         );
         assert_eq!(s.status, "completed");
         assert!(e < 0.05);
+        // The summary's figures of the adaptive law (issue 6, item 7) are there and sane.
+        println!(
+            "  summary: tracking pos final {:.4?} m (rms {:.4?}), vel final {:.4?} m/s, ‖h_int‖ final {:.2?} N, ‖τ‖ max {:.0}, adaptation {:?}",
+            s.tracking_error_pos_final_m,
+            s.tracking_error_pos_rms_m,
+            s.tracking_error_vel_final_mps,
+            s.internal_wrench_error_final_N,
+            s.control_norm_max,
+            s.adaptation
+        );
+        assert!(s.tracking_error_pos_final_m.is_some_and(|v| v < 0.05));
+        assert_eq!(s.adaptation, Some(adaptation));
     }
 }
 
