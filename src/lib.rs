@@ -16,4 +16,5 @@ pub mod model;
 pub mod record;
 pub mod run;
 pub mod scene;
+pub mod sweep;
 pub mod world;

@@ -38,6 +38,23 @@ enum Command {
         #[command(flatten)]
         run: RunArgs,
     },
+    /// Run a scene over a grid of values, in parallel on all cores: one folder per point and
+    /// sweep.csv with every point's figures.
+    Sweep {
+        scene: PathBuf,
+        /// A grid axis, e.g. --set-grid gains.r_v=0.1,1,10 (repeat for a product).
+        #[arg(long = "set-grid", value_name = "KEY=V1,V2,…", required = true)]
+        set_grid: Vec<String>,
+        /// Overrides common to every point.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output directory (default: runs/<scene name>-sweep).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace the files of a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+    },
     /// Validate a scene and print it with every default resolved.
     Check {
         scene: PathBuf,
@@ -117,6 +134,28 @@ fn real_main() -> anyhow::Result<()> {
     match cli.command {
         Command::Compare { run } => run_command(run, false, true),
         Command::Run { run, realtime } => run_command(run, realtime, false),
+        Command::Sweep {
+            scene,
+            set_grid,
+            set,
+            out,
+            force,
+        } => {
+            let grid: Vec<comanip::sweep::GridAxis> = set_grid
+                .iter()
+                .map(|g| comanip::sweep::GridAxis::parse(g))
+                .collect::<anyhow::Result<_>>()?;
+            let name = Scene::load(&scene, &set)?.name;
+            let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-sweep")));
+            prepare_out_dir(&dir, force)?;
+            let results = comanip::sweep::run_sweep(&scene, &grid, &set, &dir)?;
+            println!(
+                "{} points; table in {}",
+                results.len(),
+                dir.join("sweep.csv").display()
+            );
+            Ok(())
+        }
         Command::Check { scene, set } => {
             let scene = Scene::load(&scene, &set)?;
             // Building the world also checks that every grasp is reachable.

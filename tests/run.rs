@@ -218,3 +218,51 @@ fn an_interrupted_run_leaves_a_readable_rrd() {
     assert_eq!(s.status, "interrupted");
     rerun_verify(outputs.rrd.as_ref().unwrap());
 }
+
+#[test]
+fn sweep_runs_every_grid_point_and_tabulates_them() {
+    use comanip::sweep::{GridAxis, run_sweep};
+    let dir = common::out_dir("sweep");
+    let grid = vec![
+        GridAxis::parse("team.n=2,3").unwrap(),
+        GridAxis::parse("graph.topology=line,complete").unwrap(),
+    ];
+    let scene = common::repo().join("scenes/paper.toml");
+    let results = run_sweep(
+        &scene,
+        &grid,
+        &["duration_s=0.2".into(), "record.rrd=false".into()],
+        &dir,
+    )
+    .unwrap();
+    assert_eq!(results.len(), 4);
+    let table = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let lines: Vec<&str> = table.lines().collect();
+    println!("{}", lines[0]);
+    assert_eq!(lines.len(), 5);
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let robots = header.iter().position(|h| *h == "robots").unwrap();
+    for line in &lines[1..] {
+        let cells: Vec<&str> = line.split(',').collect();
+        println!(
+            "n = {}, topology = {}, robots = {}",
+            cells[0], cells[1], cells[robots]
+        );
+        assert_eq!(cells[0], cells[robots], "each point ran its own team size");
+    }
+    for (point, s) in &results {
+        assert_eq!(s.status, "completed", "{point:?}");
+        let folder = dir.join(point.join(","));
+        assert!(folder.join("summary.json").exists() && folder.join("metrics.csv").exists());
+    }
+    // A bad value is reported with its key before anything runs.
+    let bad = run_sweep(
+        &scene,
+        &[GridAxis::parse("team.n=3,1").unwrap()],
+        &[],
+        &common::out_dir("sweep_bad"),
+    );
+    let e = format!("{:#}", bad.unwrap_err());
+    println!("{e}");
+    assert!(e.contains("`team.n`"));
+}
