@@ -55,6 +55,13 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// PNG figures like the paper's Figs. 7–16 from a run or a sweep directory.
+    Report {
+        dir: PathBuf,
+        /// Where to write the figures (default: <dir>/figures).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a scene and print it with every default resolved.
     Check {
         scene: PathBuf,
@@ -154,6 +161,12 @@ fn real_main() -> anyhow::Result<()> {
                 results.len(),
                 dir.join("sweep.csv").display()
             );
+            Ok(())
+        }
+        Command::Report { dir, out } => {
+            for f in comanip::record::report::report(&dir, out.as_deref())? {
+                println!("wrote {}", f.display());
+            }
             Ok(())
         }
         Command::Check { scene, set } => {

@@ -266,3 +266,39 @@ fn sweep_runs_every_grid_point_and_tabulates_them() {
     println!("{e}");
     assert!(e.contains("`team.n`"));
 }
+
+#[test]
+fn report_renders_the_figures_of_a_run_and_of_a_sweep() {
+    let png = |p: &std::path::Path| {
+        let bytes = std::fs::read(p).unwrap();
+        println!("{}: {} bytes", p.display(), bytes.len());
+        assert!(
+            bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "{} is not a rendered PNG",
+            p.display()
+        );
+    };
+    let (_, _) = common::run_paper(
+        "report_run",
+        &["duration_s=0.5", "human.desired_position_m=[0.2,-0.1,0.94]"],
+    );
+    let dir = common::repo().join("target/test-runs/report_run");
+    let files = comanip::record::report::report(&dir, None).unwrap();
+    assert!(files.len() >= 4);
+    files.iter().for_each(|f| png(f));
+    let sweep = common::out_dir("report_sweep");
+    let grid = [comanip::sweep::GridAxis::parse("gains.k_gamma=0.1,0.3").unwrap()];
+    comanip::sweep::run_sweep(
+        &common::repo().join("scenes/paper.toml"),
+        &grid,
+        &["duration_s=0.3".into(), "record.rrd=false".into()],
+        &sweep,
+    )
+    .unwrap();
+    let files = comanip::record::report::report(&sweep, None).unwrap();
+    assert_eq!(files.len(), 4);
+    files.iter().for_each(|f| png(f));
+    // Not a run: a clear error.
+    let e = comanip::record::report::report(&common::out_dir("report_empty"), None).unwrap_err();
+    assert!(format!("{e}").contains("neither a run"));
+}

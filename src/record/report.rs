@@ -1,0 +1,470 @@
+//! `comanip report`: PNG figures (plotters) like the paper's Figs. 7–16 from a run's
+//! `metrics.csv`, or overlays of every point of a sweep.
+//!
+//! The font is DejaVu Sans, embedded (assets/fonts, its licence beside it), so figures render
+//! the same on any machine.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use plotters::prelude::*;
+
+const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+type Draw<'d> = &'d dyn Fn(&[Area]) -> anyhow::Result<()>;
+
+/// metrics.csv in memory.
+pub struct Table {
+    pub columns: HashMap<String, Vec<f64>>,
+}
+
+impl Table {
+    pub fn read(path: &Path) -> anyhow::Result<Table> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .context("empty metrics.csv")?
+            .split(',')
+            .map(str::to_owned)
+            .collect();
+        let mut cols: Vec<Vec<f64>> = vec![vec![]; header.len()];
+        for (n, line) in lines.enumerate() {
+            for (k, v) in line.split(',').enumerate() {
+                let x: f64 = v.parse().with_context(|| {
+                    format!("{}: row {}: {v:?} is not a number", path.display(), n + 2)
+                })?;
+                if let Some(c) = cols.get_mut(k) {
+                    c.push(x);
+                }
+            }
+        }
+        Ok(Table {
+            columns: header.into_iter().zip(cols).collect(),
+        })
+    }
+
+    pub fn get(&self, name: &str) -> Option<&[f64]> {
+        self.columns.get(name).map(Vec::as_slice)
+    }
+}
+
+/// One line of a panel.
+struct Line<'a> {
+    label: String,
+    t: &'a [f64],
+    v: Vec<f64>,
+    color: RGBColor,
+    dashed: bool,
+}
+
+/// Draws one panel with its lines, an optional vertical marker, time from `t0` to `t1`.
+fn panel(
+    area: &Area,
+    title: &str,
+    y_label: &str,
+    lines: &[Line],
+    (t0, t1): (f64, f64),
+    marker: Option<f64>,
+) -> anyhow::Result<()> {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for l in lines {
+        for (t, v) in l.t.iter().zip(&l.v) {
+            if *t >= t0 && *t <= t1 && v.is_finite() {
+                lo = lo.min(*v);
+                hi = hi.max(*v);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        lo = 0.0;
+        hi = 1.0;
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-9);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("dejavu", 18))
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(60)
+        .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(y_label)
+        .label_style(("dejavu", 12))
+        .draw()?;
+    for l in lines {
+        // At most ~4000 points per line: enough for a figure, fast to draw.
+        let idx: Vec<usize> = (0..l.t.len())
+            .filter(|&k| l.t[k] >= t0 && l.t[k] <= t1)
+            .collect();
+        let step = (idx.len() / 4000).max(1);
+        let pts: Vec<(f64, f64)> = idx
+            .iter()
+            .step_by(step)
+            .map(|&k| (l.t[k], l.v[k]))
+            .collect();
+        let style = l.color.stroke_width(2);
+        let series = if l.dashed {
+            chart.draw_series(DashedLineSeries::new(pts, 6, 4, style))?
+        } else {
+            chart.draw_series(LineSeries::new(pts, style))?
+        };
+        let c = l.color;
+        series
+            .label(l.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+    }
+    if let Some(m) = marker.filter(|m| *m >= t0 && *m <= t1) {
+        chart.draw_series(LineSeries::new(
+            vec![(m, lo - pad), (m, hi + pad)],
+            BLACK.stroke_width(1),
+        ))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("dejavu", 12))
+        .draw()?;
+    Ok(())
+}
+
+fn norm3(t: &Table, base: &str) -> Option<Vec<f64>> {
+    let (x, y, z) = (
+        t.get(&format!("{base}/x"))?,
+        t.get(&format!("{base}/y"))?,
+        t.get(&format!("{base}/z"))?,
+    );
+    Some(
+        x.iter()
+            .zip(y)
+            .zip(z)
+            .map(|((a, b), c)| (a * a + b * b + c * c).sqrt())
+            .collect(),
+    )
+}
+
+fn robots(t: &Table) -> usize {
+    (1..)
+        .take_while(|r| t.get(&format!("plots/robot_{r}/torque_norm")).is_some())
+        .count()
+}
+
+/// Figures of one run directory; returns the files written.
+pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let table = Table::read(&run.join("metrics.csv"))?;
+    let summary: serde_json::Value = std::fs::read_to_string(run.join("summary.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default();
+    let t_c = summary.get("t_confidence_s").and_then(|v| v.as_f64());
+    let t = table.get("time_s").context("metrics.csv has no time_s")?;
+    let span = (
+        t.first().copied().unwrap_or(0.0),
+        t.last().copied().unwrap_or(1.0),
+    );
+    let n = robots(&table);
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut written = vec![];
+    let mut figure = |name: &str, rows: usize, draw: Draw| -> anyhow::Result<()> {
+        let path = out.join(name);
+        {
+            let root = BitMapBackend::new(&path, (1100, 330 * rows as u32)).into_drawing_area();
+            root.fill(&WHITE)?;
+            let areas = root.split_evenly((rows, 1));
+            draw(&areas)?;
+            root.present()?;
+        }
+        written.push(path);
+        Ok(())
+    };
+    let col = |name: &str| table.get(name).map(<[f64]>::to_vec);
+    let axes = ["x", "y", "z"];
+
+    // Fig. 7: the human parameters and their estimates, with t_c.
+    if table.get("plots/leader/pi_hat/k_x").is_some() {
+        figure("fig07_human_parameters.png", 3, &|a| {
+            for (row, (what, unit)) in [
+                ("d", "d_h [N·s/m]"),
+                ("k", "k_h [N/m]"),
+                ("kp", "K_h p_h,d [N]"),
+            ]
+            .iter()
+            .enumerate()
+            {
+                let mut lines = vec![];
+                for (k, ax) in axes.iter().enumerate() {
+                    for (est, dashed) in [("pi_true", false), ("pi_hat", true)] {
+                        if let Some(v) = col(&format!("plots/leader/{est}/{what}_{ax}")) {
+                            lines.push(Line {
+                                label: format!(
+                                    "{what}_{ax} {}",
+                                    if dashed { "estimate" } else { "true" }
+                                ),
+                                t,
+                                v,
+                                color: PALETTE[k],
+                                dashed,
+                            });
+                        }
+                    }
+                }
+                panel(
+                    &a[row],
+                    &format!("human {what} (t_c marked)"),
+                    unit,
+                    &lines,
+                    span,
+                    t_c,
+                )?;
+            }
+            Ok(())
+        })?;
+    }
+    // Fig. 8: object position vs x_v, x_r,d.
+    figure("fig08_object_position.png", 3, &|a| {
+        for (k, ax) in axes.iter().enumerate() {
+            let mut lines = vec![];
+            for (name, label, c, dashed) in [
+                ("plots/human/position", "object (Σ_h)", 0, false),
+                ("plots/leader/x_v", "x_v", 1, false),
+                ("plots/leader/x_rd", "x_r,d", 4, true),
+            ] {
+                if let Some(v) = col(&format!("{name}/{ax}")) {
+                    lines.push(Line {
+                        label: label.into(),
+                        t,
+                        v,
+                        color: PALETTE[c],
+                        dashed,
+                    });
+                }
+            }
+            panel(&a[k], &format!("position {ax}"), "[m]", &lines, span, t_c)?;
+        }
+        Ok(())
+    })?;
+    // Fig. 9: human-wrench estimation error and internal wrench, full and first 50 ms.
+    figure("fig09_wrench_errors.png", 4, &|a| {
+        for (row, (what, title)) in [
+            ("human_wrench_est_error_N", "‖ĥ_h − h_h‖ [N]"),
+            ("internal_wrench_N", "‖h_int,i‖ [N]"),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let lines: Vec<Line> = (1..=n)
+                .filter_map(|r| {
+                    col(&format!("plots/robot_{r}/{what}")).map(|v| Line {
+                        label: format!("robot {r}"),
+                        t,
+                        v,
+                        color: PALETTE[(r - 1) % 6],
+                        dashed: false,
+                    })
+                })
+                .collect();
+            panel(&a[2 * row], title, "", &lines, span, None)?;
+            panel(
+                &a[2 * row + 1],
+                &format!("{title}, first 50 ms"),
+                "",
+                &lines,
+                (span.0, (span.0 + 0.05).min(span.1)),
+                None,
+            )?;
+        }
+        Ok(())
+    })?;
+    // Fig. 10: tracking error ‖p_v − p_o‖ and followers' estimate error.
+    if norm3(&table, "plots/leader/x_v").is_some()
+        && norm3(&table, "plots/human/position").is_some()
+    {
+        figure("fig10_tracking.png", 2, &|a| {
+            let e: Vec<f64> = (0..t.len())
+                .map(|k| {
+                    axes.iter()
+                        .map(|ax| {
+                            let d = table
+                                .get(&format!("plots/leader/x_v/{ax}"))
+                                .map_or(0.0, |c| c[k])
+                                - table
+                                    .get(&format!("plots/human/position/{ax}"))
+                                    .map_or(0.0, |c| c[k]);
+                            d * d
+                        })
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .collect();
+            panel(
+                &a[0],
+                "‖p_v − p_o‖",
+                "[m]",
+                &[Line {
+                    label: "object".into(),
+                    t,
+                    v: e,
+                    color: PALETTE[0],
+                    dashed: false,
+                }],
+                span,
+                t_c,
+            )?;
+            let lines: Vec<Line> = (1..=n)
+                .filter_map(|r| {
+                    col(&format!("plots/robot_{r}/trajectory_est_error")).map(|v| Line {
+                        label: format!("robot {r}"),
+                        t,
+                        v,
+                        color: PALETTE[(r - 1) % 6],
+                        dashed: false,
+                    })
+                })
+                .collect();
+            panel(&a[1], "‖^iχ̂_v − χ_v‖ (followers)", "", &lines, span, None)
+        })?;
+    }
+    // Control effort.
+    figure("control_norms.png", 1, &|a| {
+        let lines: Vec<Line> = (1..=n)
+            .filter_map(|r| {
+                col(&format!("plots/robot_{r}/torque_norm")).map(|v| Line {
+                    label: format!("robot {r}"),
+                    t,
+                    v,
+                    color: PALETTE[(r - 1) % 6],
+                    dashed: false,
+                })
+            })
+            .collect();
+        panel(&a[0], "‖τ_i‖", "[N·m, N]", &lines, span, None)
+    })?;
+    Ok(written)
+}
+
+/// Overlays of every point of a sweep directory (the Figs. 11–16 style).
+pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut points: Vec<(String, Table)> = vec![];
+    let mut entries: Vec<_> = std::fs::read_dir(dir)?
+        .flatten()
+        .filter(|e| e.path().join("metrics.csv").exists())
+        .collect();
+    entries.sort_by_key(|e| e.file_name());
+    for e in entries {
+        points.push((
+            e.file_name().to_string_lossy().into_owned(),
+            Table::read(&e.path().join("metrics.csv"))?,
+        ));
+    }
+    if points.is_empty() {
+        bail!(
+            "{}: no point folder with a metrics.csv (write sweeps with record.metrics = true)",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(out)?;
+    let mut written = vec![];
+    for (name, title, unit, f) in [
+        (
+            "sweep_object_x.png",
+            "object x",
+            "[m]",
+            Box::new(|t: &Table| t.get("plots/human/position/x").map(<[f64]>::to_vec))
+                as Box<dyn Fn(&Table) -> Option<Vec<f64>>>,
+        ),
+        (
+            "sweep_object_y.png",
+            "object y",
+            "[m]",
+            Box::new(|t: &Table| t.get("plots/human/position/y").map(<[f64]>::to_vec)),
+        ),
+        (
+            "sweep_human_force.png",
+            "‖f_h‖",
+            "[N]",
+            Box::new(|t: &Table| norm3(t, "plots/human/force")),
+        ),
+        (
+            "sweep_control_norm.png",
+            "max_i ‖τ_i‖",
+            "[N·m, N]",
+            Box::new(|t: &Table| {
+                let n = robots(t);
+                let len = t.get("time_s")?.len();
+                Some(
+                    (0..len)
+                        .map(|k| {
+                            (1..=n)
+                                .filter_map(|r| {
+                                    t.get(&format!("plots/robot_{r}/torque_norm")).map(|c| c[k])
+                                })
+                                .fold(0.0, f64::max)
+                        })
+                        .collect(),
+                )
+            }),
+        ),
+    ] {
+        let path = out.join(name);
+        {
+            let root = BitMapBackend::new(&path, (1100, 420)).into_drawing_area();
+            root.fill(&WHITE)?;
+            let lines: Vec<Line> = points
+                .iter()
+                .enumerate()
+                .filter_map(|(k, (label, t))| {
+                    Some(Line {
+                        label: label.clone(),
+                        t: t.get("time_s")?,
+                        v: f(t)?,
+                        color: PALETTE[k % 6],
+                        dashed: k >= 6,
+                    })
+                })
+                .collect();
+            let t0 = lines
+                .iter()
+                .filter_map(|l| l.t.first())
+                .fold(f64::INFINITY, |a, b| a.min(*b));
+            let t1 = lines
+                .iter()
+                .filter_map(|l| l.t.last())
+                .fold(f64::NEG_INFINITY, |a, b| a.max(*b));
+            panel(&root, title, unit, &lines, (t0, t1), None)?;
+            root.present()?;
+        }
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// `comanip report`: a run directory (metrics.csv) or a sweep directory (sweep.csv).
+pub fn report(dir: &Path, out: Option<&Path>) -> anyhow::Result<Vec<PathBuf>> {
+    plotters::style::register_font("dejavu", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the embedded font does not load"))?;
+    let out = out.map_or_else(|| dir.join("figures"), Path::to_path_buf);
+    if dir.join("sweep.csv").exists() {
+        report_sweep(dir, &out)
+    } else if dir.join("metrics.csv").exists() {
+        report_run(dir, &out)
+    } else {
+        bail!(
+            "{}: neither a run (metrics.csv) nor a sweep (sweep.csv)",
+            dir.display()
+        )
+    }
+}
