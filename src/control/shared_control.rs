@@ -40,6 +40,11 @@ pub struct SharedControl {
     scene: Scene,
     /// First time I_c became 1 [s].
     pub t_confidence: Option<f64>,
+    /// ^lĥ_h, p_h and ṗ_h low-passed (see `step`).
+    h_filtered: Vec6,
+    p_filtered: Vec3,
+    v_filtered: Vec3,
+    filter_started: bool,
     pub telemetry: SharedControlTelemetry,
 }
 
@@ -87,6 +92,10 @@ impl SharedControl {
             }),
             scene: scene.clone(),
             t_confidence: None,
+            h_filtered: Vec6::zeros(),
+            p_filtered: Vec3::zeros(),
+            v_filtered: Vec3::zeros(),
+            filter_started: false,
             telemetry: SharedControlTelemetry::default(),
         }
     }
@@ -106,6 +115,23 @@ impl SharedControl {
             self.telemetry.pi_hat = std::array::from_fn(|i| self.rls.pi[i]);
             return chi;
         }
+        // The layer reads ^lĥ_h through a first-order low-pass (`admittance_filter_s`):
+        // unfiltered, its fast errors (^iĥ_h moves by N·Δh_int,i whenever the team's internal
+        // wrenches change) drive the light virtual object, the team follows, the internal
+        // wrenches change again: measured to diverge within 10 ms. The RLS gets the hand's
+        // position and velocity through the same filter, which keeps f = Y(p, ṗ)π exact for
+        // constant π (the filter is linear and time-invariant).
+        let a = (dt / self.scene.gains.admittance_filter_s.max(dt)).min(1.0);
+        if self.filter_started {
+            self.h_filtered += a * (human_wrench - self.h_filtered);
+            self.p_filtered += a * (p_h - self.p_filtered);
+            self.v_filtered += a * (v_h - self.v_filtered);
+        } else {
+            (self.h_filtered, self.p_filtered, self.v_filtered) = (*human_wrench, *p_h, *v_h);
+            self.filter_started = true;
+        }
+        let (p_h, v_h) = (&self.p_filtered.clone(), &self.v_filtered.clone());
+        let human_wrench = &self.h_filtered.clone();
         let f_h = human_wrench.fixed_rows::<3>(0).into_owned();
         let confident = self.rls.update(p_h, v_h, &f_h);
         if confident && self.t_confidence.is_none() {

@@ -317,6 +317,8 @@ pub struct Gains {
     /// The admittance's human input fades in linearly over this time after
     /// `observer_settle_s` [s] (0: a step).
     pub human_input_ramp_s: f64,
+    /// Time constant of the low-pass through which the admittance (18) reads ^lĥ_h [s].
+    pub admittance_filter_s: f64,
     /// Relative change of the LQT weights that triggers a new Riccati solve.
     pub lqt_resolve_tolerance: f64,
     /// Once the confidence index (17) has risen it stays 1 (see `control::human_rls`);
@@ -378,6 +380,7 @@ impl Default for Gains {
             lqt_resolve_tolerance: 1e-3,
             observer_settle_s: 0.05,
             human_input_ramp_s: 0.0,
+            admittance_filter_s: 0.0,
             lqt_true_human: false,
             confidence_latch: true,
             adaptation: true,
