@@ -22,10 +22,14 @@ pub struct GridAxis {
 impl GridAxis {
     pub fn parse(s: &str) -> anyhow::Result<GridAxis> {
         let Some((key, vals)) = s.split_once('=') else {
-            bail!("--set-grid expects key=v1,v2,… (e.g. gains.r_v=0.1,1,10), found {s:?}");
+            bail!(
+                "--set-grid expects key=v1,v2,… or key=v1;v2;… (e.g. gains.r_v=0.1,1,10), found {s:?}"
+            );
         };
+        // Values are separated by ';' when any is given (arrays contain commas), else by ','.
+        let sep = if vals.contains(';') { ';' } else { ',' };
         let values: Vec<String> = vals
-            .split(',')
+            .split(sep)
             .map(|v| v.trim().to_owned())
             .filter(|v| !v.is_empty())
             .collect();

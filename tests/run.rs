@@ -255,6 +255,9 @@ fn sweep_runs_every_grid_point_and_tabulates_them() {
         let folder = dir.join(point.join(","));
         assert!(folder.join("summary.json").exists() && folder.join("metrics.csv").exists());
     }
+    // Array values are separated by ';'.
+    let arrays = GridAxis::parse("human.desired_position_m=[0.0,0.0,0.94];[0.1,0.0,0.94]").unwrap();
+    assert_eq!(arrays.values, ["[0.0,0.0,0.94]", "[0.1,0.0,0.94]"]);
     // A bad value is reported with its key before anything runs.
     let bad = run_sweep(
         &scene,
