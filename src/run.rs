@@ -186,13 +186,15 @@ struct EstimateErrors {
     /// ^iĥ_h per robot and the true h_int,i.
     human_est: Vec<Vec6>,
     internal_true: Vec<Vec6>,
+    /// The leader's telemetry (read once per tick, reused by the run loop).
+    leader: crate::control::agent::Telemetry,
 }
 
 fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> EstimateErrors {
     let t = &world.truth;
     let n = agents.len();
     let mean: Vec6 = t.grasp_wrenches.iter().sum::<Vec6>() / n as f64;
-    let tel: Vec<_> = agents.iter().map(|a| a.telemetry()).collect();
+    let mut tel: Vec<_> = agents.iter().map(|a| a.telemetry()).collect();
     let chi_v = tel[leader].chi_v;
     let mut e = EstimateErrors::default();
     for (i, ti) in tel.iter().enumerate() {
@@ -210,6 +212,7 @@ fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> E
         e.human_est.push(hh);
         e.internal_true.push(h_int);
     }
+    e.leader = tel.swap_remove(leader);
     e
 }
 
@@ -406,7 +409,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         }
         bus.exchange(&outgoing);
         // The sensors saw the previous step: compare with that step's truth (plots only).
-        let errors = estimate_errors(&world, &agents, leader);
+        let mut errors = estimate_errors(&world, &agents, leader);
         est_stats.add(
             tick,
             &errors,
@@ -418,7 +421,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         extras.chi_est_error = errors.chi;
         extras.human_est = errors.human_est;
         extras.internal_true = errors.internal_true;
-        let lt = agents[leader].telemetry();
+        let lt = std::mem::take(&mut errors.leader);
         if let (Some(l), Some(chi)) = (lt.leader, lt.chi_v) {
             let truth = world.human.parameters(world.time_s());
             if tick >= last_second_from {

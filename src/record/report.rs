@@ -157,6 +157,21 @@ fn norm3(t: &Table, base: &str) -> Option<Vec<f64>> {
     )
 }
 
+/// One line per robot of the signal `plots/robot_i/<what>`.
+fn robot_lines<'a>(table: &'a Table, t: &'a [f64], what: &str) -> Vec<Line<'a>> {
+    (1..=robots(table))
+        .filter_map(|r| {
+            table.get(&format!("plots/robot_{r}/{what}")).map(|v| Line {
+                label: format!("robot {r}"),
+                t,
+                v: v.to_vec(),
+                color: PALETTE[(r - 1) % 6],
+                dashed: false,
+            })
+        })
+        .collect()
+}
+
 fn robots(t: &Table) -> usize {
     (1..)
         .take_while(|r| t.get(&format!("plots/robot_{r}/torque_norm")).is_some())
@@ -176,7 +191,6 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         t.first().copied().unwrap_or(0.0),
         t.last().copied().unwrap_or(1.0),
     );
-    let n = robots(&table);
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut written = vec![];
     let mut figure = |name: &str, rows: usize, draw: Draw| -> anyhow::Result<()> {
@@ -266,17 +280,7 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         .iter()
         .enumerate()
         {
-            let lines: Vec<Line> = (1..=n)
-                .filter_map(|r| {
-                    col(&format!("plots/robot_{r}/{what}")).map(|v| Line {
-                        label: format!("robot {r}"),
-                        t,
-                        v,
-                        color: PALETTE[(r - 1) % 6],
-                        dashed: false,
-                    })
-                })
-                .collect();
+            let lines = robot_lines(&table, t, what);
             panel(&a[2 * row], title, "", &lines, span, None)?;
             panel(
                 &a[2 * row + 1],
@@ -324,33 +328,13 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 span,
                 t_c,
             )?;
-            let lines: Vec<Line> = (1..=n)
-                .filter_map(|r| {
-                    col(&format!("plots/robot_{r}/trajectory_est_error")).map(|v| Line {
-                        label: format!("robot {r}"),
-                        t,
-                        v,
-                        color: PALETTE[(r - 1) % 6],
-                        dashed: false,
-                    })
-                })
-                .collect();
+            let lines = robot_lines(&table, t, "trajectory_est_error");
             panel(&a[1], "‖^iχ̂_v − χ_v‖ (followers)", "", &lines, span, None)
         })?;
     }
     // Control effort.
     figure("control_norms.png", 1, &|a| {
-        let lines: Vec<Line> = (1..=n)
-            .filter_map(|r| {
-                col(&format!("plots/robot_{r}/torque_norm")).map(|v| Line {
-                    label: format!("robot {r}"),
-                    t,
-                    v,
-                    color: PALETTE[(r - 1) % 6],
-                    dashed: false,
-                })
-            })
-            .collect();
+        let lines = robot_lines(&table, t, "torque_norm");
         panel(&a[0], "‖τ_i‖", "[N·m, N]", &lines, span, None)
     })?;
     Ok(written)
