@@ -105,6 +105,9 @@ pub struct Summary {
     pub max_newton_residual_moment_Nm: f64,
     /// Ticks at which at least one joint torque was saturated, per robot.
     pub saturation_ticks: Vec<u64>,
+    /// Ticks at which the robot's joint reference velocity was scaled down to the URDF speed
+    /// limits (adaptive law only), per robot.
+    pub velocity_limit_ticks: Vec<u64>,
     pub messages_delivered: u64,
     pub messages_lost: u64,
     /// Worst robot, mean of ‖^iĥ_h − h_h‖ over the last simulated second [N].
@@ -132,6 +135,18 @@ pub struct Summary {
     pub tracking_error_vel_rms_mps: Option<f64>,
     /// Largest ‖τ_i‖ applied (after saturation) over robots and ticks [N·m, N mixed].
     pub control_norm_max: f64,
+    /// The robots' stacked input ‖u‖ = ‖[τ_1; …; τ_N]‖ (applied, joint space), mean over the
+    /// run: the effort of the paper's Figs. 13 and 16 [N·m, N mixed].
+    pub control_norm_mean: f64,
+    /// The shared motion (the paper's Figs. 11–16), means over the whole run: ‖f_h‖ [N],
+    /// ‖p_h − p_h,d‖ of the object's human grasp point [m], ‖ṗ_h‖ [m/s], and the virtual
+    /// object's input ‖u_v‖ = ‖Σ_i u_i‖ [N, N·m mixed] (mean and max). Null without a human
+    /// or without the shared-control layer (u_v).
+    pub human_force_mean_N: Option<f64>,
+    pub human_target_distance_mean_m: Option<f64>,
+    pub object_speed_mean_mps: Option<f64>,
+    pub virtual_input_norm_mean: Option<f64>,
+    pub virtual_input_norm_max: Option<f64>,
     /// The adaptive law's parameter update is on (`team.low_level = "adaptive"` only).
     pub adaptation: Option<bool>,
     /// Worst follower, mean of ‖^iχ̂_v − χ_v‖ over the last second (all 18 entries; the
@@ -186,6 +201,8 @@ struct EstimateErrors {
     /// ^iĥ_h per robot and the true h_int,i.
     human_est: Vec<Vec6>,
     internal_true: Vec<Vec6>,
+    /// Whether each robot's low level was at its joint speed limits.
+    velocity_limited: Vec<bool>,
     /// The leader's telemetry (read once per tick, reused by the run loop).
     leader: crate::control::agent::Telemetry,
 }
@@ -211,6 +228,7 @@ fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> E
         e.chi_pose.push(pose);
         e.human_est.push(hh);
         e.internal_true.push(h_int);
+        e.velocity_limited.push(ti.velocity_limited);
     }
     e.leader = tel.swap_remove(leader);
     e
@@ -233,6 +251,8 @@ struct TrackingStats {
     last_sum: [f64; 3],
     last_ticks: u64,
     control_norm_max: f64,
+    /// Σ over ticks of the stacked ‖τ‖.
+    control_norm_sum: f64,
 }
 
 impl TrackingStats {
@@ -253,6 +273,44 @@ impl TrackingStats {
     }
     fn rms(&self, k: usize) -> Option<f64> {
         (self.ticks > 0).then(|| (self.sum_sq[k] / self.ticks as f64).sqrt())
+    }
+}
+
+/// What the agents run, in words (for the summary).
+fn controller_description(scene: &Scene) -> String {
+    let leader = if scene.team.leader_layer == "shared_control" {
+        "leader: human RLS (13)-(17) + admittance (18) / LQT (20)-(25) on the virtual object (8)"
+    } else {
+        "leader: publishes x_v = x_r,d"
+    };
+    let low = match scene.team.low_level.as_str() {
+        "adaptive" => {
+            if scene.gains.adaptation {
+                "adaptive (41)-(47), parameter update on"
+            } else {
+                "adaptive (41)-(47), parameter update off"
+            }
+        }
+        "track" => "joint-space tracking of x_v (differential IK + computed torque)",
+        _ => "hold (joint PD + gravity compensation + 1/N of the object's weight)",
+    };
+    format!("wrench observer (28)-(38); {leader}; followers: observer (39); low level: {low}")
+}
+
+/// Accumulates the shared-motion means of the summary (Figs. 11–16).
+#[derive(Default)]
+struct MotionStats {
+    /// Σ‖f_h‖, Σ‖p_h − p_h,d‖, Σ‖ṗ_h‖ over `ticks`; Σ‖u_v‖ and its max over `u_ticks`.
+    sums: [f64; 3],
+    ticks: u64,
+    u_sum: f64,
+    u_max: f64,
+    u_ticks: u64,
+}
+
+impl MotionStats {
+    fn mean(&self, k: usize) -> Option<f64> {
+        (self.ticks > 0).then(|| self.sums[k] / self.ticks as f64)
     }
 }
 
@@ -322,6 +380,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let mut est_stats = EstimateStats::default();
     let (mut params_err_sum, mut params_ticks) = (0.0, 0u64);
     let mut track = TrackingStats::default();
+    let mut motion = MotionStats::default();
     // The leader's layer is named from the first tick on, so its signals exist from the start.
     if let Some(l) = agents[leader]
         .telemetry()
@@ -377,6 +436,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let mut max_res_f: f64 = 0.0;
     let mut max_res_m: f64 = 0.0;
     let mut saturation_ticks = vec![0u64; n];
+    let mut velocity_limit_ticks = vec![0u64; n];
     let mut status = "completed";
     let mut failure: Option<NonFinite> = None;
     let mut outgoing: Vec<Message> = Vec::with_capacity(n);
@@ -421,6 +481,12 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         extras.chi_est_error = errors.chi;
         extras.human_est = errors.human_est;
         extras.internal_true = errors.internal_true;
+        for (count, limited) in velocity_limit_ticks
+            .iter_mut()
+            .zip(&errors.velocity_limited)
+        {
+            *count += u64::from(*limited);
+        }
         let lt = std::mem::take(&mut errors.leader);
         if let (Some(l), Some(chi)) = (lt.leader, lt.chi_v) {
             let truth = world.human.parameters(world.time_s());
@@ -428,7 +494,23 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
                 params_err_sum += human_params_rel_error(&l.pi_hat, &truth);
                 params_ticks += 1;
             }
+            let u = l.u_v.norm();
+            motion.u_sum += u;
+            motion.u_max = motion.u_max.max(u);
+            motion.u_ticks += 1;
             extras.leader = Some((l, truth, chi[0]));
+        }
+        if scene.human.enabled {
+            let (p_h, v_h) = world.human_point();
+            let p_hd = Vec3::from(scene.human.desired_position_m);
+            let f_h = world.truth.human_wrench.fixed_rows::<3>(0).norm();
+            for (k, v) in [f_h, (p_h - p_hd).norm(), v_h.norm()]
+                .into_iter()
+                .enumerate()
+            {
+                motion.sums[k] += v;
+            }
+            motion.ticks += 1;
         }
         if let Some(chi) = lt.chi_v {
             // x_o: Σ_h of the object, at the state the agents saw this tick.
@@ -453,6 +535,12 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             extras.torque_norms[i] = tau.norm();
             track.control_norm_max = track.control_norm_max.max(extras.torque_norms[i]);
         }
+        track.control_norm_sum += extras
+            .torque_norms
+            .iter()
+            .map(|t| t * t)
+            .sum::<f64>()
+            .sqrt();
         let t3 = Instant::now();
         // 4. human
         world.apply_human();
@@ -582,15 +670,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         robots: n,
         status: status.into(),
         error: failure.as_ref().map(|e| e.to_string()),
-        controller: format!(
-            "wrench observer (28)-(38); leader publishes x_v = x_r,d (no shared-control layer yet); \
-             followers: observer (39); low level: {}",
-            if scene.team.low_level == "track" {
-                "joint-space tracking of x_r,d (differential IK + computed torque)"
-            } else {
-                "hold (joint PD + gravity compensation + 1/N of the object's weight)"
-            }
-        ),
+        controller: controller_description(scene),
         ticks: done,
         sim_time_s: sim_time,
         wall_time_s: wall,
@@ -601,6 +681,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         max_newton_residual_force_N: max_res_f,
         max_newton_residual_moment_Nm: max_res_m,
         saturation_ticks,
+        velocity_limit_ticks,
         messages_delivered: bus.delivered,
         messages_lost: bus.lost,
         human_wrench_est_error_final_N: est_stats.final_worst(0),
@@ -626,6 +707,12 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         tracking_error_pos_rms_m: track.rms(0),
         tracking_error_vel_rms_mps: track.rms(1),
         control_norm_max: track.control_norm_max,
+        control_norm_mean: track.control_norm_sum / done.max(1) as f64,
+        human_force_mean_N: motion.mean(0),
+        human_target_distance_mean_m: motion.mean(1),
+        object_speed_mean_mps: motion.mean(2),
+        virtual_input_norm_mean: (motion.u_ticks > 0).then(|| motion.u_sum / motion.u_ticks as f64),
+        virtual_input_norm_max: (motion.u_ticks > 0).then_some(motion.u_max),
         adaptation: (scene.team.low_level == "adaptive").then_some(scene.gains.adaptation),
         human_params_rel_error_final: (params_ticks > 0)
             .then(|| params_err_sum / params_ticks as f64),

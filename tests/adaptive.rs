@@ -41,7 +41,7 @@ fn adaptive_law_holds_the_team_and_tracks_the_circle() {
     ];
     let mut o = base.to_vec();
     o.push("duration_s=3.0");
-    let (s, _) = common::run_paper("adaptive_hold", &o);
+    let (s, _) = common::run_hold("adaptive_hold", &o);
     println!(
         "hold: object moved {:.3e} m, saturated ticks {:?}, ĥ_int error final {:.2?}",
         s.max_object_displacement_m, s.saturation_ticks, s.internal_wrench_est_error_final_N
@@ -58,7 +58,7 @@ fn adaptive_law_holds_the_team_and_tracks_the_circle() {
             "trajectory.ramp_s=1.0",
             &a,
         ]);
-        let (s, m) = common::run_paper(&format!("adaptive_circle_{adaptation}"), &o);
+        let (s, m) = common::run_hold(&format!("adaptive_circle_{adaptation}"), &o);
         let e = tracking_error(&m, 1.0, 1.5, 3.8, 1.0, -1.5);
         println!(
             "circle r 1.5 m, T 3.8 s, adaptation {adaptation}: object within {e:.3} m of x_r,d after 1 s; saturated ticks {:?}",
@@ -81,20 +81,17 @@ fn adaptive_law_holds_the_team_and_tracks_the_circle() {
     }
 }
 
-/// The paper's shared-control study closes in rapier when the leader's layer reads the true
-/// human force (a diagnostic) and term c of (46) comes from the object model: the confidence
-/// index rises at the paper's time, every robot's estimates stay accurate, the followers
-/// track x_v. (With the leader reading its own ^lĥ_h the loop still diverges: README.)
+/// The diagnosis behind `gains.admittance_filter_s` (README): with the leader's layer reading
+/// the true human force (a diagnostic) the study closes without that low-pass — the confidence
+/// index rises at the paper's time, every robot's estimates stay accurate, the followers track
+/// x_v — so the loop through the leader's own ^lĥ_h is what needs the filter.
 #[test]
 fn shared_control_loop_closes_with_the_true_human_force() {
     let (s, _) = common::run_paper(
         "adaptive_shared_oracle",
         &[
-            "team.low_level=\"adaptive\"",
-            "trajectory.kind=\"circle\"",
-            "object.position_m=[1.5,0.0,0.94]",
-            "gains.external_share=\"model\"",
             "gains.leader_true_human_force=true",
+            "gains.admittance_filter_s=0.0",
             "duration_s=10.0",
         ],
     );
@@ -113,7 +110,7 @@ fn shared_control_loop_closes_with_the_true_human_force() {
     assert!(s.max_object_displacement_m > 1.0);
 }
 
-/// scenes/study.toml: the paper's study closed with every robot on its own data, in rapier and
+/// scenes/paper.toml: the paper's study closed with every robot on its own data, in rapier and
 /// on the analytic engine — the confidence index rises at the paper's time, the estimates stay
 /// accurate, the followers track x_v, the object follows x_v, the circle shrinks while the
 /// human is stiff (Fig. 8).
@@ -129,7 +126,7 @@ fn study(engine: &str) {
         "record.rrd=false".to_string(),
         format!("physics.engine=\"{engine}\""),
     ];
-    let scene = comanip::scene::Scene::load(&common::repo().join("scenes/study.toml"), &o).unwrap();
+    let scene = comanip::scene::Scene::load(&common::repo().join("scenes/paper.toml"), &o).unwrap();
     let dir = common::out_dir(&format!("study_{engine}"));
     let outputs = comanip::record::Outputs::new(&dir, false, true);
     let s = comanip::run::run(&scene, &outputs, &comanip::run::RunOptions::default()).unwrap();

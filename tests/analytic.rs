@@ -107,7 +107,7 @@ fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
                 o.push("object.mass_kg=10.0".into());
             }
             let o: Vec<&str> = o.iter().map(String::as_str).collect();
-            let scene = common::paper_scene(&o);
+            let scene = common::hold_scene(&o);
             let dir = common::out_dir(&format!("compare_{n}_{r}"));
             let outputs = comanip::record::Outputs::new(&dir, false, false);
             let opts = comanip::run::RunOptions {
@@ -188,10 +188,10 @@ fn analytic_integrator_follows_rapier_and_balances_energy() {
 #[test]
 fn analytic_engine_runs_the_scene_like_rapier() {
     let common_o = ["duration_s=3.0", "human.desired_position_m=[0.2,-0.1,0.94]"];
-    let (r, _) = common::run_paper("engine_rapier", &common_o);
+    let (r, _) = common::run_hold("engine_rapier", &common_o);
     let mut o = common_o.to_vec();
     o.push("physics.engine=\"analytic\"");
-    let (a, m) = common::run_paper("engine_analytic", &o);
+    let (a, m) = common::run_hold("engine_analytic", &o);
     println!(
         "rapier / analytic: object moved {:.3e} / {:.3e} m; separation {:.1e} / {:.1e} m; Newton residual {:.1e} / {:.1e} N; \
          ĥ_h error final {:.3?} / {:.3?} N; ĥ_int error {:.3?} / {:.3?}; RTF {:.1} / {:.1}",

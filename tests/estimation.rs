@@ -51,7 +51,7 @@ fn settle_after(m: &common::Metrics, n: usize, what: &str, t0: f64, t1: f64, ban
 #[test]
 fn human_wrench_estimate_follows_a_step_within_50_ms() {
     // k_x steps 0 → 200 N/m at t = 1 s with the hand 0.1 m from its target: a 20 N step.
-    let (s, m) = common::run_paper(
+    let (s, m) = common::run_hold(
         "est_step",
         &[
             "duration_s=2.0",
@@ -100,7 +100,7 @@ fn human_wrench_estimate_follows_a_ramp_and_the_papers_spring_damper() {
             vec!["duration_s=4.0", "human.desired_position_m=[0.2,-0.1,0.94]"],
         ),
     ] {
-        let (s, m) = common::run_paper(name, &overrides);
+        let (s, m) = common::run_hold(name, &overrides);
         let f = m
             .column("plots/human/force/x")
             .iter()
@@ -210,7 +210,7 @@ fn finite_time_consensus_on_ring_star_complete_graphs() {
 
 #[test]
 fn consensus_in_the_closed_loop_on_a_ring_of_six() {
-    let (s, m) = common::run_paper(
+    let (s, m) = common::run_hold(
         "est_ring6",
         &[
             "team.n=6",
@@ -306,7 +306,7 @@ fn delays_and_message_loss_degrade_gracefully() {
     for (delay, loss) in [(1usize, 0.0), (5, 0.0), (20, 0.0), (0, 0.1)] {
         let d = format!("graph.delay_ticks={delay}");
         let l = format!("graph.loss_probability={loss}");
-        let (s, m) = common::run_paper(
+        let (s, m) = common::run_hold(
             &format!("est_delay_{delay}_{loss}"),
             &[
                 "duration_s=2.0",

@@ -175,7 +175,7 @@ fn mass_matrix_derivative_and_christoffel_coriolis_match_finite_differences() {
 /// Rapier's multibody at the same configuration: link poses, body Jacobians and mass matrix.
 #[test]
 fn model_agrees_with_rapier_multibody() {
-    let scene = common::paper_scene(&[]);
+    let scene = common::hold_scene(&[]);
     let (mut world, setups) = World::build(&scene).expect("world builds");
     let m = world.model.clone();
     let n = m.ndof();

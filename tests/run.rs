@@ -31,8 +31,8 @@ fn rerun_verify(path: &std::path::Path) {
 }
 
 #[test]
-fn paper_scene_holds_still_for_20_s_and_its_recording_reads_back() {
-    let scene = common::paper_scene(&[]);
+fn hold_scene_holds_still_for_20_s_and_its_recording_reads_back() {
+    let scene = common::hold_scene(&[]);
     let dir = common::out_dir("paper_hold");
     let outputs = Outputs::new(&dir, true, true);
     let s = run(&scene, &outputs, &RunOptions::default()).expect("run");
@@ -168,7 +168,7 @@ fn newton_euler_on_the_object_closes_while_the_human_pushes() {
 
 #[test]
 fn same_scene_and_seed_give_identical_metrics() {
-    let scene = common::paper_scene(&[
+    let scene = common::hold_scene(&[
         "duration_s=2.0",
         "graph.loss_probability=0.1",
         "record.rrd=false",
@@ -189,7 +189,7 @@ fn same_scene_and_seed_give_identical_metrics() {
 #[test]
 fn a_run_that_goes_non_finite_stops_naming_tick_and_quantity_and_leaves_a_readable_rrd() {
     // An absurdly stiff human spring (k dt²/m ≫ 1) makes the explicit 1 kHz coupling diverge.
-    let scene = common::paper_scene(&[
+    let scene = common::hold_scene(&[
         "duration_s=2.0",
         "human.stiffness.x=[[0.0,1e15]]",
         "human.desired_position_m=[0.01,0.0,0.94]",
@@ -207,7 +207,7 @@ fn a_run_that_goes_non_finite_stops_naming_tick_and_quantity_and_leaves_a_readab
 
 #[test]
 fn an_interrupted_run_leaves_a_readable_rrd() {
-    let scene = common::paper_scene(&["duration_s=2.0"]);
+    let scene = common::hold_scene(&["duration_s=2.0"]);
     let dir = common::out_dir("interrupted");
     let outputs = Outputs::new(&dir, true, true);
     let opts = RunOptions {
@@ -227,7 +227,7 @@ fn sweep_runs_every_grid_point_and_tabulates_them() {
         GridAxis::parse("team.n=2,3").unwrap(),
         GridAxis::parse("graph.topology=line,complete").unwrap(),
     ];
-    let scene = common::repo().join("scenes/paper.toml");
+    let scene = common::repo().join("scenes/hold.toml");
     let results = run_sweep(
         &scene,
         &grid,
@@ -281,7 +281,7 @@ fn report_renders_the_figures_of_a_run_and_of_a_sweep() {
             p.display()
         );
     };
-    let (_, _) = common::run_paper(
+    let (_, _) = common::run_hold(
         "report_run",
         &["duration_s=0.5", "human.desired_position_m=[0.2,-0.1,0.94]"],
     );
@@ -292,7 +292,7 @@ fn report_renders_the_figures_of_a_run_and_of_a_sweep() {
     let sweep = common::out_dir("report_sweep");
     let grid = [comanip::sweep::GridAxis::parse("gains.k_gamma=0.1,0.3").unwrap()];
     comanip::sweep::run_sweep(
-        &common::repo().join("scenes/paper.toml"),
+        &common::repo().join("scenes/hold.toml"),
         &grid,
         &["duration_s=0.3".into(), "record.rrd=false".into()],
         &sweep,

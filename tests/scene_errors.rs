@@ -6,9 +6,9 @@ mod common;
 use comanip::scene::Scene;
 use comanip::world::World;
 
-/// Loads `scenes/paper.toml` with overrides, expecting an error; returns its text.
+/// Loads `scenes/hold.toml` with overrides, expecting an error; returns its text.
 fn rejected(overrides: &[&str]) -> String {
-    let path = common::repo().join("scenes/paper.toml");
+    let path = common::repo().join("scenes/hold.toml");
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let err = match Scene::load(&path, &o) {
         Err(e) => e.to_string(),
@@ -19,7 +19,7 @@ fn rejected(overrides: &[&str]) -> String {
     };
     println!("{overrides:?} -> {err}");
     assert!(
-        err.contains("scenes/paper.toml"),
+        err.contains("scenes/hold.toml"),
         "message names the file: {err}"
     );
     err
@@ -202,7 +202,7 @@ fn defaults_are_the_papers_table_2() {
     );
     assert_eq!(s.object.position_m, [0.0, 0.0, 0.94]);
     // And the paper scene file says the same.
-    let p = common::paper_scene(&[]);
+    let p = common::hold_scene(&[]);
     assert_eq!(p.gains.q_rd, s.gains.q_rd);
     assert_eq!(p.gains.m_v, s.gains.m_v);
 }

@@ -25,7 +25,7 @@ fn paper(overrides: &[&str]) -> Scene {
         "object.position_m=[1.5,0.0,0.94]",
     ];
     o.extend_from_slice(overrides);
-    common::paper_scene(&o)
+    common::hold_scene(&o)
 }
 
 struct Trace {

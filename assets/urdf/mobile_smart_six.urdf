@@ -7,6 +7,8 @@
   platform's floor frame. Zero configuration: upper arm vertical, J3 = 0 folds the forearm
   along the upper arm (the Comau convention: J3 = -90 deg puts the forearm horizontal).
   Joint ranges and speeds are the catalogue's; efforts are plausible motor/gear figures.
+  The platform's speed limit (3 m/s) is chosen so that the paper's circle (r = 1.5 m,
+  T = 3.8 s: 2.48 m/s) is feasible for the bases.
 
   Inertias are NOT manufacturer data: each link is a plausible solid (box or cylinder)
   with a mass chosen so the arm weighs about 157.5 kg (catalogue: about 160 kg);
@@ -22,7 +24,7 @@
   <joint name="base_x" type="prismatic">
     <parent link="world"/><child link="carriage"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="-10" upper="10" effort="3000" velocity="1.5"/>
+    <limit lower="-10" upper="10" effort="3000" velocity="3.0"/>
   </joint>
   <link name="carriage">
     <inertial><origin xyz="0 0 0.05"/><mass value="50"/>
@@ -34,7 +36,7 @@
   <joint name="base_y" type="prismatic">
     <parent link="carriage"/><child link="platform"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-10" upper="10" effort="3000" velocity="1.5"/>
+    <limit lower="-10" upper="10" effort="3000" velocity="3.0"/>
   </joint>
   <link name="platform">
     <inertial><origin xyz="0 0 0.2"/><mass value="200"/>

@@ -6,13 +6,15 @@
 //! e_x = (x̂_v − x_i) + k_c ∫Σ_j(x_j − x_i) (42); Δ̂u_f = k_f ∫(h_int^d − ĥ_int,i) (44);
 //! ζ = ẋ̂_v + k_c Σ_j(x_j − x_i) + k_p e_x, ρ = ζ + Δ̂u_f, s = ρ − ẋ_i (43).
 //! Joint references: q̇_r = J⁺ρ + (I − J⁺J)q̇₀ with a damped pseudo-inverse and the posture
-//! task q̇₀ = −k₀(q − q_home); q̈_r = J⁺(ρ̇ − J̇q̇) − (I − J⁺J)k₀q̇ (the derivatives of J⁺ and of
-//! the projector are neglected); s_q = q̇_r − q̇ (so J s_q = s away from singularities).
+//! task q̇₀ = −k₀(q − q_home); q̈_r its time derivative (J̇⁺ and the projector's derivative by
+//! a backward difference over the tick), scaled with q̇_r to the joint speed limits;
+//! s_q = q̇_r − q̇ (so J s_q = s away from singularities).
 //! τ = Y(q, q̇, q̇_r, q̈_r)π̂ + Jᵀ(K_s s + Δu) − d₀(I − J⁺J)q̇ with (46)
 //! Δu = κ s + h_int^d + Δ̂u_f + (1/N)h_i + (1/N)θ_i − (1/N)^iĥ_h, and π̂̇ = K_π⁻¹Yᵀs_q (47).
 //!
 //! Choices (documented, not the paper's): κ is constant (`gains.kappa`, the paper's bounded
-//! κ_i(t) at its bound); K_π⁻¹ = `gains.k_pi_inv`·I; the Δ̂u_f of (44) enters ρ and Δu with the
+//! κ_i(t) at its bound); K_π⁻¹ is diagonal, `gains.k_pi_inv` times each parameter's squared
+//! scale ([`adaptation_gains`]); the Δ̂u_f of (44) enters ρ and Δu with the
 //! same number, as in the paper (k_f then carries the units that make both sums consistent).
 
 use nalgebra::{DMatrix, DVector};
@@ -36,6 +38,40 @@ pub fn pose_difference(a: &Vec6, b: &Vec6) -> Vec6 {
     )
 }
 
+/// The diagonal of K_π⁻¹ for (47): `k` times the square of each parameter's natural scale
+/// in the robot's own estimate (body b of mass m and length ℓ = max(|c|, radius of gyration,
+/// 5 cm): m for the mass, m ℓ for the first moments, m ℓ² for the inertias; 1 N·m·s for the
+/// friction). A uniform K_π⁻¹ moves a 0.01 kg·m² inertia as fast as a 300 kg mass: the small
+/// parameters become unphysical within seconds and the update drifts (measured). With this
+/// scaling the relative rate π̂̇_k / scale_k = k (Y_k scale_k) s is the same for all, so `k`
+/// has units 1/(J·rad) whatever the link.
+pub fn adaptation_gains(estimate: &crate::model::Model, k: f64) -> DVector<f64> {
+    use crate::model::regressor::PARAMS_PER_BODY;
+    let n = estimate.ndof();
+    let mut gain = DVector::from_element(PARAMS_PER_BODY * n + n, k);
+    for (b, body) in estimate.bodies.iter().enumerate() {
+        let m = body.mass.max(1e-3);
+        let gyration = (body.inertia.trace() / m).sqrt();
+        let l = body.com.norm().max(gyration).max(0.05);
+        let scales = [
+            m,
+            m * l,
+            m * l,
+            m * l,
+            m * l * l,
+            m * l * l,
+            m * l * l,
+            m * l * l,
+            m * l * l,
+            m * l * l,
+        ];
+        for (j, sc) in scales.iter().enumerate() {
+            gain[PARAMS_PER_BODY * b + j] = k * sc * sc;
+        }
+    }
+    gain
+}
+
 /// A neighbour's pose `[p; rotation vector]` and twist.
 #[derive(Clone, Copy, Debug)]
 pub struct NeighbourState {
@@ -47,7 +83,8 @@ pub struct AdaptiveLaw {
     /// π̂ (11 n).
     pub pi_hat: DVector<f64>,
     adapt: bool,
-    k_pi_inv: f64,
+    /// The diagonal of K_π⁻¹ (11 n), see [`adaptation_gains`].
+    gain: DVector<f64>,
     kappa: f64,
     k_s: f64,
     k_c: f64,
@@ -62,7 +99,11 @@ pub struct AdaptiveLaw {
     pub du_f: Vec6,
     /// Last s_i (task space) for plots.
     pub s: Vec6,
-    /// Term c of (46), low-pass filtered with time constant `c_filter_s`.
+    /// q̇_r was scaled down to the joint speed limits at the last tick.
+    pub velocity_limited: bool,
+    /// J⁺ and N of the previous tick, for q̈_r.
+    previous_inverse: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    /// Term c of (46); the measured one is low-pass filtered with time constant `c_filter_s`.
     c_term: Vec6,
     c_filter_s: f64,
     /// Term c from the object model instead of the measurements (`gains.external_share`).
@@ -72,22 +113,36 @@ pub struct AdaptiveLaw {
 impl AdaptiveLaw {
     pub fn new(scene: &Scene, setup: &RobotSetup) -> Self {
         let g = &scene.gains;
-        let truth = parameters(&setup.model, setup.joint_friction);
-        // Initial estimate: the true parameters with a seeded uniform ±5 % error (Section 5).
+        // Initial estimate: the robot's own model with a seeded uniform ±e error on every
+        // link's mass, centre-of-mass coordinates and principal inertias about the centre of
+        // mass (Section 5's ±5 %). Perturbing the physical quantities keeps π̂(0) physically
+        // consistent: perturbing the ten joint-frame parameters independently can make the
+        // inertia about the COM indefinite (links whose I_O is mostly m c²), and then M̂(q).
         let mut rng =
             rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x00AD_A97E + setup.id.0 as u64));
         let e = g.robot_model_error;
-        let pi_hat = truth.map(|p| {
-            p * if e > 0.0 {
+        let mut factor = || {
+            if e > 0.0 {
                 1.0 + rng.random_range(-e..e)
             } else {
                 1.0
             }
-        });
+        };
+        let mut estimate = setup.model.clone();
+        for body in &mut estimate.bodies {
+            body.mass *= factor();
+            body.com = body.com.map(|c| c * factor());
+            let d = crate::math::Mat3::from_diagonal(&crate::math::Vec3::from_fn(|_, _| {
+                factor().sqrt()
+            }));
+            body.inertia = d * body.inertia * d;
+        }
+        let pi_hat = parameters(&estimate, setup.joint_friction);
+        let gain = adaptation_gains(&estimate, g.k_pi_inv);
         AdaptiveLaw {
             pi_hat,
             adapt: g.adaptation,
-            k_pi_inv: g.k_pi_inv,
+            gain,
             kappa: g.kappa,
             k_s: g.k_s,
             k_c: g.k_c,
@@ -100,6 +155,8 @@ impl AdaptiveLaw {
             sync_integral: Vec6::zeros(),
             du_f: Vec6::zeros(),
             s: Vec6::zeros(),
+            velocity_limited: false,
+            previous_inverse: None,
             c_term: Vec6::zeros(),
             c_filter_s: g.external_share_filter_s,
             model_share: g.external_share == "model",
@@ -152,10 +209,42 @@ impl AdaptiveLaw {
         let null = DMatrix::identity(n, n) - &pinv * j;
         let q = &sensors.q;
         let qd = &sensors.qd;
-        let qd_r = &pinv * DVector::from_column_slice(rho.as_slice())
-            - &null * ((q - &self.q_home) * self.k_null);
-        let qdd_r = &pinv * DVector::from_column_slice((rho_d - frame.jdot_qd).as_slice())
-            - &null * (qd * self.k_null);
+        let posture = (q - &self.q_home) * self.k_null;
+        let rho_v = DVector::from_column_slice(rho.as_slice());
+        let qd_r = &pinv * &rho_v - &null * &posture;
+        // q̈_r = d/dt q̇_r = J̇⁺ρ + J⁺ρ̇ − Ṅk₀(q − q₀) − Nk₀q̇, with J̇⁺ and Ṅ by a backward
+        // difference over the tick (the common J⁺(ρ̇ − J̇q̇) drops them; measured on the
+        // paper's circle with an exact model: 5.4 cm tracking error and 76 N internal wrench
+        // with it, 1.8 cm and 42 N with this). The first tick uses that approximation.
+        let rho_dv = DVector::from_column_slice(rho_d.as_slice());
+        let qdd_r = match &self.previous_inverse {
+            Some((pinv_prev, null_prev)) => {
+                (&pinv - pinv_prev) / dt * &rho_v + &pinv * &rho_dv
+                    - (&null - null_prev) / dt * &posture
+                    - &null * (qd * self.k_null)
+            }
+            None => {
+                &pinv * DVector::from_column_slice((rho_d - frame.jdot_qd).as_slice())
+                    - &null * (qd * self.k_null)
+            }
+        };
+        // The URDF's joint speed limits: a q̇_r beyond them is scaled down as a whole (keeping
+        // its direction, so the task-space path is kept and only slowed) and q̈_r with it.
+        let scale = setup
+            .model
+            .joints
+            .iter()
+            .zip(qd_r.iter())
+            .map(|(j, v)| {
+                if v.abs() > j.velocity {
+                    j.velocity / v.abs()
+                } else {
+                    1.0
+                }
+            })
+            .fold(1.0, f64::min);
+        self.velocity_limited = scale < 1.0;
+        let (qd_r, qdd_r) = (qd_r * scale, qdd_r * scale);
         let s_q = &qd_r - qd;
         let y = regressor(
             &setup.model,
@@ -166,23 +255,25 @@ impl AdaptiveLaw {
             qdd_r.as_slice(),
         );
         // Term c of (46): the robot's share of the external wrench, from measurements.
-        let c_raw = if self.model_share {
+        if self.model_share {
             // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
-            // measured wrenches or of the human estimate.
+            // measured wrenches or of the human estimate (subtracting (1/N)^iĥ_h, even through
+            // a 0.05–0.5 s low-pass, diverged or left 30–115 N estimate errors: measured).
             let o = &setup.object;
             let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - setup.gravity);
             let r_hc = frame.pose.rotation * o.com_in_h;
-            stack(&f, &r_hc.cross(&f)) / nn
+            self.c_term = stack(&f, &r_hc.cross(&f)) / nn;
         } else {
-            (sensors.grasp_wrench + est.theta - est.human) / nn
-        };
-        let a = (dt / self.c_filter_s.max(dt)).min(1.0);
-        self.c_term += a * (c_raw - self.c_term);
+            let c_raw = (sensors.grasp_wrench + est.theta - est.human) / nn;
+            let a = (dt / self.c_filter_s.max(dt)).min(1.0);
+            self.c_term += a * (c_raw - self.c_term);
+        }
         let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
         let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
         let tau = &y * &self.pi_hat + j.transpose() * task - &null * (qd * self.d_null);
+        self.previous_inverse = Some((pinv, null));
         if self.adapt {
-            self.pi_hat += (y.transpose() * &s_q) * (self.k_pi_inv * dt);
+            self.pi_hat += (y.transpose() * &s_q).component_mul(&self.gain) * dt;
         }
         tau
     }

@@ -63,6 +63,8 @@ pub struct Telemetry {
     pub leader: Option<crate::control::shared_control::SharedControlTelemetry>,
     /// First time the leader's confidence index became 1 [s].
     pub t_confidence: Option<f64>,
+    /// The low level scaled its joint reference velocity down to the URDF's speed limits.
+    pub velocity_limited: bool,
 }
 
 /// A controller of one robot.

@@ -247,6 +247,7 @@ impl Agent for RobotAgent {
             chi_v: Some(chi),
             leader,
             t_confidence,
+            velocity_limited: matches!(&self.low_level, LowLevel::Adaptive(l) if l.velocity_limited),
         };
         let mut message = self.setup.pose_message(s.tick, &frame);
         message.human_wrench = Some(est.human);

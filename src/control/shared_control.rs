@@ -26,6 +26,9 @@ pub struct SharedControlTelemetry {
     pub gains: [[f64; 2]; 6],
     /// Riccati solves so far.
     pub solves: u64,
+    /// The virtual object's input u_v applied this tick (eq. 8) [N, N·m]: Σ_i u_i, the
+    /// stacked robots' input of Figs. 13 and 16 up to the factor 1/√N of an equal split.
+    pub u_v: Vec6,
 }
 
 pub struct SharedControl {
@@ -138,6 +141,7 @@ impl SharedControl {
             self.t_confidence = Some(t);
         }
         let u = if confident {
+            let t_c = self.t_confidence.unwrap_or(t);
             let pi = match &self.oracle {
                 Some(h) => Pi::from_column_slice(&h.parameters(t)),
                 None => self.rls.pi,
@@ -181,13 +185,22 @@ impl SharedControl {
                     ),
                 }
             }
+            let adm = self.admittance(human_wrench, t);
             match &self.lqt {
-                Some((l, _)) => l.input(t, &self.virt.x, &self.virt.xd, &self.reference, &g.q_rd),
-                None => self.admittance(human_wrench, t),
+                Some((l, _)) => {
+                    let lqt = l.input(t, &self.virt.x, &self.virt.xd, &self.reference, &g.q_rd);
+                    // The switch I_c: 0 → 1 is blended over `lqt_blend_s`: the LQT's first input
+                    // (tracking a circle already moving at ωr) is a step in ẍ_v that the rigid
+                    // team cannot follow (measured: kN internal wrenches for ~1 s at 0 s).
+                    let beta = ((t - t_c) / g.lqt_blend_s.max(1e-9)).clamp(0.0, 1.0);
+                    adm + beta * (lqt - adm)
+                }
+                None => adm,
             }
         } else {
             self.admittance(human_wrench, t)
         };
+        let u = self.limit_acceleration(u);
         let chi = self.virt.chi(&u);
         self.virt.step(dt, &u);
         self.telemetry = SharedControlTelemetry {
@@ -200,8 +213,24 @@ impl SharedControl {
                 std::array::from_fn(|j| [l.axes[j].k[0], l.axes[j].k[1]])
             }),
             solves: self.lqt.as_ref().map_or(0, |(l, _)| l.solves),
+            u_v: u,
         };
         chi
+    }
+
+    /// Scales the translational part of u_v down so that ‖p̈_v‖ ≤ `virtual_accel_limit_mps2`
+    /// (0: no limit). The paper's light virtual object (M_v,p = 2 kg) asks a 1.2 t team for
+    /// the accelerations of a 2 kg body; the limit keeps x_v within what the robots realise.
+    fn limit_acceleration(&self, mut u: Vec6) -> Vec6 {
+        let g = &self.scene.gains;
+        if g.virtual_accel_limit_mps2 > 0.0 {
+            let a = Vec3::from_fn(|j, _| u[j] / g.m_v[j]).norm();
+            if a > g.virtual_accel_limit_mps2 {
+                let k = g.virtual_accel_limit_mps2 / a;
+                u.fixed_rows_mut::<3>(0).scale_mut(k);
+            }
+        }
+        u
     }
 
     /// u_v = −D_v ẋ_v + γ(h_h) (18)–(19).

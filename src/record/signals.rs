@@ -135,6 +135,7 @@ impl Row {
             );
             self.put(|| "plots/leader/rls_error_N".into(), l.rls_error.min(1e9));
             self.put(|| "plots/leader/excitation".into(), l.excitation);
+            self.put(|| "plots/leader/u_v_norm".into(), l.u_v.norm());
             self.put3("plots/leader/x_v", &x_v.fixed_rows::<3>(0).into_owned());
             self.put3("plots/leader/x_rd", &l.x_rd.fixed_rows::<3>(0).into_owned());
             for (j, axis) in ["x", "y", "z"].iter().enumerate() {

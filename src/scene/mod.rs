@@ -38,7 +38,7 @@ impl SceneError {
 pub const BUILTIN_URDF: &str = include_str!("../../assets/urdf/mobile_smart_six.urdf");
 pub const BUILTIN_URDF_NAME: &str = "builtin:mobile_smart_six";
 
-/// A whole scene. Every field has a default; `scenes/paper.toml` spells the paper's out.
+/// A whole scene. Every field has a default; `scenes/paper.toml` spells the paper's study out.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scene {
@@ -277,6 +277,17 @@ pub struct Gains {
     pub r_v: f64,
     /// Robots' tracking weight Q_r,d, diagonal (eq. 9), 12 entries.
     pub q_rd: [f64; 12],
+    /// The paper's shorthands of Section 5, for sweeps: Q_r,d = diag{Q_r,p I₃, Q_r,o I₃,
+    /// Q_r,p I₃, Q_r,o I₃} and M_v = diag{M_v,p I₃, M_v,o I₃}. When given, they overwrite the
+    /// matching entries of `q_rd` and `m_v` (so `--set-grid gains.q_rp=10,500` works).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_rp: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_ro: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub m_vp: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub m_vo: Option<f64>,
     /// Human target weight W_h,d (eq. 10), scalar times I₆.
     pub w_hd: f64,
     /// RLS forgetting factor λ (eq. 15).
@@ -321,6 +332,11 @@ pub struct Gains {
     pub admittance_filter_s: f64,
     /// Relative change of the LQT weights that triggers a new Riccati solve.
     pub lqt_resolve_tolerance: f64,
+    /// The switch from the admittance (18) to the LQT at t_c is blended linearly over this
+    /// time [s] (0: the paper's step).
+    pub lqt_blend_s: f64,
+    /// Bound on the virtual object's translational acceleration ‖p̈_v‖ [m/s²] (0: none).
+    pub virtual_accel_limit_mps2: f64,
     /// Once the confidence index (17) has risen it stays 1 (see `control::human_rls`);
     /// `false` is the literal reading of (17).
     pub confidence_latch: bool,
@@ -378,6 +394,12 @@ impl Default for Gains {
             k_s: 1.0,
             lqt_feedforward: "exosystem".into(),
             lqt_resolve_tolerance: 1e-3,
+            lqt_blend_s: 0.0,
+            virtual_accel_limit_mps2: 0.0,
+            q_rp: None,
+            q_ro: None,
+            m_vp: None,
+            m_vo: None,
             observer_settle_s: 0.05,
             human_input_ramp_s: 0.0,
             admittance_filter_s: 0.0,
@@ -501,6 +523,25 @@ impl Default for RecordSpec {
     }
 }
 
+impl Gains {
+    /// Writes `q_rp`, `q_ro`, `m_vp`, `m_vo` (when given) into `q_rd` and `m_v`.
+    fn apply_shorthands(&mut self) {
+        for (value, entries) in [
+            (self.q_rp, [0, 1, 2, 6, 7, 8]),
+            (self.q_ro, [3, 4, 5, 9, 10, 11]),
+        ] {
+            if let Some(v) = value {
+                entries.iter().for_each(|&k| self.q_rd[k] = v);
+            }
+        }
+        for (value, entries) in [(self.m_vp, [0, 1, 2]), (self.m_vo, [3, 4, 5])] {
+            if let Some(v) = value {
+                entries.iter().for_each(|&k| self.m_v[k] = v);
+            }
+        }
+    }
+}
+
 impl Scene {
     /// Reads, overrides (`key=value` pairs, TOML syntax for the value) and validates a scene.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
@@ -544,6 +585,8 @@ impl Scene {
             })?;
         scene.base_dir = base_dir;
         scene.source = file.to_owned();
+        validate::validate_shorthands(&scene)?;
+        scene.gains.apply_shorthands();
         validate::validate(&scene)?;
         Ok(scene)
     }

@@ -4,6 +4,27 @@
 use super::{Scene, SceneError};
 use crate::control::graph::Graph;
 
+/// The Section 5 shorthands (`gains.q_rp` …), checked before they overwrite `q_rd`/`m_v` so
+/// that a bad value is reported under its own key.
+pub(super) fn validate_shorthands(s: &Scene) -> Result<(), SceneError> {
+    let g = &s.gains;
+    for (key, v) in [
+        ("gains.q_rp", g.q_rp),
+        ("gains.q_ro", g.q_ro),
+        ("gains.m_vp", g.m_vp),
+        ("gains.m_vo", g.m_vo),
+    ] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(SceneError::new(
+                &s.source,
+                key,
+                format!("expected a finite number > 0, found {v}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     let err = |key: &str, msg: String| Err(SceneError::new(&s.source, key, msg));
     let positive = |key: &str, v: f64| -> Result<(), SceneError> {
@@ -234,6 +255,11 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     for (key, v) in [
         ("gains.k_f", s.gains.k_f),
+        ("gains.lqt_blend_s", s.gains.lqt_blend_s),
+        (
+            "gains.virtual_accel_limit_mps2",
+            s.gains.virtual_accel_limit_mps2,
+        ),
         ("gains.k_c", s.gains.k_c),
         ("gains.k_p", s.gains.k_p),
         ("gains.k_s", s.gains.k_s),

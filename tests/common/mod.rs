@@ -17,9 +17,9 @@ pub fn model() -> Model {
     Model::from_urdf_file(&repo().join("assets/urdf/mobile_smart_six.urdf")).expect("URDF loads")
 }
 
-pub fn paper_scene(overrides: &[&str]) -> Scene {
+pub fn hold_scene(overrides: &[&str]) -> Scene {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scene::load(&repo().join("scenes/paper.toml"), &o).expect("paper scene is valid")
+    Scene::load(&repo().join("scenes/hold.toml"), &o).expect("paper scene is valid")
 }
 
 /// A non-trivial root placement.
@@ -96,8 +96,20 @@ impl Metrics {
 }
 
 /// Runs the paper scene with overrides into target/test-runs/<name>; returns summary and metrics.
+pub fn run_hold(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metrics) {
+    run_scene(hold_scene(overrides), name)
+}
+
+/// `scenes/paper.toml` (the paper's study) with overrides, run into `out_dir(name)`.
+#[allow(dead_code)]
 pub fn run_paper(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metrics) {
-    let scene = paper_scene(overrides);
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let scene = Scene::load(&repo().join("scenes/paper.toml"), &o).expect("paper scene is valid");
+    run_scene(scene, name)
+}
+
+/// Runs a scene into `out_dir(name)` with metrics and without a recording.
+pub fn run_scene(scene: Scene, name: &str) -> (comanip::run::Summary, Metrics) {
     let dir = out_dir(name);
     let outputs = comanip::record::Outputs::new(&dir, false, true);
     let s = comanip::run::run(&scene, &outputs, &comanip::run::RunOptions::default()).expect("run");
@@ -113,7 +125,7 @@ pub fn drive(
     ticks: usize,
     mut each: impl FnMut(usize, &comanip::world::World, &[nalgebra::DVector<f64>], &Vec3, bool),
 ) {
-    let scene = paper_scene(overrides);
+    let scene = hold_scene(overrides);
     let (mut world, setups) = comanip::world::World::build(&scene).unwrap();
     let n = world.robots.len();
     let mut agents = comanip::run::build_agents(&scene, setups);
