@@ -145,6 +145,8 @@ pub struct Summary {
     pub human_force_mean_N: Option<f64>,
     pub human_target_distance_mean_m: Option<f64>,
     pub object_speed_mean_mps: Option<f64>,
+    /// ‖p̈_v‖ of the leader's χ_v, mean over the run [m/s²].
+    pub virtual_acceleration_mean_mps2: Option<f64>,
     pub virtual_input_norm_mean: Option<f64>,
     pub virtual_input_norm_max: Option<f64>,
     /// The adaptive law's parameter update is on (`team.low_level = "adaptive"` only).
@@ -306,6 +308,9 @@ struct MotionStats {
     u_sum: f64,
     u_max: f64,
     u_ticks: u64,
+    /// Σ‖p̈_v‖ of the leader's χ_v over `a_ticks`.
+    a_sum: f64,
+    a_ticks: u64,
 }
 
 impl MotionStats {
@@ -513,6 +518,8 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             motion.ticks += 1;
         }
         if let Some(chi) = lt.chi_v {
+            motion.a_sum += chi[2].fixed_rows::<3>(0).norm();
+            motion.a_ticks += 1;
             // x_o: Σ_h of the object, at the state the agents saw this tick.
             let (p_h, v_h) = world.human_point();
             let e_p = (chi[0].fixed_rows::<3>(0) - p_h).norm();
@@ -711,6 +718,8 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         human_force_mean_N: motion.mean(0),
         human_target_distance_mean_m: motion.mean(1),
         object_speed_mean_mps: motion.mean(2),
+        virtual_acceleration_mean_mps2: (motion.a_ticks > 0)
+            .then(|| motion.a_sum / motion.a_ticks as f64),
         virtual_input_norm_mean: (motion.u_ticks > 0).then(|| motion.u_sum / motion.u_ticks as f64),
         virtual_input_norm_max: (motion.u_ticks > 0).then_some(motion.u_max),
         adaptation: (scene.team.low_level == "adaptive").then_some(scene.gains.adaptation),

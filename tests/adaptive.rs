@@ -111,9 +111,10 @@ fn shared_control_loop_closes_with_the_true_human_force() {
 }
 
 /// scenes/paper.toml: the paper's study closed with every robot on its own data, in rapier and
-/// on the analytic engine — the confidence index rises at the paper's time, the estimates stay
-/// accurate, the followers track x_v, the object follows x_v, the circle shrinks while the
-/// human is stiff (Fig. 8).
+/// on the analytic engine, shows the paper's findings: the confidence index rises at the
+/// paper's time (Fig. 7); the human-wrench estimate converges (Fig. 9 top) and the internal
+/// wrench error settles in a band (Fig. 9 bottom); the tracking errors converge (Fig. 10);
+/// the circle shrinks while the human is stiff (Fig. 8).
 #[test]
 fn the_papers_study_closes_on_both_engines() {
     for engine in ["rapier", "analytic"] {
@@ -121,18 +122,27 @@ fn the_papers_study_closes_on_both_engines() {
     }
 }
 
+/// Sorted values of `v` at times in [t0, t1).
+fn window(t: &[f64], v: &[f64], t0: f64, t1: f64) -> Vec<f64> {
+    let mut w: Vec<f64> = t
+        .iter()
+        .zip(v)
+        .filter(|(t, _)| **t >= t0 && **t < t1)
+        .map(|(_, v)| *v)
+        .collect();
+    w.sort_by(f64::total_cmp);
+    w
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
 fn study(engine: &str) {
-    let o = vec![
-        "record.rrd=false".to_string(),
-        format!("physics.engine=\"{engine}\""),
-    ];
-    let scene = comanip::scene::Scene::load(&common::repo().join("scenes/paper.toml"), &o).unwrap();
-    let dir = common::out_dir(&format!("study_{engine}"));
-    let outputs = comanip::record::Outputs::new(&dir, false, true);
-    let s = comanip::run::run(&scene, &outputs, &comanip::run::RunOptions::default()).unwrap();
-    let m = common::Metrics::read(outputs.metrics.as_ref().unwrap());
-    let (t, x, y) = (
-        m.time(),
+    let engine_override = format!("physics.engine=\"{engine}\"");
+    let (s, m) = common::run_paper(&format!("study_{engine}"), &[&engine_override]);
+    let t = m.time();
+    let (x, y) = (
         m.column("plots/human/position/x"),
         m.column("plots/human/position/y"),
     );
@@ -144,26 +154,142 @@ fn study(engine: &str) {
             .fold(0.0, f64::max)
     };
     let (soft, stiff) = (radius(8.5, 12.0), radius(4.0, 7.5));
+    // Worst robot's ‖^iĥ_h − h_h‖ and the stacked ‖h_int − h_int^d‖ (h_int^d = 0) per tick.
+    let per_robot = |name: &str| -> Vec<Vec<f64>> {
+        (1..=3)
+            .map(|r| m.column(&format!("plots/robot_{r}/{name}")))
+            .collect()
+    };
+    let (he, hi) = (
+        per_robot("human_wrench_est_error_N"),
+        per_robot("internal_wrench_N"),
+    );
+    let worst_he: Vec<f64> = (0..t.len())
+        .map(|k| he.iter().map(|c| c[k]).fold(0.0, f64::max))
+        .collect();
+    let h_int: Vec<f64> = (0..t.len())
+        .map(|k| hi.iter().map(|c| c[k] * c[k]).sum::<f64>().sqrt())
+        .collect();
+    let (he_early, he_late) = (
+        window(&t, &worst_he, 0.0, 1.0),
+        window(&t, &worst_he, 1.0, 20.0),
+    );
+    let hi_late = window(&t, &h_int, 1.0, 20.0);
     let sat: u64 = s.saturation_ticks.iter().sum();
     println!(
-        "{engine}: t_c {:?} s (paper ≈ 0.22); ĥ_h error final {:.2?} N, ĥ_int {:.2?}; followers {:.4?} m; ‖p_v − p_o‖ rms {:.3?} m, final {:.3?} m; \
+        "{engine}: t_c {:?} s (paper ≈ 0.22); worst ‖ĥ_h − h_h‖: max {:.0} N in [0, 1) s, median {:.2} N and 90th percentile {:.1} N over [1, 20) s, \
+         final {:.2?} N; ĥ_int error final {:.2?} N; ‖h_int‖ median {:.1} N, 90th percentile {:.1} N over [1, 20) s, final {:.1?} N; \
+         followers {:.4?} m; ‖p_v − p_o‖ rms {:.4?} m, final {:.4?} m; ‖ṗ_v − ṗ_o‖ rms {:.4?} m/s, final {:.4?} m/s; \
          radius {soft:.2} m soft vs {stiff:.2} m stiff; saturated {sat} of {} robot-ticks",
         s.t_confidence_s,
+        he_early.last().unwrap(),
+        quantile(&he_late, 0.5),
+        quantile(&he_late, 0.9),
         s.human_wrench_est_error_final_N,
         s.internal_wrench_est_error_final_N,
+        quantile(&hi_late, 0.5),
+        quantile(&hi_late, 0.9),
+        s.internal_wrench_error_final_N,
         s.trajectory_est_pose_error_final,
         s.tracking_error_pos_rms_m,
         s.tracking_error_pos_final_m,
+        s.tracking_error_vel_rms_mps,
+        s.tracking_error_vel_final_mps,
         3 * s.ticks
     );
     assert_eq!(s.status, "completed");
+    // Fig. 7: t_c within [0.15, 0.4] s.
     assert!(s.t_confidence_s.is_some_and(|t| (0.15..=0.4).contains(&t)));
-    assert!(s.human_wrench_est_error_final_N.unwrap() < 10.0);
-    assert!(s.trajectory_est_pose_error_final.unwrap() < 0.05);
-    assert!(s.tracking_error_pos_rms_m.unwrap() < 0.2);
-    assert!(stiff < 0.8 * soft);
-    assert!(
-        sat < 3 * s.ticks / 20,
-        "saturation in under 5 % of the robot-ticks"
+    // Fig. 9 top: the estimate converges — typically within 5 N after the first second, within
+    // 10 N over the last one, far below the start-up transient.
+    let he_final = s.human_wrench_est_error_final_N.unwrap();
+    assert!(quantile(&he_late, 0.5) < 5.0 && he_final < 10.0);
+    assert!(he_final < 0.2 * he_early.last().unwrap());
+    // Fig. 9 bottom: the internal wrench error stays in a band — median ≤ 30 N, 90 % of the
+    // ticks ≤ 70 N after the first second, ≤ 40 N over the last second (stated in the README).
+    assert!(quantile(&hi_late, 0.5) < 30.0 && quantile(&hi_late, 0.9) < 70.0);
+    assert!(s.internal_wrench_error_final_N.unwrap() < 40.0);
+    // Fig. 10: the tracking errors converge — the last second below the run's RMS, and small.
+    let (p_rms, p_fin) = (
+        s.tracking_error_pos_rms_m.unwrap(),
+        s.tracking_error_pos_final_m.unwrap(),
     );
+    let (v_rms, v_fin) = (
+        s.tracking_error_vel_rms_mps.unwrap(),
+        s.tracking_error_vel_final_mps.unwrap(),
+    );
+    assert!(p_fin < p_rms && p_fin < 0.03 && p_rms < 0.1);
+    assert!(v_fin < v_rms && v_fin < 0.06);
+    assert!(s.trajectory_est_pose_error_final.unwrap() < 0.05);
+    // Fig. 8: the circle shrinks while the human is stiff.
+    assert!(stiff < 0.8 * soft);
+    assert!(s.velocity_limit_ticks.iter().all(|&k| k == 0));
+    assert!(
+        sat < 3 * s.ticks / 100,
+        "saturation in under 1 % of the robot-ticks"
+    );
+}
+
+/// The adaptive law helps (issue 6): the same seeded ±5 % model error, the team tracking the
+/// robots' circle (x_v = x_r,d, no human: the model error, not the human's pull, sets the
+/// error there) — with the parameter update (47) the tracking errors are smaller than
+/// without. In the full study, where the human's uncompensated pull dominates, the update
+/// still lowers the RMS error (printed and checked too).
+#[test]
+fn adaptation_lowers_the_tracking_error() {
+    let circle = [
+        "team.leader_layer=\"reference\"",
+        "human.enabled=false",
+        "trajectory.ramp_s=1.0",
+        "duration_s=10.0",
+    ];
+    let run = |name: &str, adaptation: bool, base: &[&str]| {
+        let a = format!("gains.adaptation={adaptation}");
+        let mut o = base.to_vec();
+        o.push(&a);
+        let (s, _) = common::run_paper(name, &o);
+        assert_eq!(s.status, "completed");
+        (
+            s.tracking_error_pos_rms_m.unwrap(),
+            s.tracking_error_pos_final_m.unwrap(),
+            s.tracking_error_vel_final_mps.unwrap(),
+        )
+    };
+    let on = run("adapt_circle_on", true, &circle);
+    let off = run("adapt_circle_off", false, &circle);
+    println!(
+        "robots' circle, ±5 % model error: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m; ‖ṗ_v − ṗ_o‖ final {:.4} vs {:.4} m/s (adaptation on vs off)",
+        on.0, off.0, on.1, off.1, on.2, off.2
+    );
+    assert!(on.0 < 0.85 * off.0 && on.1 < 0.85 * off.1 && on.2 < 0.85 * off.2);
+    let on = run("adapt_study_on", true, &[]);
+    let off = run("adapt_study_off", false, &[]);
+    println!(
+        "the study: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m (adaptation on vs off)",
+        on.0, off.0, on.1, off.1
+    );
+    assert!(on.0 < off.0);
+}
+
+/// The joint speed limits are reported, not hidden: a circle twice as fast as the bases can
+/// go (r = 1.5 m, T = 1.6 s: 5.9 m/s against the URDF's 3 m/s) makes the adaptive law scale
+/// q̇_r down to the limits, and the summary counts those ticks per robot in
+/// `velocity_limit_ticks` (the paper's study has none: checked in the study test).
+#[test]
+fn joint_speed_limits_are_respected_and_counted() {
+    let (s, _) = common::run_paper(
+        "speed_limits",
+        &[
+            "team.leader_layer=\"reference\"",
+            "human.enabled=false",
+            "trajectory.period_s=1.6",
+            "trajectory.ramp_s=0.5",
+            "duration_s=2.0",
+        ],
+    );
+    println!(
+        "velocity-limited ticks {:?}, torque-saturated ticks {:?} of {}",
+        s.velocity_limit_ticks, s.saturation_ticks, s.ticks
+    );
+    assert!(s.velocity_limit_ticks.iter().all(|&k| k > 100));
 }

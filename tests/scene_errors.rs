@@ -246,3 +246,25 @@ fn inconsistent_gains() {
         "{e}"
     );
 }
+
+/// The Section 5 shorthands are checked under their own key, and they do set the entries of
+/// Q_r,d and M_v they stand for (and no others).
+#[test]
+fn sweep_shorthands() {
+    let e = rejected(&["gains.q_rp=-1.0"]);
+    assert!(e.contains("`gains.q_rp`") && e.contains("> 0"), "{e}");
+    let e = rejected(&["gains.m_vp=0.0"]);
+    assert!(e.contains("`gains.m_vp`") && e.contains("> 0"), "{e}");
+    let e = rejected(&["gains.lqt_blend_s=-0.5"]);
+    assert!(
+        e.contains("`gains.lqt_blend_s`") && e.contains("≥ 0"),
+        "{e}"
+    );
+    let e = rejected(&["gains.virtual_accel_limit_mps2=-1.0"]);
+    assert!(e.contains("`gains.virtual_accel_limit_mps2`"), "{e}");
+    let s = common::hold_scene(&["gains.q_rp=500.0", "gains.m_vp=50.0"]);
+    let q = s.gains.q_rd;
+    assert_eq!([q[0], q[1], q[2], q[6], q[7], q[8]], [500.0; 6]);
+    assert_eq!([q[3], q[4], q[5], q[9], q[10], q[11]], [10.0; 6]);
+    assert_eq!(s.gains.m_v, [50.0, 50.0, 50.0, 1.0, 1.0, 1.0]);
+}

@@ -77,11 +77,23 @@ fn world_to_body(x: &Iso3) -> Mat6 {
     t
 }
 
-/// The pass's per-body kinematic quantities: V_b, V_r,b, a_r,b (world Plücker).
+/// The pass's per-body kinematic quantities: V_b, V_r,b, a_r,b (world Plücker), and what
+/// [`ReferencePass::force`] needs of them in the body's own frame.
 struct ReferencePass {
     k: Kinematics,
-    v_r: Vec<Vec6>,
-    a_r: Vec<Vec6>,
+    body: Vec<BodyTerms>,
+}
+
+/// Body b's terms of (the modified RNEA's) f = I a_r + ½[V ×* (I V_r) − I (V × V_r) +
+/// V_r ×* (I V)] in body coordinates, where I is constant: X (world → body motion transform),
+/// a = a_r − ½ V × V_r, V, V_r, and the force-cross matrices V ×*, V_r ×*.
+struct BodyTerms {
+    x: Mat6,
+    a: Vec6,
+    v: Vec6,
+    v_r: Vec6,
+    v_cross: Mat6,
+    v_r_cross: Mat6,
 }
 
 fn reference_pass(
@@ -102,23 +114,33 @@ fn reference_pass(
         v_r.push(vp + k.s[i] * qd_r[i]);
         a_r.push(ap + k.s[i] * qdd_r[i] + motion_cross(&k.v[i]) * k.s[i] * qd_r[i]);
     }
-    ReferencePass { k, v_r, a_r }
-}
-
-/// f = I a_r + ½[V ×* (I V_r) − I (V × V_r) + V_r ×* (I V)] for a world spatial inertia I.
-fn body_force(i: &Mat6, v: &Vec6, v_r: &Vec6, a_r: &Vec6) -> Vec6 {
-    i * a_r
-        + 0.5
-            * (force_cross(v) * (i * v_r) - i * (motion_cross(v) * v_r)
-                + force_cross(v_r) * (i * v))
+    // The spatial cross products commute with Plücker transforms, so the body-frame
+    // evaluation equals the world one with I_w = Xᵀ I X, at a tenth of the cost per
+    // parameter (no 6 × 6 congruence for each of the 10 n basis inertias).
+    let body = (0..n)
+        .map(|b| {
+            let x = world_to_body(&k.x_wb[b]);
+            let (v, vr) = (x * k.v[b], x * v_r[b]);
+            BodyTerms {
+                x,
+                a: x * a_r[b] - 0.5 * motion_cross(&v) * vr,
+                v,
+                v_r: vr,
+                v_cross: force_cross(&v),
+                v_r_cross: force_cross(&vr),
+            }
+        })
+        .collect();
+    ReferencePass { k, body }
 }
 
 impl ReferencePass {
     /// f_b of body `b` for the body-frame parameters `params` (10), world Plücker.
     fn force(&self, b: usize, params: &[f64]) -> Vec6 {
-        let x = world_to_body(&self.k.x_wb[b]);
-        let i_w = x.transpose() * body_inertia(params) * x;
-        body_force(&i_w, &self.k.v[b], &self.v_r[b], &self.a_r[b])
+        let t = &self.body[b];
+        let i_b = body_inertia(params);
+        let f_b = i_b * t.a + 0.5 * (t.v_cross * (i_b * t.v_r) + t.v_r_cross * (i_b * t.v));
+        t.x.transpose() * f_b
     }
 }
 

@@ -347,7 +347,20 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         .flatten()
         .filter(|e| e.path().join("metrics.csv").exists())
         .collect();
-    entries.sort_by_key(|e| e.file_name());
+    // Points in the order of their swept values (folders are named `key=value,…`; a numeric
+    // value sorts numerically, so 500 comes before 2500).
+    let value = |name: &str| -> Vec<f64> {
+        name.split(',')
+            .filter_map(|kv| kv.split('=').nth(1)?.parse().ok())
+            .collect()
+    };
+    entries.sort_by(|a, b| {
+        let (na, nb) = (a.file_name(), b.file_name());
+        let (va, vb) = (value(&na.to_string_lossy()), value(&nb.to_string_lossy()));
+        va.partial_cmp(&vb)
+            .unwrap_or(std::cmp::Ordering::Equal)
+            .then(na.cmp(&nb))
+    });
     for e in entries {
         points.push((
             e.file_name().to_string_lossy().into_owned(),
@@ -362,42 +375,43 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
     std::fs::create_dir_all(out)?;
     let mut written = vec![];
-    for (name, title, unit, f) in [
+    for (name, title, unit, reference, f) in [
         (
             "sweep_object_x.png",
-            "object x",
+            "object x (dashed: the robots' x_r,d)",
             "[m]",
+            Some("plots/leader/x_rd/x"),
             Box::new(|t: &Table| t.get("plots/human/position/x").map(<[f64]>::to_vec))
                 as Box<dyn Fn(&Table) -> Option<Vec<f64>>>,
         ),
         (
             "sweep_object_y.png",
-            "object y",
+            "object y (dashed: the robots' x_r,d)",
             "[m]",
+            Some("plots/leader/x_rd/y"),
             Box::new(|t: &Table| t.get("plots/human/position/y").map(<[f64]>::to_vec)),
         ),
         (
             "sweep_human_force.png",
-            "‖f_h‖",
+            "‖f_h‖ (Fig. 12)",
             "[N]",
+            None,
             Box::new(|t: &Table| norm3(t, "plots/human/force")),
         ),
         (
             "sweep_control_norm.png",
-            "max_i ‖τ_i‖",
+            "‖u‖ = ‖[τ_1; …; τ_N]‖ (Figs. 13, 16)",
             "[N·m, N]",
+            None,
             Box::new(|t: &Table| {
                 let n = robots(t);
                 let len = t.get("time_s")?.len();
+                let cols: Vec<&[f64]> = (1..=n)
+                    .filter_map(|r| t.get(&format!("plots/robot_{r}/torque_norm")))
+                    .collect();
                 Some(
                     (0..len)
-                        .map(|k| {
-                            (1..=n)
-                                .filter_map(|r| {
-                                    t.get(&format!("plots/robot_{r}/torque_norm")).map(|c| c[k])
-                                })
-                                .fold(0.0, f64::max)
-                        })
+                        .map(|k| cols.iter().map(|c| c[k] * c[k]).sum::<f64>().sqrt())
                         .collect(),
                 )
             }),
@@ -407,7 +421,7 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         {
             let root = BitMapBackend::new(&path, (1100, 420)).into_drawing_area();
             root.fill(&WHITE)?;
-            let lines: Vec<Line> = points
+            let mut lines: Vec<Line> = points
                 .iter()
                 .enumerate()
                 .filter_map(|(k, (label, t))| {
@@ -420,6 +434,18 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
                     })
                 })
                 .collect();
+            // The reference (the same at every point that does not change it) from the first.
+            if let (Some(key), Some((_, t))) = (reference, points.first())
+                && let (Some(time), Some(v)) = (t.get("time_s"), t.get(key))
+            {
+                lines.push(Line {
+                    label: "x_r,d".into(),
+                    t: time,
+                    v: v.to_vec(),
+                    color: RGBColor(128, 128, 128),
+                    dashed: true,
+                });
+            }
             let t0 = lines
                 .iter()
                 .filter_map(|l| l.t.first())
