@@ -261,6 +261,7 @@ fn adaptation_lowers_the_tracking_error() {
         "robots' circle, ±5 % model error: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m; ‖ṗ_v − ṗ_o‖ final {:.4} vs {:.4} m/s (adaptation on vs off)",
         on.0, off.0, on.1, off.1, on.2, off.2
     );
+    // Each at least 15 % lower.
     assert!(on.0 < 0.85 * off.0 && on.1 < 0.85 * off.1 && on.2 < 0.85 * off.2);
     let on = run("adapt_study_on", true, &[]);
     let off = run("adapt_study_off", false, &[]);

@@ -255,11 +255,8 @@ fn sweep_shorthands() {
     assert!(e.contains("`gains.q_rp`") && e.contains("> 0"), "{e}");
     let e = rejected(&["gains.m_vp=0.0"]);
     assert!(e.contains("`gains.m_vp`") && e.contains("> 0"), "{e}");
-    let e = rejected(&["gains.lqt_blend_s=-0.5"]);
-    assert!(
-        e.contains("`gains.lqt_blend_s`") && e.contains("≥ 0"),
-        "{e}"
-    );
+    let e = rejected(&["gains.virtual_accel_limit_mps2=-1.0"]);
+    assert!(e.contains("≥ 0"), "{e}");
     let e = rejected(&["gains.virtual_accel_limit_mps2=-1.0"]);
     assert!(e.contains("`gains.virtual_accel_limit_mps2`"), "{e}");
     let s = common::hold_scene(&["gains.q_rp=500.0", "gains.m_vp=50.0"]);

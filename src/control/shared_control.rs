@@ -141,7 +141,6 @@ impl SharedControl {
             self.t_confidence = Some(t);
         }
         let u = if confident {
-            let t_c = self.t_confidence.unwrap_or(t);
             let pi = match &self.oracle {
                 Some(h) => Pi::from_column_slice(&h.parameters(t)),
                 None => self.rls.pi,
@@ -185,17 +184,9 @@ impl SharedControl {
                     ),
                 }
             }
-            let adm = self.admittance(human_wrench, t);
             match &self.lqt {
-                Some((l, _)) => {
-                    let lqt = l.input(t, &self.virt.x, &self.virt.xd, &self.reference, &g.q_rd);
-                    // The switch I_c: 0 → 1 is blended over `lqt_blend_s`: the LQT's first input
-                    // (tracking a circle already moving at ωr) is a step in ẍ_v that the rigid
-                    // team cannot follow (measured: kN internal wrenches for ~1 s at 0 s).
-                    let beta = ((t - t_c) / g.lqt_blend_s.max(1e-9)).clamp(0.0, 1.0);
-                    adm + beta * (lqt - adm)
-                }
-                None => adm,
+                Some((l, _)) => l.input(t, &self.virt.x, &self.virt.xd, &self.reference, &g.q_rd),
+                None => self.admittance(human_wrench, t),
             }
         } else {
             self.admittance(human_wrench, t)

@@ -332,9 +332,6 @@ pub struct Gains {
     pub admittance_filter_s: f64,
     /// Relative change of the LQT weights that triggers a new Riccati solve.
     pub lqt_resolve_tolerance: f64,
-    /// The switch from the admittance (18) to the LQT at t_c is blended linearly over this
-    /// time [s] (0: the paper's step).
-    pub lqt_blend_s: f64,
     /// Bound on the virtual object's translational acceleration ‖p̈_v‖ [m/s²] (0: none).
     pub virtual_accel_limit_mps2: f64,
     /// Once the confidence index (17) has risen it stays 1 (see `control::human_rls`);
@@ -342,9 +339,10 @@ pub struct Gains {
     pub confidence_latch: bool,
     /// Use the true human parameters in the LQT (the paper's p_v*, for comparison).
     pub lqt_true_human: bool,
-    /// The adaptive law (41)–(47): adaptation on/off, K_π⁻¹ (scalar × I), the robust gain κ
-    /// of (46) (held constant at its bound) [N·s/m], and each robot's initial model error
-    /// (uniform ±, seeded; Section 5: 5 %).
+    /// The adaptive law (41)–(47): adaptation on/off, K_π⁻¹ (`k_pi_inv` times each
+    /// parameter's squared scale, see `control::adaptive::adaptation_gains`), the robust gain κ
+    /// of (46) (held constant at its bound; not in Table 2, see the README for 300 vs 800)
+    /// [N·s/m], and each robot's initial model error (uniform ±, seeded; Section 5: 5 %).
     pub adaptation: bool,
     pub k_pi_inv: f64,
     pub kappa: f64,
@@ -394,7 +392,6 @@ impl Default for Gains {
             k_s: 1.0,
             lqt_feedforward: "exosystem".into(),
             lqt_resolve_tolerance: 1e-3,
-            lqt_blend_s: 0.0,
             virtual_accel_limit_mps2: 0.0,
             q_rp: None,
             q_ro: None,

@@ -255,7 +255,6 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     for (key, v) in [
         ("gains.k_f", s.gains.k_f),
-        ("gains.lqt_blend_s", s.gains.lqt_blend_s),
         (
             "gains.virtual_accel_limit_mps2",
             s.gains.virtual_accel_limit_mps2,
