@@ -1,6 +1,7 @@
-//! The adaptive law (41)–(47), first version, in the rapier closed loop with x_v = x_r,d
-//! (`team.leader_layer = "reference"`): it holds the team and tracks the paper's circle.
-//! (The full shared-control loop with this law is not stable yet: see the README.)
+//! The adaptive law (41)–(47) in the rapier closed loop: with x_v = x_r,d it holds the team and
+//! tracks the paper's circle, its update (47) lowers the tracking error, the joint speed
+//! limits are counted; and the paper's study (`scenes/paper.toml`) shows the paper's findings
+//! in rapier and on the analytic engine.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! A joint-space tracking law (a stand-in until the adaptive controller (41)–(47) exists, used
+//! A joint-space tracking law (the stand-in that preceded the adaptive law (41)–(47), used
 //! to drive the comparison with the analytic reference through real motions, and as the
 //! "ideal tracker" of x_v): q_d follows the robot's χ_v of Σ_h by differential IK (damped pseudo-inverse, base and arm together,
 //! q̇_d = J⁺(ẋ_d + K_ik e)), and τ = M(q)(q̈_d + K_d(q̇_d − q̇) + K_p(q_d − q)) + C q̇ + g + η q̇
