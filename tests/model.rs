@@ -261,3 +261,75 @@ fn slotine_li_regressor_matches_the_model() {
         assert!(e < 1e-9 && e_fast < 1e-9);
     }
 }
+
+/// The adaptive law's initial estimate (`perturbed_model`) stays a physical robot: every mass
+/// within ±e, every link's inertia about its COM (rebuilt from the ten joint-frame parameters
+/// the law adapts) positive definite, M̂(q) positive definite, for the paper's 5 % and for
+/// 30 %. Perturbing the ten parameters themselves instead gives indefinite COM inertias
+/// (counted, printed). And K_π⁻¹'s diagonal is k times each parameter's squared scale.
+#[test]
+fn perturbed_model_stays_physical_and_adaptation_gains_scale() {
+    use comanip::control::adaptive::{adaptation_gains, perturbed_model};
+    use comanip::model::regressor::{PARAMS_PER_BODY, parameters};
+    use rand::{Rng, SeedableRng};
+    let m = common::model();
+    let x_wr = common::placement();
+    // I_c from [m, mc, I_O] (Pinocchio's order) by the parallel-axis theorem.
+    let com_inertia = |p: &[f64]| {
+        let c = Vec3::new(p[1], p[2], p[3]) / p[0];
+        let i_o = nalgebra::Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
+        i_o - p[0] * (c.norm_squared() * nalgebra::Matrix3::identity() - c * c.transpose())
+    };
+    let min_eig = |i: nalgebra::Matrix3<f64>| i.symmetric_eigenvalues().min();
+    let truth = parameters(&m, 0.0);
+    for e in [0.05, 0.3] {
+        let mut naive_indefinite = 0;
+        let mut worst = f64::INFINITY;
+        for seed in 0..20u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let est = perturbed_model(&m, e, &mut rng);
+            let pi = parameters(&est, 0.0);
+            for (b, (body, orig)) in est.bodies.iter().zip(&m.bodies).enumerate() {
+                assert!((body.mass / orig.mass - 1.0).abs() <= e + 1e-12);
+                let p = &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)];
+                let lam = min_eig(com_inertia(p)) / orig.inertia.trace();
+                worst = worst.min(lam);
+                assert!(lam > 0.0, "link {b}: COM inertia not positive definite");
+                let naive: Vec<f64> = truth.as_slice()
+                    [PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)]
+                    .iter()
+                    .map(|v| v * (1.0 + rng.random_range(-e..e)))
+                    .collect();
+                if min_eig(com_inertia(&naive)) <= 0.0 {
+                    naive_indefinite += 1;
+                }
+            }
+            let (q, _, _) = common::random_state(&m, seed);
+            assert!(crba(&est, &x_wr, &q).cholesky().is_some(), "M̂(q) not PD");
+        }
+        println!(
+            "±{:.0} %: smallest COM-inertia eigenvalue / trace {worst:.3e} (> 0); the naive \
+             per-parameter perturbation: {naive_indefinite} of {} links indefinite",
+            e * 100.0,
+            20 * m.bodies.len()
+        );
+    }
+    let k = 1e-3;
+    let gain = adaptation_gains(&m, k);
+    for (b, body) in m.bodies.iter().enumerate() {
+        let l = body
+            .com
+            .norm()
+            .max((body.inertia.trace() / body.mass).sqrt())
+            .max(0.05);
+        let g = &gain.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)];
+        assert!((g[0] / (k * body.mass.powi(2)) - 1.0).abs() < 1e-12);
+        assert!((g[1] / (k * (body.mass * l).powi(2)) - 1.0).abs() < 1e-12);
+        assert!((g[9] / (k * (body.mass * l * l).powi(2)) - 1.0).abs() < 1e-12);
+    }
+    assert!(
+        gain.rows(PARAMS_PER_BODY * m.ndof(), m.ndof())
+            .iter()
+            .all(|&g| g == k)
+    );
+}

@@ -72,6 +72,36 @@ pub fn adaptation_gains(estimate: &crate::model::Model, k: f64) -> DVector<f64> 
     gain
 }
 
+/// `model` with a uniform ±`e` error on every link's mass, centre-of-mass coordinates and
+/// inertia diagonal (about the COM, link axes; the off-diagonal entries follow as
+/// I ← D I D with D = diag(√(1 + ε))). Perturbing the physical quantities keeps the estimate
+/// physically consistent: perturbing the ten joint-frame parameters independently can make
+/// the inertia about the COM indefinite (links whose I_O is mostly m c²; 19 of 160 links at
+/// ±30 %, `tests/model.rs`). Measured on the study at ±15 %: that way every joint saturated
+/// within a second; this way it runs (t_c = 0.283 s, 157 of 60 000 robot-ticks saturated).
+pub fn perturbed_model(
+    model: &crate::model::Model,
+    e: f64,
+    rng: &mut impl Rng,
+) -> crate::model::Model {
+    let mut factor = || {
+        if e > 0.0 {
+            1.0 + rng.random_range(-e..e)
+        } else {
+            1.0
+        }
+    };
+    let mut estimate = model.clone();
+    for body in &mut estimate.bodies {
+        body.mass *= factor();
+        body.com = body.com.map(|c| c * factor());
+        let d =
+            crate::math::Mat3::from_diagonal(&crate::math::Vec3::from_fn(|_, _| factor().sqrt()));
+        body.inertia = d * body.inertia * d;
+    }
+    estimate
+}
+
 /// A neighbour's pose `[p; rotation vector]` and twist.
 #[derive(Clone, Copy, Debug)]
 pub struct NeighbourState {
@@ -113,30 +143,10 @@ pub struct AdaptiveLaw {
 impl AdaptiveLaw {
     pub fn new(scene: &Scene, setup: &RobotSetup) -> Self {
         let g = &scene.gains;
-        // Initial estimate: the robot's own model with a seeded uniform ±e error on every
-        // link's mass, centre-of-mass coordinates and principal inertias about the centre of
-        // mass (Section 5's ±5 %). Perturbing the physical quantities keeps π̂(0) physically
-        // consistent: perturbing the ten joint-frame parameters independently can make the
-        // inertia about the COM indefinite (links whose I_O is mostly m c²), and then M̂(q).
+        // Initial estimate: the robot's own model with the seeded error of Section 5.
         let mut rng =
             rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x00AD_A97E + setup.id.0 as u64));
-        let e = g.robot_model_error;
-        let mut factor = || {
-            if e > 0.0 {
-                1.0 + rng.random_range(-e..e)
-            } else {
-                1.0
-            }
-        };
-        let mut estimate = setup.model.clone();
-        for body in &mut estimate.bodies {
-            body.mass *= factor();
-            body.com = body.com.map(|c| c * factor());
-            let d = crate::math::Mat3::from_diagonal(&crate::math::Vec3::from_fn(|_, _| {
-                factor().sqrt()
-            }));
-            body.inertia = d * body.inertia * d;
-        }
+        let estimate = perturbed_model(&setup.model, g.robot_model_error, &mut rng);
         let pi_hat = parameters(&estimate, setup.joint_friction);
         let gain = adaptation_gains(&estimate, g.k_pi_inv);
         AdaptiveLaw {
