@@ -295,3 +295,27 @@ fn joint_speed_limits_are_respected_and_counted() {
     );
     assert!(s.velocity_limit_ticks.iter().all(|&k| k > 100));
 }
+
+/// `gains.human_share_filter_s` (the paper's −(1/N)^iĥ_h in term c, through a 0.2 s low-pass):
+/// with the robots compensating their share of the human's pull, the study's tracking errors
+/// fall well below those of the default (which leaves the pull to the feedback).
+#[test]
+fn the_human_share_lowers_the_studys_tracking_error() {
+    let (with, _) = common::run_paper("study_human_share", &["gains.human_share_filter_s=0.2"]);
+    let (without, _) = common::run_paper("study_no_human_share", &[]);
+    let f = |s: &comanip::run::Summary| {
+        (
+            s.tracking_error_pos_rms_m.unwrap(),
+            s.tracking_error_pos_final_m.unwrap(),
+            s.internal_wrench_error_rms_N.unwrap(),
+        )
+    };
+    let (a, b) = (f(&with), f(&without));
+    println!(
+        "with vs without the human share: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m; \
+         ‖h_int‖ rms {:.1} vs {:.1} N; t_c {:?} vs {:?} s",
+        a.0, b.0, a.1, b.1, a.2, b.2, with.t_confidence_s, without.t_confidence_s
+    );
+    assert_eq!(with.status, "completed");
+    assert!(a.0 < 0.5 * b.0 && a.1 < 0.5 * b.1 && a.2 < b.2);
+}

@@ -265,3 +265,17 @@ fn sweep_shorthands() {
     assert_eq!([q[3], q[4], q[5], q[9], q[10], q[11]], [10.0; 6]);
     assert_eq!(s.gains.m_v, [50.0, 50.0, 50.0, 1.0, 1.0, 1.0]);
 }
+
+#[test]
+fn human_share_needs_the_model_share() {
+    let e = rejected(&["gains.human_share_filter_s=0.2"]);
+    assert!(
+        e.contains("`gains.human_share_filter_s`") && e.contains("\"model\" only"),
+        "{e}"
+    );
+    let e = rejected(&[
+        "gains.external_share=\"model\"",
+        "gains.human_share_filter_s=-0.2",
+    ]);
+    assert!(e.contains("≥ 0"), "{e}");
+}

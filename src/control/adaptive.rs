@@ -136,6 +136,9 @@ pub struct AdaptiveLaw {
     /// Term c of (46); the measured one is low-pass filtered with time constant `c_filter_s`.
     c_term: Vec6,
     c_filter_s: f64,
+    /// ^iĥ_h through the low-pass of time constant `human_filter_s` (0: not used).
+    human_share: Vec6,
+    human_filter_s: f64,
     /// Term c from the object model instead of the measurements (`gains.external_share`).
     model_share: bool,
 }
@@ -169,6 +172,8 @@ impl AdaptiveLaw {
             previous_inverse: None,
             c_term: Vec6::zeros(),
             c_filter_s: g.external_share_filter_s,
+            human_share: Vec6::zeros(),
+            human_filter_s: g.human_share_filter_s,
             model_share: g.external_share == "model",
         }
     }
@@ -267,12 +272,18 @@ impl AdaptiveLaw {
         // Term c of (46): the robot's share of the external wrench, from measurements.
         if self.model_share {
             // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
-            // measured wrenches or of the human estimate (subtracting (1/N)^iĥ_h, even through
-            // a 0.05–0.5 s low-pass, diverged or left 30–115 N estimate errors: measured).
+            // measured wrenches; the human's share only with `human_share_filter_s` > 0 (below
+            // 0.1 s it diverges: measured).
             let o = &setup.object;
             let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - setup.gravity);
             let r_hc = frame.pose.rotation * o.com_in_h;
             self.c_term = stack(&f, &r_hc.cross(&f)) / nn;
+            if self.human_filter_s > 0.0 {
+                // The paper's −(1/N)^iĥ_h, through a low-pass (`gains.human_share_filter_s`).
+                let a = (dt / self.human_filter_s).min(1.0);
+                self.human_share += a * (est.human - self.human_share);
+                self.c_term -= self.human_share / nn;
+            }
         } else {
             let c_raw = (sensors.grasp_wrench + est.theta - est.human) / nn;
             let a = (dt / self.c_filter_s.max(dt)).min(1.0);

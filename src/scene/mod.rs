@@ -356,6 +356,9 @@ pub struct Gains {
     /// Term c of (46): `measured` ((h_i + θ_i − ^iĥ_h)/N, the paper's) or `model` ((1/N)·the
     /// object's wrench for ẍ̂_v from its model).
     pub external_share: String,
+    /// With `external_share = "model"`: subtract (1/N)·^iĥ_h from term c through a low-pass of
+    /// this time constant [s] (0: not at all; below 0.1 s the loop diverges: measured).
+    pub human_share_filter_s: f64,
     /// Diagnostic: the leader's layer reads the true human force instead of ^lĥ_h (the agent
     /// then knows more than the paper allows; for isolating the estimation loop).
     pub leader_true_human_force: bool,
@@ -409,6 +412,7 @@ impl Default for Gains {
             k_f_velocity: 0.0,
             external_share_filter_s: 0.02,
             external_share: "measured".into(),
+            human_share_filter_s: 0.0,
             leader_true_human_force: false,
             hold: HoldGains::default(),
         }

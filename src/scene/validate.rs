@@ -206,6 +206,16 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         &s.gains.external_share,
         &["measured", "model"],
     )?;
+    if s.gains.human_share_filter_s > 0.0 && s.gains.external_share != "model" {
+        return err(
+            "gains.human_share_filter_s",
+            format!(
+                "applies to gains.external_share = \"model\" only (the measured share already \
+                 holds ^iĥ_h), found external_share = {:?}",
+                s.gains.external_share
+            ),
+        );
+    }
     if s.trajectory.kind == "circle" {
         positive("trajectory.radius_m", s.trajectory.radius_m)?;
         positive("trajectory.period_s", s.trajectory.period_s)?;
@@ -259,6 +269,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             "gains.virtual_accel_limit_mps2",
             s.gains.virtual_accel_limit_mps2,
         ),
+        ("gains.human_share_filter_s", s.gains.human_share_filter_s),
         ("gains.k_c", s.gains.k_c),
         ("gains.k_p", s.gains.k_p),
         ("gains.k_s", s.gains.k_s),
