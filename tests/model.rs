@@ -236,7 +236,10 @@ fn model_agrees_with_rapier_multibody() {
 /// against CRBA, the analytic C and RNEA's gravity; and the O(n) pass against the same.
 #[test]
 fn slotine_li_regressor_matches_the_model() {
-    use comanip::model::regressor::{parameters, regressor, slotine_li_torques};
+    use comanip::model::regressor::{
+        parameters, regressor, regressor_products, slotine_li_torques,
+    };
+    use rand::{Rng, SeedableRng};
     let m = common::model();
     let x_wr = common::placement();
     let friction = 0.7;
@@ -259,6 +262,18 @@ fn slotine_li_regressor_matches_the_model() {
             "seed {seed}: |Yπ − (Mq̈_r + Cq̇_r + g + Fq̇_r)|/|τ| = {e:.2e}; O(n) pass {e_fast:.2e} (tolerance 1e-9)"
         );
         assert!(e < 1e-9 && e_fast < 1e-9);
+        // The products the adaptive law uses, without forming Y, against the full matrix.
+        let (_, w, _) = common::random_state(&m, seed + 200);
+        let w = DVector::from_column_slice(&w);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let pi_r = pi.map(|p| p * rng.random_range(0.5..1.5));
+        let (y_pi, yt_w) = regressor_products(&m, &x_wr, &q, &qd, &qd_r, &qdd_r, &pi_r, &w);
+        let e_pi = (&y_pi - &y * &pi_r).amax() / (&y * &pi_r).amax();
+        let e_w = (&yt_w - y.transpose() * &w).amax() / (y.transpose() * &w).amax();
+        println!(
+            "  products: |Yπ − (Y)π| {e_pi:.2e}, |Yᵀw − (Y)ᵀw| {e_w:.2e} (relative, tolerance 1e-12)"
+        );
+        assert!(e_pi < 1e-12 && e_w < 1e-12);
     }
 }
 

@@ -25,7 +25,7 @@ use super::trajectory_observer::Chi;
 use super::wrench_observer::WrenchEstimates;
 use crate::math::{Vec6, orientation_error, stack};
 use crate::model::kinematics::FrameState;
-use crate::model::regressor::{parameters, regressor};
+use crate::model::regressor::{parameters, regressor_products};
 use crate::scene::Scene;
 
 /// x_a − x_b for poses as `[p; rotation vector]`: position difference and log map.
@@ -261,13 +261,16 @@ impl AdaptiveLaw {
         self.velocity_limited = scale < 1.0;
         let (qd_r, qdd_r) = (qd_r * scale, qdd_r * scale);
         let s_q = &qd_r - qd;
-        let y = regressor(
+        // Y π̂ for the torques and Yᵀ s_q for the update (47), without forming Y.
+        let (y_pi, yt_s) = regressor_products(
             &setup.model,
             &setup.x_wr,
             q.as_slice(),
             qd.as_slice(),
             qd_r.as_slice(),
             qdd_r.as_slice(),
+            &self.pi_hat,
+            &s_q,
         );
         // Term c of (46): the robot's share of the external wrench, from measurements.
         if self.model_share {
@@ -291,10 +294,10 @@ impl AdaptiveLaw {
         }
         let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
         let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
-        let tau = &y * &self.pi_hat + j.transpose() * task - &null * (qd * self.d_null);
+        let tau = y_pi + j.transpose() * task - &null * (qd * self.d_null);
         self.previous_inverse = Some((pinv, null));
         if self.adapt {
-            self.pi_hat += (y.transpose() * &s_q).component_mul(&self.gain) * dt;
+            self.pi_hat += yt_s.component_mul(&self.gain) * dt;
         }
         tau
     }

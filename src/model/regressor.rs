@@ -209,3 +209,78 @@ pub fn slotine_li_torques(
     }
     tau
 }
+
+/// d/dπ_b of xᵀ I(π_b) y for the body spatial inertia of [`body_inertia`] (Plücker [ω; v]):
+/// xᵀIy = x_ωᵀ I_O y_ω + x_ωᵀ (h × y_v) − x_vᵀ (h × y_ω) + m x_v·y_v, h = m c.
+fn bilinear_coefficients(x: &Vec6, y: &Vec6) -> [f64; PARAMS_PER_BODY] {
+    let (xw, xv) = (x.fixed_rows::<3>(0), x.fixed_rows::<3>(3));
+    let (yw, yv) = (y.fixed_rows::<3>(0), y.fixed_rows::<3>(3));
+    let h = yv.cross(&xw) - yw.cross(&xv);
+    [
+        xv.dot(&yv),
+        h.x,
+        h.y,
+        h.z,
+        xw.x * yw.x,
+        xw.x * yw.y + xw.y * yw.x,
+        xw.y * yw.y,
+        xw.x * yw.z + xw.z * yw.x,
+        xw.y * yw.z + xw.z * yw.y,
+        xw.z * yw.z,
+    ]
+}
+
+/// Y π̂ and Yᵀ w at (q, q̇, q̇_r, q̈_r) without forming Y (n × 11 n): what the adaptive law needs
+/// each tick (its torques and the update (47)), O(n) bodies instead of 10 n force evaluations.
+/// Column (b, p) of Y is τ_j = S_jᵀ f_b(e_p) for the joints j supporting b, so
+/// (Yᵀw)_(b,p) = f_b(e_p)·W_b with W_b = Σ_{j supporting b} w_j S_j, and f_b is linear in π_b.
+#[allow(clippy::too_many_arguments)]
+pub fn regressor_products(
+    model: &Model,
+    x_wr: &Iso3,
+    q: &[f64],
+    qd: &[f64],
+    qd_r: &[f64],
+    qdd_r: &[f64],
+    pi: &DVector<f64>,
+    w: &DVector<f64>,
+) -> (DVector<f64>, DVector<f64>) {
+    let n = model.ndof();
+    let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    // Y π: the modified RNEA with π's inertias, forces accumulated towards the root.
+    let mut f: Vec<Vec6> = (0..n)
+        .map(|b| {
+            pass.force(
+                b,
+                &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
+            )
+        })
+        .collect();
+    let mut y_pi = DVector::zeros(n);
+    for b in (0..n).rev() {
+        y_pi[b] = pass.k.s[b].dot(&f[b]) + pi[PARAMS_PER_BODY * n + b] * qd_r[b];
+        if let Some(p) = model.joints[b].parent {
+            let fb = f[b];
+            f[p] += fb;
+        }
+    }
+    // Yᵀ w: W_b outwards from the root, then each body's ten coefficients in its own frame:
+    // f_b(e_p) = Xᵀ[I_p a + ½(V ×* I_p V_r + V_r ×* I_p V)], so with ω = X W_b,
+    // f_b(e_p)·W_b = ωᵀI_p a + ½ (V ×*ᵀω)ᵀ I_p V_r + ½ (V_r ×*ᵀω)ᵀ I_p V.
+    let mut big_w: Vec<Vec6> = Vec::with_capacity(n);
+    let mut yt_w = DVector::zeros(PARAMS_PER_BODY * n + n);
+    for (b, joint) in model.joints.iter().enumerate() {
+        let parent = joint.parent.map_or(Vec6::zeros(), |p| big_w[p]);
+        big_w.push(parent + pass.k.s[b] * w[b]);
+        let t = &pass.body[b];
+        let omega = t.x * big_w[b];
+        let c1 = bilinear_coefficients(&omega, &t.a);
+        let c2 = bilinear_coefficients(&(t.v_cross.transpose() * omega), &t.v_r);
+        let c3 = bilinear_coefficients(&(t.v_r_cross.transpose() * omega), &t.v);
+        for p in 0..PARAMS_PER_BODY {
+            yt_w[PARAMS_PER_BODY * b + p] = c1[p] + 0.5 * (c2[p] + c3[p]);
+        }
+        yt_w[PARAMS_PER_BODY * n + b] = qd_r[b] * w[b];
+    }
+    (y_pi, yt_w)
+}
