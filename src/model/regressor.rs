@@ -188,26 +188,34 @@ pub fn slotine_li_torques(
     qd_r: &[f64],
     qdd_r: &[f64],
 ) -> DVector<f64> {
-    let n = model.ndof();
     let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
     let pi = parameters(model, 0.0);
-    let mut f: Vec<Vec6> = (0..n)
-        .map(|b| {
-            pass.force(
-                b,
-                &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
-            )
-        })
-        .collect();
-    let mut tau = DVector::zeros(n);
-    for b in (0..n).rev() {
-        tau[b] = pass.k.s[b].dot(&f[b]);
-        if let Some(p) = model.joints[b].parent {
-            let fb = f[b];
-            f[p] += fb;
+    pass.joint_torques(model, &pi)
+}
+
+impl ReferencePass {
+    /// The inertial part of Y π (no friction): each body's force for its parameters in π,
+    /// accumulated towards the root, projected on the joint axes.
+    fn joint_torques(&self, model: &Model, pi: &DVector<f64>) -> DVector<f64> {
+        let n = model.ndof();
+        let mut f: Vec<Vec6> = (0..n)
+            .map(|b| {
+                self.force(
+                    b,
+                    &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
+                )
+            })
+            .collect();
+        let mut tau = DVector::zeros(n);
+        for b in (0..n).rev() {
+            tau[b] = self.k.s[b].dot(&f[b]);
+            if let Some(p) = model.joints[b].parent {
+                let fb = f[b];
+                f[p] += fb;
+            }
         }
+        tau
     }
-    tau
 }
 
 /// d/dπ_b of xᵀ I(π_b) y for the body spatial inertia of [`body_inertia`] (Plücker [ω; v]):
@@ -247,22 +255,10 @@ pub fn regressor_products(
 ) -> (DVector<f64>, DVector<f64>) {
     let n = model.ndof();
     let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
-    // Y π: the modified RNEA with π's inertias, forces accumulated towards the root.
-    let mut f: Vec<Vec6> = (0..n)
-        .map(|b| {
-            pass.force(
-                b,
-                &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
-            )
-        })
-        .collect();
-    let mut y_pi = DVector::zeros(n);
-    for b in (0..n).rev() {
-        y_pi[b] = pass.k.s[b].dot(&f[b]) + pi[PARAMS_PER_BODY * n + b] * qd_r[b];
-        if let Some(p) = model.joints[b].parent {
-            let fb = f[b];
-            f[p] += fb;
-        }
+    // Y π: the modified RNEA with π's inertias, plus the friction columns.
+    let mut y_pi = pass.joint_torques(model, pi);
+    for b in 0..n {
+        y_pi[b] += pi[PARAMS_PER_BODY * n + b] * qd_r[b];
     }
     // Yᵀ w: W_b outwards from the root, then each body's ten coefficients in its own frame:
     // f_b(e_p) = Xᵀ[I_p a + ½(V ×* I_p V_r + V_r ×* I_p V)], so with ω = X W_b,
