@@ -140,8 +140,8 @@ pub struct Summary {
     pub control_norm_mean: f64,
     /// The shared motion (the paper's Figs. 11–16), means over the whole run: ‖f_h‖ [N],
     /// ‖p_h − p_h,d‖ of the object's human grasp point [m], ‖ṗ_h‖ [m/s], and the virtual
-    /// object's input ‖u_v‖ = ‖Σ_i u_i‖ [N, N·m mixed] (mean and max). Null without a human
-    /// or without the shared-control layer (u_v).
+    /// object's input ‖u_v‖ of eq. (8) [N, N·m mixed] (mean and max; not the robots' u_i).
+    /// Null without a human or without the shared-control layer (u_v).
     pub human_force_mean_N: Option<f64>,
     pub human_target_distance_mean_m: Option<f64>,
     pub object_speed_mean_mps: Option<f64>,

@@ -276,7 +276,7 @@ impl AdaptiveLaw {
         if self.model_share {
             // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
             // measured wrenches; the human's share only with `human_share_filter_s` > 0 (below
-            // 0.1 s it diverges: measured).
+            // 0.05 s and below it diverged: measured).
             let o = &setup.object;
             let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - setup.gravity);
             let r_hc = frame.pose.rotation * o.com_in_h;

@@ -26,8 +26,8 @@ pub struct SharedControlTelemetry {
     pub gains: [[f64; 2]; 6],
     /// Riccati solves so far.
     pub solves: u64,
-    /// The virtual object's input u_v applied this tick (eq. 8) [N, N·m]: Σ_i u_i, the
-    /// stacked robots' input of Figs. 13 and 16 up to the factor 1/√N of an equal split.
+    /// The virtual object's input u_v applied this tick (eq. 8, after the acceleration
+    /// bound) [N, N·m].
     pub u_v: Vec6,
 }
 

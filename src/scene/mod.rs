@@ -357,7 +357,7 @@ pub struct Gains {
     /// object's wrench for ẍ̂_v from its model).
     pub external_share: String,
     /// With `external_share = "model"`: subtract (1/N)·^iĥ_h from term c through a low-pass of
-    /// this time constant [s] (0: not at all; below 0.1 s the loop diverges: measured).
+    /// this time constant [s] (0: not at all; at 0.05 s and below the loop diverged: measured).
     pub human_share_filter_s: f64,
     /// Diagnostic: the leader's layer reads the true human force instead of ^lĥ_h (the agent
     /// then knows more than the paper allows; for isolating the estimation loop).
