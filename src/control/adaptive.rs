@@ -272,10 +272,10 @@ impl AdaptiveLaw {
             &self.pi_hat,
             &s_q,
         );
-        // Term c of (46): the robot's share of the external wrench, from measurements.
+        // Term c of (46): the robot's share of the external wrench.
         if self.model_share {
             // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
-            // measured wrenches; the human's share only with `human_share_filter_s` > 0 (below
+            // measured wrenches; the human's share only with `human_share_filter_s` > 0 (at
             // 0.05 s and below it diverged: measured).
             let o = &setup.object;
             let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - setup.gravity);
