@@ -1,7 +1,10 @@
 //! The paper's parameter studies (Section 5, Figs. 11–16) on `scenes/paper.toml`, each point a
 //! full closed-loop run in rapier (10 s: the soft start, the first stiff stretch and the
 //! relaxation after it), run in parallel by `comanip::sweep`. Each asserts the paper's trend
-//! over the paper's value set, strictly monotonic between neighbours.
+//! over the paper's value set: monotonic between neighbours (allowed to go the wrong way by
+//! under 2 % where neighbouring values barely change the motion, e.g. R_v = 0.1 and 1, or
+//! M_v,p = 5 and 10 kg: measured 1.2 % and 0.3 % apart, both the paper's way) and a stated
+//! overall change.
 
 mod common;
 
@@ -34,14 +37,18 @@ fn sweep(name: &str, grid: &str) -> Vec<(f64, Summary)> {
         .collect()
 }
 
-/// Prints `what` per point and checks that it strictly increases (`rising`) or decreases
-/// along the swept values.
+/// Prints `what` per point and checks its trend along the swept values: every step goes the
+/// paper's way (`rising` or falling) or, where neighbouring points barely differ, the wrong
+/// way by less than `tolerance` (relative); and over the whole set it changes by at least the
+/// factor `overall` (last/first ≥ `overall` rising, ≤ 1/`overall` falling).
 fn check_trend(
     points: &[(f64, Summary)],
     key: &str,
     what: &str,
     get: impl Fn(&Summary) -> f64,
     rising: bool,
+    tolerance: f64,
+    overall: f64,
 ) {
     let values: Vec<f64> = points.iter().map(|(_, s)| get(s)).collect();
     let table: Vec<String> = points
@@ -49,14 +56,25 @@ fn check_trend(
         .zip(&values)
         .map(|((p, _), v)| format!("{p}: {v:.4}"))
         .collect();
-    println!("{key} → {what}: {}", table.join(", "));
+    println!(
+        "{key} → {what}: {} (steps within {:.0} %, overall ×{overall} asked)",
+        table.join(", "),
+        tolerance * 100.0
+    );
+    let dir = if rising { "rising" } else { "falling" };
     for w in values.windows(2) {
+        let (a, b) = if rising { (w[0], w[1]) } else { (w[1], w[0]) };
         assert!(
-            if rising { w[1] > w[0] } else { w[1] < w[0] },
-            "{what} is not {} along {key}: {table:?}",
-            if rising { "rising" } else { "falling" }
+            b > a * (1.0 - tolerance),
+            "{what} is not {dir} along {key}: {table:?}"
         );
     }
+    let (first, last) = (values[0], values[values.len() - 1]);
+    let change = if rising { last / first } else { first / last };
+    assert!(
+        change >= overall,
+        "{what} changes by ×{change:.2} only along {key}: {table:?}"
+    );
 }
 
 /// Figs. 11–12: the lower Q_r,p, the closer the object stays to the human's target p_h,d and
@@ -71,6 +89,8 @@ fn lower_robot_weight_lets_the_human_lead() {
         "mean ‖p_h − p_h,d‖ [m]",
         |s| s.human_target_distance_mean_m.unwrap(),
         true,
+        0.0,
+        2.0,
     );
     check_trend(
         &p,
@@ -78,6 +98,8 @@ fn lower_robot_weight_lets_the_human_lead() {
         "mean ‖f_h‖ [N]",
         |s| s.human_force_mean_N.unwrap(),
         true,
+        0.0,
+        4.0,
     );
 }
 
@@ -92,6 +114,8 @@ fn higher_effort_weight_lowers_the_robots_effort() {
         "mean ‖u‖ = ‖[τ_1; τ_2; τ_3]‖ [N·m, N]",
         |s| s.control_norm_mean,
         false,
+        0.02,
+        1.6,
     );
     check_trend(
         &p,
@@ -99,6 +123,8 @@ fn higher_effort_weight_lowers_the_robots_effort() {
         "mean ‖u_v‖ [N]",
         |s| s.virtual_input_norm_mean.unwrap(),
         false,
+        0.02,
+        3.0,
     );
 }
 
@@ -113,6 +139,8 @@ fn heavier_virtual_object_moves_slower_with_less_effort() {
         "mean ‖p̈_v‖ [m/s²]",
         |s| s.virtual_acceleration_mean_mps2.unwrap(),
         false,
+        0.02,
+        3.0,
     );
     check_trend(
         &p,
@@ -120,6 +148,8 @@ fn heavier_virtual_object_moves_slower_with_less_effort() {
         "mean ‖u‖ = ‖[τ_1; τ_2; τ_3]‖ [N·m, N]",
         |s| s.control_norm_mean,
         false,
+        0.02,
+        1.6,
     );
     // The speed falls over the set (not between every pair: 2 → 5 kg differ by under 2 %).
     let speed: Vec<f64> = p
