@@ -299,8 +299,29 @@ fn report_renders_the_figures_of_a_run_and_of_a_sweep() {
     )
     .unwrap();
     let files = comanip::record::report::report(&sweep, None).unwrap();
-    assert_eq!(files.len(), 4);
+    assert_eq!(
+        files.len(),
+        5,
+        "the trends and the four overlays: {files:?}"
+    );
+    assert!(files[0].ends_with("sweep_trends.png"));
     files.iter().for_each(|f| png(f));
+    // A sweep without metrics.csv still gets its trends (from sweep.csv).
+    let bare = common::out_dir("report_sweep_bare");
+    comanip::sweep::run_sweep(
+        &common::repo().join("scenes/hold.toml"),
+        &grid,
+        &[
+            "duration_s=0.3".into(),
+            "record.rrd=false".into(),
+            "record.metrics=false".into(),
+        ],
+        &bare,
+    )
+    .unwrap();
+    let files = comanip::record::report::report(&bare, None).unwrap();
+    assert_eq!(files.len(), 1);
+    png(&files[0]);
     // Not a run: a clear error.
     let e = comanip::record::report::report(&common::out_dir("report_empty"), None).unwrap_err();
     assert!(format!("{e}").contains("neither a run"));

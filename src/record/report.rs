@@ -367,14 +367,21 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
             Table::read(&e.path().join("metrics.csv"))?,
         ));
     }
+    std::fs::create_dir_all(out)?;
+    let mut written = sweep_trends(dir, out)?;
     if points.is_empty() {
-        bail!(
-            "{}: no point folder with a metrics.csv (write sweeps with record.metrics = true)",
+        if written.is_empty() {
+            bail!(
+                "{}: no point folder with a metrics.csv (write sweeps with record.metrics = true)",
+                dir.display()
+            );
+        }
+        tracing::warn!(
+            "{}: no point has a metrics.csv (record.metrics = false): only the trends figure",
             dir.display()
         );
+        return Ok(written);
     }
-    std::fs::create_dir_all(out)?;
-    let mut written = vec![];
     for (name, title, unit, reference, f) in [
         (
             "sweep_object_x.png",
@@ -460,6 +467,90 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         written.push(path);
     }
     Ok(written)
+}
+
+/// `sweep_trends.png`: the shared-motion means of every point against the swept value (one
+/// swept key; a log axis when it spans ≥ 100×) — the trends the paper's Figs. 11–16 show.
+/// Nothing when the sweep has several keys or non-numeric values.
+fn sweep_trends(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let text = std::fs::read_to_string(dir.join("sweep.csv"))
+        .with_context(|| format!("cannot read {}", dir.join("sweep.csv").display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    // Swept keys are dotted scene keys; the summary's are plain names.
+    if header.iter().filter(|h| h.contains('.')).count() != 1 || !header[0].contains('.') {
+        return Ok(vec![]);
+    }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let column = |name: &str| -> Option<Vec<f64>> {
+        let k = header.iter().position(|h| *h == name)?;
+        rows.iter().map(|r| r.get(k)?.parse().ok()).collect()
+    };
+    let Some(x) = column(header[0]) else {
+        return Ok(vec![]);
+    };
+    let mut order: Vec<usize> = (0..x.len()).collect();
+    order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let (lo, hi) = (x[order[0]], x[order[order.len() - 1]]);
+    let log = lo > 0.0 && hi >= 100.0 * lo;
+    let metrics: Vec<(&str, &str, Vec<f64>)> = [
+        ("‖f_h‖, mean", "[N]", "human_force_mean_N"),
+        ("‖p_h − p_h,d‖, mean", "[m]", "human_target_distance_mean_m"),
+        (
+            "robots' effort ‖[τ_1; …; τ_N]‖, mean",
+            "[N·m, N]",
+            "control_norm_mean",
+        ),
+        ("‖p̈_v‖, mean", "[m/s²]", "virtual_acceleration_mean_mps2"),
+        ("‖ṗ_h‖, mean", "[m/s]", "object_speed_mean_mps"),
+        ("‖u_v‖, mean", "[N]", "virtual_input_norm_mean"),
+    ]
+    .into_iter()
+    .filter_map(|(title, unit, key)| Some((title, unit, column(key)?)))
+    .collect();
+    if metrics.is_empty() {
+        return Ok(vec![]);
+    }
+    let path = out.join("sweep_trends.png");
+    {
+        let root = BitMapBackend::new(&path, (1100, 330 * metrics.len().div_ceil(2) as u32))
+            .into_drawing_area();
+        root.fill(&WHITE)?;
+        let areas = root.split_evenly((metrics.len().div_ceil(2), 2));
+        let tx = |v: f64| if log { v.log10() } else { v };
+        for ((title, unit, y), area) in metrics.iter().zip(&areas) {
+            let pts: Vec<(f64, f64)> = order.iter().map(|&k| (tx(x[k]), y[k])).collect();
+            let (ylo, yhi) = pts
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                    (a.min(p.1), b.max(p.1))
+                });
+            let pad = ((yhi - ylo) * 0.1).max(1e-9);
+            let (xlo, xhi) = (tx(lo), tx(hi));
+            let xpad = ((xhi - xlo) * 0.05).max(1e-9);
+            let mut chart = ChartBuilder::on(area)
+                .caption(*title, ("dejavu", 16))
+                .margin(8)
+                .x_label_area_size(32)
+                .y_label_area_size(60)
+                .build_cartesian_2d((xlo - xpad)..(xhi + xpad), (ylo - pad)..(yhi + pad))?;
+            let x_desc = if log {
+                format!("log₁₀ {}", header[0])
+            } else {
+                header[0].to_owned()
+            };
+            chart
+                .configure_mesh()
+                .x_desc(x_desc)
+                .y_desc(*unit)
+                .label_style(("dejavu", 12))
+                .draw()?;
+            chart.draw_series(LineSeries::new(pts.clone(), PALETTE[0].stroke_width(2)))?;
+            chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, PALETTE[0].filled())))?;
+        }
+        root.present()?;
+    }
+    Ok(vec![path])
 }
 
 /// `comanip report`: a run directory (metrics.csv) or a sweep directory (sweep.csv).
