@@ -82,24 +82,42 @@ impl RrdWriter {
     ) -> Result<RrdWriter, RecordError> {
         use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimeSeriesView, Vertical};
         let p = path.display().to_string();
+        let mut plots = vec![
+            TimeSeriesView::new("object")
+                .with_origin("plots/object")
+                .into(),
+            TimeSeriesView::new("human")
+                .with_origin("plots/human")
+                .into(),
+            TimeSeriesView::new("robot 1")
+                .with_origin("plots/robot_1")
+                .into(),
+        ];
+        // With the leader's shared-control layer: x_v against x_r,d (Fig. 8) and the human
+        // parameters against their estimates (Fig. 7).
+        if scalar_names.iter().any(|n| n == "plots/leader/x_v/x") {
+            plots.push(
+                TimeSeriesView::new("x_v and x_r,d (Fig. 8)")
+                    .with_origin("plots/leader")
+                    .with_contents(["+ $origin/x_v/**", "+ $origin/x_rd/**"])
+                    .into(),
+            );
+            plots.push(
+                TimeSeriesView::new("π̂_h and π_h (Fig. 7)")
+                    .with_origin("plots/leader")
+                    .with_contents(["+ $origin/pi_hat/**", "+ $origin/pi_true/**"])
+                    .into(),
+            );
+        }
+        plots.push(
+            TimeSeriesView::new("Newton–Euler residual")
+                .with_origin("plots/newton")
+                .into(),
+        );
         let blueprint = Blueprint::new(
             Horizontal::new([
                 Spatial3DView::new("team").with_origin("world").into(),
-                Vertical::new([
-                    TimeSeriesView::new("object")
-                        .with_origin("plots/object")
-                        .into(),
-                    TimeSeriesView::new("human")
-                        .with_origin("plots/human")
-                        .into(),
-                    TimeSeriesView::new("robot 1")
-                        .with_origin("plots/robot_1")
-                        .into(),
-                    TimeSeriesView::new("Newton–Euler residual")
-                        .with_origin("plots/newton")
-                        .into(),
-                ])
-                .into(),
+                Vertical::new(plots).into(),
             ])
             .with_column_shares([0.55, 0.45]),
         );
