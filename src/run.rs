@@ -505,8 +505,9 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             motion.u_ticks += 1;
             extras.leader = Some((l, truth, chi[0]));
         }
+        // Σ_h of the object (x_o), at the state the agents saw this tick.
+        let (p_h, v_h) = world.human_point();
         if scene.human.enabled {
-            let (p_h, v_h) = world.human_point();
             let p_hd = Vec3::from(scene.human.desired_position_m);
             let f_h = world.truth.human_wrench.fixed_rows::<3>(0).norm();
             for (k, v) in [f_h, (p_h - p_hd).norm(), v_h.norm()]
@@ -520,8 +521,6 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         if let Some(chi) = lt.chi_v {
             motion.a_sum += chi[2].fixed_rows::<3>(0).norm();
             motion.a_ticks += 1;
-            // x_o: Σ_h of the object, at the state the agents saw this tick.
-            let (p_h, v_h) = world.human_point();
             let e_p = (chi[0].fixed_rows::<3>(0) - p_h).norm();
             let e_v = (chi[1].fixed_rows::<3>(0) - v_h).norm();
             let h_int: f64 = extras

@@ -140,8 +140,14 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 fn study(engine: &str) {
-    let engine_override = format!("physics.engine=\"{engine}\"");
-    let (s, m) = common::run_paper(&format!("study_{engine}"), &[&engine_override]);
+    let analytic;
+    let (s, m) = if engine == "rapier" {
+        common::paper_default()
+    } else {
+        let engine_override = format!("physics.engine=\"{engine}\"");
+        analytic = common::run_paper(&format!("study_{engine}"), &[&engine_override]);
+        &analytic
+    };
     let t = m.time();
     let (x, y) = (
         m.column("plots/human/position/x"),
@@ -244,17 +250,19 @@ fn adaptation_lowers_the_tracking_error() {
         "trajectory.ramp_s=1.0",
         "duration_s=10.0",
     ];
-    let run = |name: &str, adaptation: bool, base: &[&str]| {
-        let a = format!("gains.adaptation={adaptation}");
-        let mut o = base.to_vec();
-        o.push(&a);
-        let (s, _) = common::run_paper(name, &o);
+    let errors = |s: &comanip::run::Summary| {
         assert_eq!(s.status, "completed");
         (
             s.tracking_error_pos_rms_m.unwrap(),
             s.tracking_error_pos_final_m.unwrap(),
             s.tracking_error_vel_final_mps.unwrap(),
         )
+    };
+    let run = |name: &str, adaptation: bool, base: &[&str]| {
+        let a = format!("gains.adaptation={adaptation}");
+        let mut o = base.to_vec();
+        o.push(&a);
+        errors(&common::run_paper(name, &o).0)
     };
     let on = run("adapt_circle_on", true, &circle);
     let off = run("adapt_circle_off", false, &circle);
@@ -264,7 +272,9 @@ fn adaptation_lowers_the_tracking_error() {
     );
     // Each at least 15 % lower.
     assert!(on.0 < 0.85 * off.0 && on.1 < 0.85 * off.1 && on.2 < 0.85 * off.2);
-    let on = run("adapt_study_on", true, &[]);
+    let study = &common::paper_default().0;
+    assert_eq!(study.adaptation, Some(true));
+    let on = errors(study);
     let off = run("adapt_study_off", false, &[]);
     println!(
         "the study: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m (adaptation on vs off)",
@@ -302,7 +312,7 @@ fn joint_speed_limits_are_respected_and_counted() {
 #[test]
 fn the_human_share_lowers_the_studys_tracking_error() {
     let (with, _) = common::run_paper("study_human_share", &["gains.human_share_filter_s=0.2"]);
-    let (without, _) = common::run_paper("study_no_human_share", &[]);
+    let (without, _) = common::paper_default();
     let f = |s: &comanip::run::Summary| {
         (
             s.tracking_error_pos_rms_m.unwrap(),
@@ -310,7 +320,7 @@ fn the_human_share_lowers_the_studys_tracking_error() {
             s.internal_wrench_error_rms_N.unwrap(),
         )
     };
-    let (a, b) = (f(&with), f(&without));
+    let (a, b) = (f(&with), f(without));
     println!(
         "with vs without the human share: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m; \
          ‖h_int‖ rms {:.1} vs {:.1} N; t_c {:?} vs {:?} s",

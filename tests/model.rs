@@ -274,6 +274,25 @@ fn slotine_li_regressor_matches_the_model() {
             "  products: |Yπ − (Y)π| {e_pi:.2e}, |Yᵀw − (Y)ᵀw| {e_w:.2e} (relative, tolerance 1e-12)"
         );
         assert!(e_pi < 1e-12 && e_w < 1e-12);
+        // Independently of Y's code: for any robot m, π_m·(Yᵀw) = w·(M_m q̈_r + C_m q̇_r + g_m),
+        // the right side from CRBA and the Christoffel C of m itself (here ±30 % variants).
+        for k in 0..3 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed * 10 + k);
+            let other = comanip::control::adaptive::perturbed_model(&m, 0.3, &mut rng);
+            let pi_o = parameters(&other, 0.0);
+            let (_, c_o) = mass_matrix_dot_and_coriolis(&other, &x_wr, &q, &qd);
+            let tau_o = crba(&other, &x_wr, &q) * DVector::from_column_slice(&qdd_r)
+                + &c_o * &qdr
+                + gravity(&other, &x_wr, &q);
+            let (lhs, rhs) = (pi_o.dot(&yt_w), w.dot(&tau_o));
+            let e = (lhs - rhs).abs() / (w.norm() * tau_o.norm());
+            if k == 0 {
+                println!(
+                    "  π_m·(Yᵀw) vs w·τ_m (CRBA, C, g of a ±30 % robot): {e:.2e} (tolerance 1e-12)"
+                );
+            }
+            assert!(e < 1e-12, "π·(Yᵀw) = {lhs} vs w·τ = {rhs}: {e:.2e}");
+        }
     }
 }
 

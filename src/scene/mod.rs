@@ -586,7 +586,6 @@ impl Scene {
             })?;
         scene.base_dir = base_dir;
         scene.source = file.to_owned();
-        validate::validate_shorthands(&scene)?;
         scene.gains.apply_shorthands();
         validate::validate(&scene)?;
         Ok(scene)

@@ -4,27 +4,6 @@
 use super::{Scene, SceneError};
 use crate::control::graph::Graph;
 
-/// The Section 5 shorthands (`gains.q_rp` …), checked before they overwrite `q_rd`/`m_v` so
-/// that a bad value is reported under its own key.
-pub(super) fn validate_shorthands(s: &Scene) -> Result<(), SceneError> {
-    let g = &s.gains;
-    for (key, v) in [
-        ("gains.q_rp", g.q_rp),
-        ("gains.q_ro", g.q_ro),
-        ("gains.m_vp", g.m_vp),
-        ("gains.m_vo", g.m_vo),
-    ] {
-        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(SceneError::new(
-                &s.source,
-                key,
-                format!("expected a finite number > 0, found {v}"),
-            ));
-        }
-    }
-    Ok(())
-}
-
 pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     let err = |key: &str, msg: String| Err(SceneError::new(&s.source, key, msg));
     let positive = |key: &str, v: f64| -> Result<(), SceneError> {
@@ -303,6 +282,17 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 s.gains.lambda
             ),
         );
+    }
+    // The Section 5 shorthands (already written into m_v and q_rd) under their own key first.
+    for (key, v) in [
+        ("gains.q_rp", s.gains.q_rp),
+        ("gains.q_ro", s.gains.q_ro),
+        ("gains.m_vp", s.gains.m_vp),
+        ("gains.m_vo", s.gains.m_vo),
+    ] {
+        if let Some(v) = v {
+            positive(key, v)?;
+        }
     }
     for (k, m) in s.gains.m_v.iter().enumerate() {
         positive(&format!("gains.m_v[{k}]"), *m)?;

@@ -108,6 +108,14 @@ pub fn run_paper(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metr
     run_scene(scene, name)
 }
 
+/// `scenes/paper.toml` as it is, run once per test binary and shared by the tests that read it
+/// (the study's findings, and the baselines of the adaptation and human-share comparisons).
+#[allow(dead_code)]
+pub fn paper_default() -> &'static (comanip::run::Summary, Metrics) {
+    static RUN: std::sync::OnceLock<(comanip::run::Summary, Metrics)> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| run_paper("paper_default", &[]))
+}
+
 /// Runs a scene into `out_dir(name)` with metrics and without a recording.
 pub fn run_scene(scene: Scene, name: &str) -> (comanip::run::Summary, Metrics) {
     let dir = out_dir(name);
