@@ -31,7 +31,7 @@ use crate::record::rrd::{RecordError, RrdWriter};
 use crate::record::signals::TickExtras;
 use crate::record::{MetricsCsv, Outputs, Row};
 use crate::scene::{Scene, SceneError};
-use crate::world::{NonFinite, World};
+use crate::world::World;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -123,10 +123,23 @@ pub struct Summary {
     /// Largest of ‖k̂_h − k_h‖/‖k_h‖, ‖d̂_h − d_h‖/‖d_h‖, ‖p̂_h,d − p_h,d‖/‖p_h,d‖, averaged over
     /// the last second.
     pub human_params_rel_error_final: Option<f64>,
+    /// The relative errors of `human_params_rel_error_final` on the excited axes x and y only:
+    /// ‖k̂ − k‖_xy/‖k‖_xy, ‖d̂ − d‖_xy/‖d‖_xy and ‖K̂p̂_h,d − K_h p_h,d‖_xy/‖K_h p_h,d‖ (the last
+    /// relative to the full vector: p_h,d is 0 along x and y in the paper's study), the largest
+    /// of the three, averaged over the last second.
+    pub human_params_rel_error_xy_final: Option<f64>,
     /// ‖h_int − h_int^d‖ over the stacked internal wrenches (h_int^d = 0), mean over the last
     /// second and RMS over the run [N, N·m mixed].
     pub internal_wrench_error_final_N: Option<f64>,
     pub internal_wrench_error_rms_N: Option<f64>,
+    /// Median of the same after the first second.
+    pub internal_wrench_error_p50_N: Option<f64>,
+    /// Mean |z_o − z_v| of Σ_h over the last second: a steady sag [m].
+    pub tracking_error_z_final_m: Option<f64>,
+    /// Worst robot's 90th percentile of ‖^iĥ_h − h_h‖ after the first second, and its maximum
+    /// after `gains.observer_settle_s` [N].
+    pub human_wrench_est_error_p90_N: Option<f64>,
+    pub human_wrench_est_error_max_N: Option<f64>,
     /// ‖p_v − p_o‖ and ‖ṗ_v − ṗ_o‖ of Σ_h (the leader's x_v against the object), mean over the
     /// last second and RMS over the run.
     pub tracking_error_pos_final_m: Option<f64>,
@@ -200,6 +213,10 @@ struct EstimateErrors {
     chi: Vec<f64>,
     /// ‖^ix̂_v − x_v‖ (position and rotation-vector entries only).
     chi_pose: Vec<f64>,
+    /// ‖^ix̂_v − x_v‖, ‖^iẋ̂_v − ẋ_v‖, ‖^iẍ̂_v − ẍ_v‖.
+    chi_parts: Vec<[f64; 3]>,
+    /// The adaptive law's terms per robot.
+    law: Vec<Option<crate::control::agent::LawTerms>>,
     /// ^iĥ_h per robot and the true h_int,i.
     human_est: Vec<Vec6>,
     internal_true: Vec<Vec6>,
@@ -222,12 +239,17 @@ fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> E
         e.human.push((hh - t.human_wrench).norm());
         e.internal
             .push(ti.internal_wrench.map_or(0.0, |w| (w - h_int).norm()));
-        let (full, pose) = match (ti.chi_v, chi_v) {
-            (Some(a), Some(b)) => (chi_error(&a, &b), (a[0] - b[0]).norm()),
-            _ => (0.0, 0.0),
+        let (full, parts) = match (ti.chi_v, chi_v) {
+            (Some(a), Some(b)) => (
+                chi_error(&a, &b),
+                std::array::from_fn(|d| (a[d] - b[d]).norm()),
+            ),
+            _ => (0.0, [0.0; 3]),
         };
         e.chi.push(full);
-        e.chi_pose.push(pose);
+        e.chi_pose.push(parts[0]);
+        e.chi_parts.push(parts);
+        e.law.push(ti.law);
         e.human_est.push(hh);
         e.internal_true.push(h_int);
         e.velocity_limited.push(ti.velocity_limited);
@@ -243,6 +265,32 @@ pub fn human_params_rel_error(pi_hat: &[f64; 9], truth: &[f64; 9]) -> f64 {
     let (k, d, p) = split(&Pi::from_column_slice(truth));
     let rel = |a: Vec3, b: Vec3| (a - b).norm() / b.norm().max(1e-12);
     rel(kh, k).max(rel(dh, d)).max(rel(ph, p))
+}
+
+/// The largest of the relative errors of k̂_h, d̂_h (x and y against x and y) and K̂_hp̂_h,d (x and
+/// y against the whole vector) for π = [d; k; K p_h,d]: see `human_params_rel_error_xy_final`.
+pub fn human_params_rel_error_xy(pi_hat: &[f64; 9], truth: &[f64; 9]) -> f64 {
+    let xy = |a: &[f64; 9], g: usize| Vec3::new(a[3 * g], a[3 * g + 1], 0.0);
+    let full = |a: &[f64; 9], g: usize| Vec3::new(a[3 * g], a[3 * g + 1], a[3 * g + 2]);
+    let rel = |g: usize, scale: f64| (xy(pi_hat, g) - xy(truth, g)).norm() / scale.max(1e-12);
+    let (d, k, kp) = (0, 1, 2);
+    rel(d, xy(truth, d).norm())
+        .max(rel(k, xy(truth, k).norm()))
+        .max(rel(kp, full(truth, kp).norm()))
+}
+
+/// Per-tick samples of a figure after a start time, for its percentiles.
+#[derive(Default)]
+struct Samples(Vec<f64>);
+
+impl Samples {
+    /// The `q`-quantile (nearest rank), `None` without samples.
+    fn quantile(&self, q: f64) -> Option<f64> {
+        let mut v = self.0.clone();
+        v.sort_by(f64::total_cmp);
+        v.get(((v.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+    }
 }
 
 /// Accumulates the tracking and internal-wrench figures: [position, velocity, ‖h_int‖].
@@ -358,6 +406,25 @@ impl EstimateStats {
     }
 }
 
+/// A grasp that opens wider than this [m] means the simulation diverged: the fixed joints hold
+/// to about 1e-6 m in every healthy run (2e-6 m on the paper's study), so 1 cm is 10⁴ times that.
+pub const DIVERGED_SEPARATION_M: f64 = 0.01;
+
+/// The first non-finite joint torque of this tick's controller outputs, as a failure message.
+fn non_finite_torque(world: &World, torques: &[nalgebra::DVector<f64>]) -> Option<String> {
+    torques.iter().enumerate().find_map(|(i, tau)| {
+        let k = tau.iter().position(|t| !t.is_finite())?;
+        Some(format!(
+            "non-finite torque of joint {} of robot {} (its controller's output) at tick {} \
+             (t = {:.3} s)",
+            world.model.joints[k].name,
+            i + 1,
+            world.tick,
+            world.time_s()
+        ))
+    })
+}
+
 /// Runs a scene, writing its outputs into `outputs.dir` (which must exist). Returns the
 /// summary; a numerical failure is reported in it (status `failed`) after the recording is
 /// closed, and also returned as an error by [`run_to_end`].
@@ -381,10 +448,23 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         ..TickExtras::default()
     };
     extras.set_estimates(n);
+    if scene.team.low_level == "adaptive" {
+        extras.law = vec![Some(Default::default()); n];
+    }
     let leader = scene.team.leader - 1;
     let mut est_stats = EstimateStats::default();
     let (mut params_err_sum, mut params_ticks) = (0.0, 0u64);
     let mut track = TrackingStats::default();
+    // After the first second: ‖h_int‖ and each robot's ‖^iĥ_h − h_h‖ (for the percentiles);
+    // the worst ‖^iĥ_h − h_h‖ after the observer's settling time; Σ|z_o − z_v| over the last
+    // second; the xy human-parameter error over the last second.
+    let after_first_second = (1.0 / scene.physics.dt_s).round() as u64;
+    let settle_tick = (scene.gains.observer_settle_s / scene.physics.dt_s).round() as u64;
+    let mut h_int_samples = Samples::default();
+    let mut human_err_samples: Vec<Samples> = (0..n).map(|_| Samples::default()).collect();
+    let mut human_err_max: Option<f64> = None;
+    let (mut z_err_sum, mut z_err_ticks) = (0.0, 0u64);
+    let mut params_xy_err_sum = 0.0;
     let mut motion = MotionStats::default();
     // The leader's layer is named from the first tick on, so its signals exist from the start.
     if let Some(l) = agents[leader]
@@ -443,7 +523,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let mut saturation_ticks = vec![0u64; n];
     let mut velocity_limit_ticks = vec![0u64; n];
     let mut status = "completed";
-    let mut failure: Option<NonFinite> = None;
+    let mut failure: Option<String> = None;
     let mut outgoing: Vec<Message> = Vec::with_capacity(n);
     let wall0 = Instant::now();
     let mut done = 0u64;
@@ -481,11 +561,22 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             tick >= last_second_from,
             scene.record.estimate_band_N,
         );
+        if tick >= after_first_second {
+            for (samples, e) in human_err_samples.iter_mut().zip(&errors.human) {
+                samples.0.push(*e);
+            }
+        }
+        if tick >= settle_tick && scene.human.enabled {
+            let worst = errors.human.iter().copied().fold(0.0, f64::max);
+            human_err_max = Some(human_err_max.map_or(worst, |m: f64| m.max(worst)));
+        }
         extras.human_est_error = errors.human;
         extras.internal_est_error = errors.internal;
         extras.chi_est_error = errors.chi;
         extras.human_est = errors.human_est;
         extras.internal_true = errors.internal_true;
+        extras.chi_est_parts = std::mem::take(&mut errors.chi_parts);
+        extras.law = std::mem::take(&mut errors.law);
         for (count, limited) in velocity_limit_ticks
             .iter_mut()
             .zip(&errors.velocity_limited)
@@ -497,6 +588,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             let truth = world.human.parameters(world.time_s());
             if tick >= last_second_from {
                 params_err_sum += human_params_rel_error(&l.pi_hat, &truth);
+                params_xy_err_sum += human_params_rel_error_xy(&l.pi_hat, &truth);
                 params_ticks += 1;
             }
             let u = l.u_v.norm();
@@ -530,8 +622,22 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
                 .sum::<f64>()
                 .sqrt();
             track.add(e_p, e_v, h_int, tick >= last_second_from);
+            if tick >= after_first_second {
+                h_int_samples.0.push(h_int);
+            }
+            if tick >= last_second_from {
+                z_err_sum += (chi[0][2] - p_h[2]).abs();
+                z_err_ticks += 1;
+            }
         }
         let t2 = Instant::now();
+        // A controller that returns a non-finite torque stops the run here, naming it: the
+        // world would saturate nothing (NaN compares false) and integrate garbage.
+        if let Some(e) = non_finite_torque(&world, &torques) {
+            status = "failed";
+            failure = Some(e);
+            break;
+        }
         // 3. actuate
         world.clear_forces();
         for (i, tau) in torques.iter_mut().enumerate() {
@@ -622,7 +728,25 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         }
         if let Err(e) = stepped {
             status = "failed";
-            failure = Some(e);
+            failure = Some(e.to_string());
+            break;
+        }
+        if let Some((i, d)) = world
+            .truth
+            .separations
+            .iter()
+            .map(|(d, _)| *d)
+            .enumerate()
+            .find(|(_, d)| *d > DIVERGED_SEPARATION_M)
+        {
+            status = "failed";
+            failure = Some(format!(
+                "diverged at tick {} (t = {:.3} s): the grasp of robot {} separated by {d:.3e} m \
+                 (a rigid grasp holds to ~1e-6 m; the limit is {DIVERGED_SEPARATION_M} m)",
+                world.tick,
+                world.time_s(),
+                i + 1
+            ));
             break;
         }
     }
@@ -675,7 +799,7 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         seed: scene.seed,
         robots: n,
         status: status.into(),
-        error: failure.as_ref().map(|e| e.to_string()),
+        error: failure,
         controller: controller_description(scene),
         ticks: done,
         sim_time_s: sim_time,
@@ -708,6 +832,13 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         t_confidence_s: agents[leader].telemetry().t_confidence,
         internal_wrench_error_final_N: track.final_mean(2),
         internal_wrench_error_rms_N: track.rms(2),
+        internal_wrench_error_p50_N: h_int_samples.quantile(0.5),
+        tracking_error_z_final_m: (z_err_ticks > 0).then(|| z_err_sum / z_err_ticks as f64),
+        human_wrench_est_error_p90_N: human_err_samples
+            .iter()
+            .filter_map(|s| s.quantile(0.9))
+            .reduce(f64::max),
+        human_wrench_est_error_max_N: human_err_max,
         tracking_error_pos_final_m: track.final_mean(0),
         tracking_error_vel_final_mps: track.final_mean(1),
         tracking_error_pos_rms_m: track.rms(0),
@@ -724,6 +855,8 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         adaptation: (scene.team.low_level == "adaptive").then_some(scene.gains.adaptation),
         human_params_rel_error_final: (params_ticks > 0)
             .then(|| params_err_sum / params_ticks as f64),
+        human_params_rel_error_xy_final: (params_ticks > 0)
+            .then(|| params_xy_err_sum / params_ticks as f64),
     };
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     std::fs::write(&outputs.summary, json + "\n").map_err(io(&outputs.summary))?;

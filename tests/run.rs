@@ -14,12 +14,12 @@ use comanip::run::{RunOptions, run};
 use comanip::world::World;
 
 fn rerun_verify(path: &std::path::Path) {
-    // `python3 -m rerun` rather than the `rerun` script: it works without the script on PATH.
-    let out = Command::new("python3")
+    // `python -m rerun` of the provisioned environment: the pinned CLI, whatever is on PATH.
+    let out = Command::new(common::rerun_python())
         .args(["-m", "rerun", "rrd", "verify"])
         .arg(path)
         .output()
-        .expect("the `rerun` CLI is installed (pip install \"rerun-sdk[datafusion]==0.36.3\", see .ci/run)");
+        .expect("the provisioned Python runs");
     let text =
         String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     println!(
@@ -72,7 +72,7 @@ fn hold_scene_holds_still_for_20_s_and_its_recording_reads_back() {
     assert!(mb < 50.0);
     rerun_verify(rrd);
     // The Rerun SDK's reader finds exactly the values metrics.csv holds.
-    let out = Command::new("python3")
+    let out = Command::new(common::rerun_python())
         .arg(common::repo().join("tests/read_rrd.py"))
         .arg(&dir)
         .args([
@@ -200,9 +200,30 @@ fn a_run_that_goes_non_finite_stops_naming_tick_and_quantity_and_leaves_a_readab
     println!("status {}: {:?} after {} ticks", s.status, s.error, s.ticks);
     assert_eq!(s.status, "failed");
     let e = s.error.unwrap();
-    assert!(e.contains("non-finite") && e.contains("tick"), "{e}");
+    // Caught at the first tick at which a grasp opens past 1 cm (before anything is NaN).
+    assert!(
+        (e.contains("non-finite") || e.contains("diverged")) && e.contains("tick"),
+        "{e}"
+    );
     assert!(s.ticks < 2000);
     rerun_verify(outputs.rrd.as_ref().unwrap());
+}
+
+/// Regression (issue 11): 12 robots on a complete graph went numerically wrong within 0.1 s
+/// (NaN torques from t = 0.078 s, grasps 1e114 m apart) and the run still said `completed`.
+#[test]
+fn a_diverging_run_never_reports_success() {
+    let scene =
+        common::run_paper_scene(&["duration_s=0.5", "team.n=12", "graph.topology=complete"]);
+    let dir = common::out_dir("diverging_team");
+    let outputs = Outputs::new(&dir, false, true);
+    let s = run(&scene, &outputs, &RunOptions::default()).unwrap();
+    println!("status {}: {:?} after {} ticks", s.status, s.error, s.ticks);
+    assert_eq!(s.status, "failed");
+    let e = s.error.unwrap();
+    assert!(e.contains("tick") && e.contains("robot"), "{e}");
+    assert!(s.ticks < 500);
+    assert!(s.max_grasp_separation_m.is_finite());
 }
 
 #[test]

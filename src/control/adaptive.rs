@@ -20,7 +20,7 @@
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 
-use super::agent::{LocalSensors, RobotSetup};
+use super::agent::{LawTerms, LocalSensors, RobotSetup};
 use super::trajectory_observer::Chi;
 use super::wrench_observer::WrenchEstimates;
 use crate::math::{Vec6, orientation_error, stack};
@@ -110,6 +110,9 @@ pub struct NeighbourState {
 }
 
 pub struct AdaptiveLaw {
+    /// The robot's initial model estimate (its belief), for the mass matrix of the null-space
+    /// projection.
+    belief: crate::model::Model,
     /// π̂ (11 n).
     pub pi_hat: DVector<f64>,
     adapt: bool,
@@ -127,8 +130,8 @@ pub struct AdaptiveLaw {
     /// ∫Σ_j(x_j − x_i) and Δ̂u_f.
     sync_integral: Vec6,
     pub du_f: Vec6,
-    /// Last s_i (task space) for plots.
-    pub s: Vec6,
+    /// The task-space terms of the last tick, for plots.
+    pub terms: LawTerms,
     /// q̇_r was scaled down to the joint speed limits at the last tick.
     pub velocity_limited: bool,
     /// J⁺ and N of the previous tick, for q̈_r.
@@ -153,6 +156,7 @@ impl AdaptiveLaw {
         let pi_hat = parameters(&estimate, setup.joint_friction);
         let gain = adaptation_gains(&estimate, g.k_pi_inv);
         AdaptiveLaw {
+            belief: estimate,
             pi_hat,
             adapt: g.adaptation,
             gain,
@@ -167,7 +171,7 @@ impl AdaptiveLaw {
             q_home: DVector::from_column_slice(&setup.q_initial),
             sync_integral: Vec6::zeros(),
             du_f: Vec6::zeros(),
-            s: Vec6::zeros(),
+            terms: LawTerms::default(),
             velocity_limited: false,
             previous_inverse: None,
             c_term: Vec6::zeros(),
@@ -176,6 +180,28 @@ impl AdaptiveLaw {
             human_filter_s: g.human_share_filter_s,
             model_share: g.external_share == "model",
         }
+    }
+
+    /// d₀ N_dynᵀ s_q, the null-space damping of [`AdaptiveLaw::torques`] (zero if M̂ or Λ is
+    /// not invertible).
+    fn null_space_damping(
+        &self,
+        setup: &RobotSetup,
+        q: &DVector<f64>,
+        j: &DMatrix<f64>,
+        s_q: &DVector<f64>,
+    ) -> DVector<f64> {
+        let n = q.len();
+        let m = crate::model::dynamics::crba(&self.belief, &setup.x_wr, q.as_slice());
+        let Some(m_inv) = m.cholesky().map(|c| c.inverse()) else {
+            return DVector::zeros(n);
+        };
+        let jm = j * &m_inv;
+        let Some(lambda) = (&jm * j.transpose()).cholesky().map(|c| c.inverse()) else {
+            return DVector::zeros(n);
+        };
+        let tau0 = s_q * self.d_null;
+        &tau0 - j.transpose() * (lambda * (jm * &tau0))
     }
 
     /// Joint torques for this tick.
@@ -213,7 +239,6 @@ impl AdaptiveLaw {
             + self.k_p * (chi[1] - xd_i + self.k_c * sync)
             + self.k_fv * self.k_f * e_int;
         let s = rho - xd_i;
-        self.s = s;
         // Damped pseudo-inverse and null-space projector.
         let j = &frame.jacobian;
         let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-4;
@@ -293,8 +318,21 @@ impl AdaptiveLaw {
             self.c_term += a * (c_raw - self.c_term);
         }
         let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
+        self.terms = LawTerms {
+            s,
+            feedback: (self.k_s + self.kappa) * s,
+            du_f: self.du_f,
+            share: self.c_term,
+            kappa: self.kappa,
+        };
         let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
-        let tau = y_pi + j.transpose() * task - &null * (qd * self.d_null);
+        // Null-space damping on s_q through the dynamically consistent projector
+        // N_dynᵀ = I − Jᵀ Λ J M̂⁻¹ (Λ = (J M̂⁻¹ Jᵀ)⁻¹, M̂ from the robot's own model estimate):
+        // its torques cause no task-space acceleration. The plain projector I − J⁺J does not
+        // decouple: damping the null-space velocity through it leaked into the grasp and, with
+        // an exact model and no adaptation on the paper's study, left 18.5 N of internal
+        // wrench against 7.3 N this way (the same as with no null-space damping at all).
+        let tau = y_pi + j.transpose() * task + self.null_space_damping(setup, q, j, &s_q);
         self.previous_inverse = Some((pinv, null));
         if self.adapt {
             self.pi_hat += yt_s.component_mul(&self.gain) * dt;

@@ -65,6 +65,25 @@ pub struct Telemetry {
     pub t_confidence: Option<f64>,
     /// The low level scaled its joint reference velocity down to the URDF's speed limits.
     pub velocity_limited: bool,
+    /// The adaptive law's task-space terms (plots only).
+    pub law: Option<LawTerms>,
+}
+
+/// The task-space terms of the adaptive law (45)–(46) at one tick, world, at Σ_h; wrenches
+/// [N; N·m], velocities [m/s; rad/s]. Recorded so that a misbehaving loop can be read term by
+/// term.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LawTerms {
+    /// s_i = ρ_i − ẋ_i (43).
+    pub s: Vec6,
+    /// (K_s + κ_i) s_i: the velocity-error feedback of (45)–(46a).
+    pub feedback: Vec6,
+    /// Δ̂u_f,i (44): the internal-wrench integral.
+    pub du_f: Vec6,
+    /// Term c of (46): the robot's share of the external wrench.
+    pub share: Vec6,
+    /// κ_i(t) (46) [N·s/m].
+    pub kappa: f64,
 }
 
 /// A controller of one robot.

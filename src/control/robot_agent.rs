@@ -148,8 +148,12 @@ impl Agent for RobotAgent {
             if let Some(c) = m.chi_v {
                 self.heard_chi[k] = Some((m.sent_tick, c));
             }
+            // x_j is valid at the tick it was sent: carry it forward by its age with ẋ_j
+            // (first order; the rotation-vector part is exact for the small rotations of a
+            // tick or two).
+            let age = s.tick.saturating_sub(m.sent_tick) as f64 * self.setup.dt_s;
             self.heard_state[k] = Some(NeighbourState {
-                x: crate::math::pose_vector(&m.pose),
+                x: crate::math::pose_vector(&m.pose) + m.twist * age,
                 xd: m.twist,
             });
         }
@@ -248,6 +252,10 @@ impl Agent for RobotAgent {
             leader,
             t_confidence,
             velocity_limited: matches!(&self.low_level, LowLevel::Adaptive(l) if l.velocity_limited),
+            law: match &self.low_level {
+                LowLevel::Adaptive(l) => Some(l.terms),
+                _ => None,
+            },
         };
         let mut message = self.setup.pose_message(s.tick, &frame);
         message.human_wrench = Some(est.human);

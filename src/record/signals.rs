@@ -16,6 +16,10 @@ pub struct TickExtras {
     pub internal_est_error: Vec<f64>,
     pub chi_est_error: Vec<f64>,
     pub internal_true: Vec<Vec6>,
+    /// Per robot: ‖^ix̂_v − x_v‖, ‖^iẋ̂_v − ẋ_v‖, ‖^iẍ̂_v − ẍ_v‖ (the parts of χ's error).
+    pub chi_est_parts: Vec<[f64; 3]>,
+    /// Per robot: the adaptive law's terms (`None` for the other low-level laws).
+    pub law: Vec<Option<crate::control::agent::LawTerms>>,
     /// rapier vs analytic errors of this tick (`comanip compare`).
     pub compare: Option<crate::analytic::compare::CompareTick>,
     /// The leader's shared-control layer, with the true π_h(t) beside its estimate.
@@ -34,6 +38,7 @@ impl TickExtras {
         self.internal_est_error = vec![0.0; n];
         self.chi_est_error = vec![0.0; n];
         self.internal_true = vec![Vec6::zeros(); n];
+        self.chi_est_parts = vec![[0.0; 3]; n];
     }
 }
 
@@ -74,6 +79,13 @@ impl Row {
         }
     }
 
+    /// A wrench or twist as six series `{base}/{fx, fy, fz, mx, my, mz}`.
+    fn put6(&mut self, base: &str, v: &Vec6) {
+        for (k, c) in ["fx", "fy", "fz", "mx", "my", "mz"].iter().enumerate() {
+            self.put(|| format!("{base}/{c}"), v[k]);
+        }
+    }
+
     /// Writes every signal of this tick (entity paths under `plots/`).
     pub fn fill(&mut self, world: &World, extras: &TickExtras, initial_position: &Vec3) {
         self.values.clear();
@@ -93,9 +105,7 @@ impl Row {
         self.put3("plots/human/force", &Vec3::new(hh[0], hh[1], hh[2]));
         for (i, h) in world.truth.grasp_wrenches.iter().enumerate() {
             let r = i + 1;
-            for (k, c) in ["fx", "fy", "fz", "mx", "my", "mz"].iter().enumerate() {
-                self.put(|| format!("plots/robot_{r}/grasp_wrench/{c}"), h[k]);
-            }
+            self.put6(&format!("plots/robot_{r}/grasp_wrench"), h);
             let (d, a) = world.truth.separations[i];
             self.put(|| format!("plots/robot_{r}/grasp_separation_m"), d);
             self.put(|| format!("plots/robot_{r}/grasp_rotation_rad"), a);
@@ -120,6 +130,21 @@ impl Row {
             );
             let hi = extras.internal_true.get(i).copied().unwrap_or_default();
             self.put(|| format!("plots/robot_{r}/internal_wrench_N"), hi.norm());
+            if let Some(Some(l)) = extras.law.get(i) {
+                let parts = extras.chi_est_parts.get(i).copied().unwrap_or_default();
+                for (k, what) in ["pose", "velocity", "acceleration"].iter().enumerate() {
+                    self.put(
+                        || format!("plots/robot_{r}/trajectory_est_error/{what}"),
+                        parts[k],
+                    );
+                }
+                let base = format!("plots/robot_{r}/law");
+                self.put6(&format!("{base}/s"), &l.s);
+                self.put6(&format!("{base}/feedback"), &l.feedback);
+                self.put6(&format!("{base}/du_f"), &l.du_f);
+                self.put6(&format!("{base}/share"), &l.share);
+                self.put(|| format!("{base}/kappa"), l.kappa);
+            }
         }
         if let Some((l, truth, x_v)) = &extras.leader {
             const NAMES: [&str; 9] = [

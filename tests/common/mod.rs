@@ -102,10 +102,14 @@ pub fn run_hold(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metri
 
 /// `scenes/paper.toml` (the paper's study) with overrides, run into `out_dir(name)`.
 #[allow(dead_code)]
-pub fn run_paper(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metrics) {
+/// `scenes/paper.toml` with overrides.
+pub fn run_paper_scene(overrides: &[&str]) -> Scene {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    let scene = Scene::load(&repo().join("scenes/paper.toml"), &o).expect("paper scene is valid");
-    run_scene(scene, name)
+    Scene::load(&repo().join("scenes/paper.toml"), &o).expect("paper scene is valid")
+}
+
+pub fn run_paper(name: &str, overrides: &[&str]) -> (comanip::run::Summary, Metrics) {
+    run_scene(run_paper_scene(overrides), name)
 }
 
 /// `scenes/paper.toml` as it is, run once per test binary and shared by the tests that read it
@@ -152,4 +156,69 @@ pub fn drive(
         world.step().unwrap();
         each(tick, &world, &torques, &f_h, true);
     }
+}
+
+/// The pinned Rerun SDK that reads recordings back: its own reader and `rerun rrd verify` are
+/// the independent check of every `.rrd` the tests write.
+pub const RERUN_SDK: &str = "rerun-sdk[datafusion]==0.36.3";
+
+/// A Python interpreter with [`RERUN_SDK`] installed: a virtual environment under cargo's
+/// target directory (`target/tmp/rerun-sdk-0.36.3`), made on first use with `python3 -m venv`
+/// and pip (about 25 s and 1 GB from PyPI), reused afterwards. It never falls back to a skip:
+/// if the environment cannot be made, the test fails with a message naming the package.
+pub fn rerun_python() -> PathBuf {
+    static READY: std::sync::OnceLock<Result<PathBuf, String>> = std::sync::OnceLock::new();
+    READY
+        .get_or_init(provision_rerun_sdk)
+        .clone()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn provision_rerun_sdk() -> Result<PathBuf, String> {
+    use std::process::Command;
+    let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rerun-sdk-0.36.3");
+    let python = venv.join("bin").join("python");
+    // Written only after a complete install, so an interrupted one is redone.
+    let marker = venv.join(".comanip-installed");
+    if std::fs::read_to_string(&marker).is_ok_and(|s| s.trim() == RERUN_SDK) {
+        return Ok(python);
+    }
+    let run = |cmd: &mut Command, what: &str| -> Result<(), String> {
+        let out = cmd
+            .output()
+            .map_err(|e| format!("{what}: could not start it ({e})"))?;
+        if out.status.success() {
+            Ok(())
+        } else {
+            Err(format!(
+                "{what} failed:\n{}{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            ))
+        }
+    };
+    eprintln!(
+        "provisioning {RERUN_SDK} into {} (first test run only; ~1 GB from PyPI)",
+        venv.display()
+    );
+    let _ = std::fs::remove_dir_all(&venv);
+    run(
+        Command::new("python3").args(["-m", "venv"]).arg(&venv),
+        "python3 -m venv (the tests need Python 3 with its venv module)",
+    )?;
+    run(
+        Command::new(&python).args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            RERUN_SDK,
+        ]),
+        &format!(
+            "pip install \"{RERUN_SDK}\" (the tests read .rrd files back with it; is PyPI reachable?)"
+        ),
+    )?;
+    std::fs::write(&marker, RERUN_SDK).map_err(|e| format!("{}: {e}", marker.display()))?;
+    Ok(python)
 }
