@@ -367,3 +367,49 @@ fn perturbed_model_stays_physical_and_adaptation_gains_scale() {
             .all(|&g| g == k)
     );
 }
+
+/// The adaptive law's null-space damping goes through Khatib's dynamically consistent
+/// projection: the projected torque accelerates the grasp frame by nothing (checked with the
+/// mass matrix rebuilt column by column from RNEA, not the CRBA the projection uses), it
+/// removes any task wrench Jᵀw, and projecting twice changes nothing.
+#[test]
+fn null_space_torque_leaves_the_task_unaccelerated() {
+    use comanip::control::adaptive::dynamically_consistent_null_torque;
+    use rand::{Rng, SeedableRng};
+    let m = common::model();
+    let x_wr = common::placement();
+    let grasp = m.frame_id("grasp").unwrap();
+    let n = m.ndof();
+    let mut worst = [0.0f64; 3];
+    for seed in SEEDS {
+        let (q, _, _) = common::random_state(&m, seed);
+        let k = Kinematics::at_rest(&m, &x_wr, &q);
+        let x = k.frame_pose(&m, grasp);
+        let jac = k.point_jacobian(&m, m.frames[grasp].body, &x.translation.vector);
+        let mass = crba(&m, &x_wr, &q);
+        let g = gravity(&m, &x_wr, &q);
+        let zeros = vec![0.0; n];
+        let mass_rnea = DMatrix::from_fn(n, n, |r, c| {
+            let mut e = zeros.clone();
+            e[c] = 1.0;
+            rnea(&m, &x_wr, &q, &zeros, &e)[r] - g[r]
+        });
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let tau0 = DVector::from_fn(n, |_, _| rng.random_range(-100.0..100.0));
+        let w = DVector::from_fn(6, |_, _| rng.random_range(-50.0..50.0));
+        let tau = dynamically_consistent_null_torque(&mass, &jac, &tau0).unwrap();
+        let acc = |t: &DVector<f64>| &jac * mass_rnea.clone().lu().solve(t).unwrap();
+        let task =
+            dynamically_consistent_null_torque(&mass, &jac, &(jac.transpose() * &w)).unwrap();
+        let twice = dynamically_consistent_null_torque(&mass, &jac, &tau).unwrap();
+        worst[0] = worst[0].max(acc(&tau).norm() / acc(&tau0).norm());
+        worst[1] = worst[1].max(task.norm() / (jac.transpose() * &w).norm());
+        worst[2] = worst[2].max((twice - &tau).norm() / tau.norm());
+    }
+    println!(
+        "‖J M⁻¹ N_dynᵀ τ₀‖/‖J M⁻¹ τ₀‖ = {:.1e}, ‖N_dynᵀ Jᵀw‖/‖Jᵀw‖ = {:.1e}, idempotence {:.1e} \
+         (limit 1e-9 each)",
+        worst[0], worst[1], worst[2]
+    );
+    assert!(worst.iter().all(|&e| e < 1e-9));
+}

@@ -12,6 +12,10 @@
 //! τ = Y(q, q̇, q̇_r, q̈_r)π̂ + Jᵀ(K_s s + Δu) − d₀(I − J⁺J)q̇ with (46)
 //! Δu = κ s + h_int^d + Δ̂u_f + (1/N)h_i + (1/N)θ_i − (1/N)^iĥ_h, and π̂̇ = K_π⁻¹Yᵀs_q (47).
 //!
+//! The redundancy (the paper leaves it open): a posture task q̇₀ in the null space of q̇_r, and
+//! null-space damping d₀ N_dynᵀ s_q through the dynamically consistent projector
+//! ([`dynamically_consistent_null_torque`]), which leaves the task and the grasp untouched.
+//!
 //! Choices (documented, not the paper's): κ is constant (`gains.kappa`, the paper's bounded
 //! κ_i(t) at its bound); K_π⁻¹ is diagonal, `gains.k_pi_inv` times each parameter's squared
 //! scale ([`adaptation_gains`]); the Δ̂u_f of (44) enters ρ and Δu with the
@@ -102,6 +106,21 @@ pub fn perturbed_model(
     estimate
 }
 
+/// N_dynᵀ τ₀ = τ₀ − Jᵀ Λ J M⁻¹ τ₀ with Λ = (J M⁻¹ Jᵀ)⁻¹ (Khatib's dynamically consistent
+/// null-space projection): the part of the joint torque τ₀ that causes no acceleration of the
+/// task, J M⁻¹ N_dynᵀ τ₀ = 0, and that removes any task wrench, N_dynᵀ Jᵀ w = 0. `None` if M
+/// (n × n) or Λ (6 × 6) is not positive definite.
+pub fn dynamically_consistent_null_torque(
+    m: &DMatrix<f64>,
+    j: &DMatrix<f64>,
+    tau0: &DVector<f64>,
+) -> Option<DVector<f64>> {
+    let m_inv = m.clone().cholesky()?.inverse();
+    let jm = j * &m_inv;
+    let lambda = (&jm * j.transpose()).cholesky()?.inverse();
+    Some(tau0 - j.transpose() * (lambda * (jm * tau0)))
+}
+
 /// A neighbour's pose `[p; rotation vector]` and twist.
 #[derive(Clone, Copy, Debug)]
 pub struct NeighbourState {
@@ -182,8 +201,8 @@ impl AdaptiveLaw {
         }
     }
 
-    /// d₀ N_dynᵀ s_q, the null-space damping of [`AdaptiveLaw::torques`] (zero if M̂ or Λ is
-    /// not invertible).
+    /// d₀ N_dynᵀ s_q, the null-space damping of [`AdaptiveLaw::torques`] with M̂ from the
+    /// robot's own model estimate (zero if M̂ or Λ is not invertible).
     fn null_space_damping(
         &self,
         setup: &RobotSetup,
@@ -191,17 +210,9 @@ impl AdaptiveLaw {
         j: &DMatrix<f64>,
         s_q: &DVector<f64>,
     ) -> DVector<f64> {
-        let n = q.len();
         let m = crate::model::dynamics::crba(&self.belief, &setup.x_wr, q.as_slice());
-        let Some(m_inv) = m.cholesky().map(|c| c.inverse()) else {
-            return DVector::zeros(n);
-        };
-        let jm = j * &m_inv;
-        let Some(lambda) = (&jm * j.transpose()).cholesky().map(|c| c.inverse()) else {
-            return DVector::zeros(n);
-        };
-        let tau0 = s_q * self.d_null;
-        &tau0 - j.transpose() * (lambda * (jm * &tau0))
+        dynamically_consistent_null_torque(&m, j, &(s_q * self.d_null))
+            .unwrap_or_else(|| DVector::zeros(q.len()))
     }
 
     /// Joint torques for this tick.
