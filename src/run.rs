@@ -211,9 +211,7 @@ struct EstimateErrors {
     human: Vec<f64>,
     internal: Vec<f64>,
     chi: Vec<f64>,
-    /// ‖^ix̂_v − x_v‖ (position and rotation-vector entries only).
-    chi_pose: Vec<f64>,
-    /// ‖^ix̂_v − x_v‖, ‖^iẋ̂_v − ẋ_v‖, ‖^iẍ̂_v − ẍ_v‖.
+    /// ‖^ix̂_v − x_v‖ (position and rotation-vector entries), ‖^iẋ̂_v − ẋ_v‖, ‖^iẍ̂_v − ẍ_v‖.
     chi_parts: Vec<[f64; 3]>,
     /// The adaptive law's terms per robot.
     law: Vec<Option<crate::control::agent::LawTerms>>,
@@ -247,7 +245,6 @@ fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> E
             _ => (0.0, [0.0; 3]),
         };
         e.chi.push(full);
-        e.chi_pose.push(parts[0]);
         e.chi_parts.push(parts);
         e.law.push(ti.law);
         e.human_est.push(hh);
@@ -389,7 +386,7 @@ impl EstimateStats {
                 s[0] += e.human[i];
                 s[1] += e.internal[i];
                 s[2] += e.chi[i];
-                s[3] += e.chi_pose[i];
+                s[3] += e.chi_parts[i][0];
             }
             self.last_second_ticks += 1;
         }
@@ -861,4 +858,39 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     std::fs::write(&outputs.summary, json + "\n").map_err(io(&outputs.summary))?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The xy human-parameter error against hand-computed values: π = [d; k; K p_h,d] of the
+    /// paper's study (p_h,d = (0, 0, 0.94), k = 50, d = 20 on every axis).
+    #[test]
+    fn xy_human_parameter_error_by_hand() {
+        let truth = [20.0, 20.0, 20.0, 50.0, 50.0, 50.0, 0.0, 0.0, 47.0];
+        // d off by 3 along x: 3/‖(20, 20)‖; z errors are ignored.
+        let mut hat = truth;
+        hat[0] += 3.0;
+        hat[2] += 100.0;
+        hat[8] -= 40.0;
+        let e = human_params_rel_error_xy(&hat, &truth);
+        assert!((e - 3.0 / 800f64.sqrt()).abs() < 1e-15, "{e}");
+        // K p_h,d off by (4, 3) along x, y: 5 over ‖K_h p_h,d‖ = 47.
+        let mut hat = truth;
+        hat[6] = 4.0;
+        hat[7] = 3.0;
+        let e = human_params_rel_error_xy(&hat, &truth);
+        assert!((e - 5.0 / 47.0).abs() < 1e-15, "{e}");
+        assert_eq!(human_params_rel_error_xy(&truth, &truth), 0.0);
+    }
+
+    /// Nearest-rank quantiles of 0 … 100.
+    #[test]
+    fn sample_quantiles() {
+        let s = Samples((0..=100).rev().map(f64::from).collect());
+        assert_eq!(s.quantile(0.5), Some(50.0));
+        assert_eq!(s.quantile(0.9), Some(90.0));
+        assert_eq!(Samples::default().quantile(0.5), None);
+    }
 }
