@@ -282,13 +282,13 @@ fn followers_track_the_leaders_circle_in_finite_time_on_a_line_of_six() {
         let leader_aged = predict(&leader_prev, dt);
         for (k, o) in obs.iter_mut().enumerate() {
             let i = k + 1;
-            let followers: Vec<&Chi> = g.neighbours[i]
+            let followers: Vec<Chi> = g.neighbours[i]
                 .iter()
                 .filter(|&&j| j != 0)
-                .map(|&j| &aged[j - 1])
+                .map(|&j| aged[j - 1])
                 .collect();
             let leader = g.neighbours[i].contains(&0).then_some(&leader_aged);
-            o.step(dt, followers, leader);
+            o.step(dt, &followers, leader);
         }
         prev = sent;
         leader_prev = chi_v;

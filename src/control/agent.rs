@@ -40,6 +40,9 @@ pub struct Message {
     pub human_wrench: Option<Vec6>,
     /// ^jχ̂_v = [x_v, ẋ_v, ẍ_v] (eq. 39), position part as `[p; rotation vector]`.
     pub chi_v: Option<[Vec6; 3]>,
+    /// The tick at which `chi_v` is valid: the sending tick, except for a relaying follower,
+    /// which passes on the leader's χ_v of an earlier leader tick.
+    pub chi_valid_tick: u64,
 }
 
 /// What the agent returns each tick.
@@ -118,6 +121,9 @@ pub struct RobotSetup {
     pub leader: RobotId,
     /// Neighbours N_i in the communication graph.
     pub neighbours: Vec<RobotId>,
+    /// Age [ticks] of the leader's information at the robot farthest from it: its hop
+    /// distance times (message delay + 1). The horizon of the synchronised relay.
+    pub reference_horizon_ticks: u64,
     /// The robot's own model (its URDF).
     pub model: Model,
     /// Where its root stands (world ← root), known by localisation.
@@ -158,6 +164,7 @@ impl RobotSetup {
             twist: frame.twist,
             human_wrench: None,
             chi_v: None,
+            chi_valid_tick: tick,
         }
     }
 }

@@ -84,6 +84,7 @@ mod tests {
             twist: Vec6::zeros(),
             human_wrench: None,
             chi_v: None,
+            chi_valid_tick: 0,
         }
     }
 

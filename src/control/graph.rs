@@ -103,6 +103,22 @@ impl Graph {
         }
     }
 
+    /// Hop distance of every robot from `source` (breadth first; `usize::MAX`: unreachable).
+    pub fn hops_from(&self, source: usize) -> Vec<usize> {
+        let mut hops = vec![usize::MAX; self.n];
+        hops[source] = 0;
+        let mut queue = std::collections::VecDeque::from([source]);
+        while let Some(i) = queue.pop_front() {
+            for &j in &self.neighbours[i] {
+                if hops[j] == usize::MAX {
+                    hops[j] = hops[i] + 1;
+                    queue.push_back(j);
+                }
+            }
+        }
+        hops
+    }
+
     /// Connected components (0-based robot lists).
     pub fn components(&self) -> Vec<Vec<usize>> {
         let mut seen = vec![false; self.n];

@@ -16,7 +16,7 @@ use super::hold::HoldLaw;
 use super::reference::Reference;
 use super::shared_control::SharedControl;
 use super::tracking::TrackingLaw;
-use super::trajectory_observer::{Chi, TrajectoryObserver, predict};
+use super::trajectory_observer::{Chi, LeaderLog, TrajectoryObserver, predict};
 use super::wrench_observer::WrenchObserver;
 use crate::math::Vec6;
 use crate::scene::Scene;
@@ -32,8 +32,16 @@ enum Role {
         shared: Option<Box<SharedControl>>,
     },
     Follower {
-        observer: TrajectoryObserver,
+        estimate: FollowerEstimate,
     },
+}
+
+/// How a follower estimates χ_v (`gains.follower_observer`).
+enum FollowerEstimate {
+    /// The paper's finite-time observer (39).
+    FiniteTime(TrajectoryObserver),
+    /// The synchronised relay: the team's common reference from the log (`RobotAgent::log`).
+    Relay,
 }
 
 /// The low-level law.
@@ -51,6 +59,9 @@ pub struct RobotAgent {
     /// Latest ^jχ̂_v heard from each neighbour with the tick it is valid at (index into
     /// setup.neighbours).
     heard_chi: Vec<Option<(u64, Chi)>>,
+    /// With `gains.follower_observer = "relay"`: the leader's χ_v by leader tick, from which
+    /// every robot, the leader included, takes the team's common reference.
+    log: Option<LeaderLog>,
     /// Latest pose `[p; rotation vector]` and twist heard from each neighbour.
     heard_state: Vec<Option<NeighbourState>>,
     /// `leader_layer = "reference"`: x_v = x_r,d, known to every robot.
@@ -77,6 +88,7 @@ impl RobotAgent {
             .operational_frame(&setup.q_initial, &vec![0.0; setup.model.ndof()])
             .pose;
         let reference = Reference::from_spec(&scene.trajectory, &initial);
+        let reference_start = reference.chi(0.0);
         let low_level = match scene.team.low_level.as_str() {
             "track" => LowLevel::Track(TrackingLaw::new(&setup)),
             "adaptive" => LowLevel::Adaptive(Box::new(AdaptiveLaw::new(scene, &setup))),
@@ -102,11 +114,32 @@ impl RobotAgent {
                 ]
             };
             Role::Follower {
-                observer: TrajectoryObserver::new(g.mu1, g.mu2, g.observer_bandwidth, start),
+                estimate: if g.follower_observer == "relay" {
+                    FollowerEstimate::Relay
+                } else {
+                    FollowerEstimate::FiniteTime(TrajectoryObserver::new(
+                        g.mu1,
+                        g.mu2,
+                        g.observer_bandwidth,
+                        start,
+                    ))
+                },
             }
         };
         let k = setup.neighbours.len();
         RobotAgent {
+            log: (g.follower_observer == "relay").then(|| {
+                let start = if scene.team.leader_layer == "reference" {
+                    reference_start
+                } else {
+                    [
+                        crate::math::pose_vector(&initial),
+                        crate::math::Vec6::zeros(),
+                        crate::math::Vec6::zeros(),
+                    ]
+                };
+                LeaderLog::new(start, setup.reference_horizon_ticks)
+            }),
             setup,
             low_level,
             wrench,
@@ -146,7 +179,10 @@ impl Agent for RobotAgent {
                 }
             }
             if let Some(c) = m.chi_v {
-                self.heard_chi[k] = Some((m.sent_tick, c));
+                self.heard_chi[k] = Some((m.chi_valid_tick, c));
+                if let Some(log) = self.log.as_mut() {
+                    log.record(m.chi_valid_tick, c);
+                }
             }
             // x_j is valid at the tick it was sent: carry it forward by its age with ẋ_j
             // (first order; the rotation-vector part is exact for the small rotations of a
@@ -175,7 +211,7 @@ impl Agent for RobotAgent {
         // A message's χ is valid at the tick it was sent: carry it forward by its age.
         let now = s.tick;
         let aged =
-            |h: &Option<(u64, Chi)>| h.map(|(t, c)| predict(&c, (now - t.min(now)) as f64 * dt));
+            |h: &Option<(u64, Chi)>| h.map(|(t, c)| predict(&c, now.saturating_sub(t) as f64 * dt));
         let chi = match &mut self.role {
             Role::Leader { reference, shared } => match shared {
                 Some(sc) => {
@@ -193,7 +229,9 @@ impl Agent for RobotAgent {
                 }
                 None => reference.chi(s.time_s),
             },
-            Role::Follower { observer } => {
+            Role::Follower {
+                estimate: FollowerEstimate::FiniteTime(observer),
+            } => {
                 // Publish the estimate valid now, then integrate it to the next tick.
                 let valid_now = observer.chi;
                 if let Some(k) = leader {
@@ -206,10 +244,23 @@ impl Agent for RobotAgent {
                     .filter(|(k, _)| Some(*k) != leader)
                     .filter_map(|(_, c)| aged(c))
                     .collect();
-                observer.step(dt, followers.iter(), leader_chi.as_ref());
+                observer.step(dt, &followers, leader_chi.as_ref());
                 valid_now
             }
+            Role::Follower {
+                estimate: FollowerEstimate::Relay,
+            } => self
+                .log
+                .as_ref()
+                .map_or([Vec6::zeros(); 3], |l| l.reference(now, dt)),
         };
+        // The team's common reference (relay), else this robot's own χ_v or ^iχ̂_v.
+        if self.setup.is_leader
+            && let Some(log) = self.log.as_mut()
+        {
+            log.record(now, chi);
+        }
+        let chi_tracked = self.log.as_ref().map_or(chi, |l| l.reference(now, dt));
         let torques: DVector<f64> = match &mut self.low_level {
             LowLevel::Hold(h) => h.torques(&self.setup, s, &frame),
             LowLevel::Track(law) => {
@@ -217,14 +268,14 @@ impl Agent for RobotAgent {
                 // knowledge); otherwise it tracks its own χ_v (the leader's, or its estimate).
                 let target = match (&self.role, self.track_reference.as_ref()) {
                     (_, Some(r)) => r.chi(s.time_s),
-                    _ => chi,
+                    _ => chi_tracked,
                 };
                 law.torques(&self.setup, s, &frame, &target)
             }
             LowLevel::Adaptive(law) => {
                 let target = match self.track_reference.as_ref() {
                     Some(r) => r.chi(s.time_s),
-                    None => chi,
+                    None => chi_tracked,
                 };
                 let neighbours: Vec<NeighbourState> =
                     self.heard_state.iter().flatten().copied().collect();
@@ -259,7 +310,14 @@ impl Agent for RobotAgent {
         };
         let mut message = self.setup.pose_message(s.tick, &frame);
         message.human_wrench = Some(est.human);
-        message.chi_v = Some(chi);
+        // What this robot publishes: the leader its χ_v; a relaying follower the freshest
+        // leader χ_v it has, valid at that leader tick; an observing follower its ^iχ̂_v.
+        let (valid, published) = match (&self.log, self.setup.is_leader) {
+            (Some(log), false) => log.newest(),
+            _ => (s.tick, chi),
+        };
+        message.chi_v = Some(published);
+        message.chi_valid_tick = valid;
         AgentOutput { torques, message }
     }
 

@@ -65,31 +65,90 @@ impl TrajectoryObserver {
         }
     }
 
-    /// One explicit-Euler step with the neighbours' latest estimates (followers) and, when the
-    /// leader is a neighbour, its χ_v.
-    pub fn step<'a>(
-        &mut self,
-        dt: f64,
-        followers: impl IntoIterator<Item = &'a Chi>,
-        leader: Option<&Chi>,
-    ) {
-        let mut nu: Chi = [Vec6::zeros(); 3];
-        let mut add = |other: &Chi| {
-            for d in 0..3 {
-                nu[d] += self.chi[d] - other[d];
+    /// Advances ^iχ̂ by one tick of `dt` in [`SUBSTEPS`] substeps, with the neighbours'
+    /// estimates valid at the start of the tick (followers) and, when the leader is a
+    /// neighbour, its χ_v; within the tick they are carried forward with [`predict`].
+    pub fn step(&mut self, dt: f64, followers: &[Chi], leader: Option<&Chi>) {
+        let h = dt / SUBSTEPS as f64;
+        for q in 0..SUBSTEPS {
+            let tau = q as f64 * h;
+            let mut nu: Chi = [Vec6::zeros(); 3];
+            for other in followers.iter().chain(leader) {
+                let o = predict(other, tau);
+                for d in 0..3 {
+                    nu[d] += self.chi[d] - o[d];
+                }
             }
-        };
-        for c in followers {
-            add(c);
+            // s = B₃ᵀ P₃⁻¹ ν per coordinate.
+            let s: Vec6 = nu[0] * self.k[0] + nu[1] * self.k[1] + nu[2] * self.k[2];
+            let jerk = -self.mu1 * s - self.mu2 * crate::control::wrench_observer::sign(&s);
+            let [x, v, a] = self.chi;
+            self.chi = [x + h * v + (0.5 * h * h) * a, v + h * a, a + h * jerk];
         }
-        if let Some(l) = leader {
-            add(l);
+    }
+}
+
+/// The synchronised relay (`gains.follower_observer = "relay"`, not the paper's (39)): every
+/// robot keeps the leader's χ_v by the leader tick it belongs to — the leader its own, each
+/// follower the freshest one any neighbour has passed on — and every robot, the leader
+/// included, tracks χ_v of the same leader tick k − H carried forward by H ticks with
+/// [`predict`], H the age of the leader's information at the robot farthest from it. All
+/// robots then track one and the same reference at every tick: a step of the leader's u_v
+/// reaches every low-level law at the same tick instead of hop by hop.
+///
+/// Why not (39): on the sampled network every message is at least a tick old, and there
+/// (39)'s sign term cannot slide (its chattering band is set by that delay, whatever the
+/// substeps); it leaves millimetres and centimetres per second of disagreement with the leader,
+/// which the low-level gains turn into internal wrench (README, the followers' estimate).
+#[derive(Clone, Debug)]
+pub struct LeaderLog {
+    /// The leader's χ_v by its tick, oldest first (bounded to `H + KEEP` entries).
+    entries: std::collections::VecDeque<(u64, Chi)>,
+    /// H [ticks].
+    pub horizon: u64,
+}
+
+impl LeaderLog {
+    /// Entries kept beyond the horizon (for lost messages).
+    const KEEP: usize = 256;
+
+    /// With χ_v(0) = `start`, which every robot knows (the virtual object at rest where the
+    /// object starts, or x_r,d(0)).
+    pub fn new(start: Chi, horizon: u64) -> Self {
+        LeaderLog {
+            entries: std::collections::VecDeque::from([(0, start)]),
+            horizon,
         }
-        // s = B₃ᵀ P₃⁻¹ ν per coordinate.
-        let s: Vec6 = nu[0] * self.k[0] + nu[1] * self.k[1] + nu[2] * self.k[2];
-        let jerk = -self.mu1 * s - self.mu2 * crate::control::wrench_observer::sign(&s);
-        let [x, v, a] = self.chi;
-        self.chi = [x + dt * v, v + dt * a, a + dt * jerk];
+    }
+
+    /// Records χ_v of leader tick `tick` (ignored if not newer than the newest entry).
+    pub fn record(&mut self, tick: u64, chi: Chi) {
+        if self.entries.back().is_some_and(|(t, _)| *t >= tick) {
+            return;
+        }
+        self.entries.push_back((tick, chi));
+        while self.entries.len() > self.horizon as usize + Self::KEEP {
+            self.entries.pop_front();
+        }
+    }
+
+    /// The newest entry (what this robot passes on).
+    pub fn newest(&self) -> (u64, Chi) {
+        *self.entries.back().expect("the log starts with χ_v(0)")
+    }
+
+    /// The common reference at tick `now`: χ_v of leader tick now − H (or the newest older one
+    /// if that message was lost) carried forward to `now`.
+    pub fn reference(&self, now: u64, dt: f64) -> Chi {
+        let at = now.saturating_sub(self.horizon);
+        let (tick, chi) = self
+            .entries
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= at)
+            .copied()
+            .unwrap_or_else(|| self.entries[0]);
+        predict(&chi, now.saturating_sub(tick) as f64 * dt)
     }
 }
 

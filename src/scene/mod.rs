@@ -311,6 +311,10 @@ pub struct Gains {
     /// integrator's Riccati equation with Q = diag(ω⁶, ω⁴, ω²) (not in the paper, which only
     /// asks P_χ > 0).
     pub observer_bandwidth: f64,
+    /// The followers' estimate of χ_v: `finite_time` (the paper's observer (39)) or `relay`
+    /// (the freshest neighbour estimate carried forward by its age; not the paper's, see
+    /// `control::trajectory_observer::relay`).
+    pub follower_observer: String,
     /// Internal-wrench integral gain k_f (eq. 41).
     pub k_f: f64,
     /// Synchronisation gain k_c (eq. 42).
@@ -389,6 +393,7 @@ impl Default for Gains {
             mu1: 30.0,
             mu2: 25.0,
             observer_bandwidth: 5.0,
+            follower_observer: "finite_time".into(),
             k_f: 0.5,
             k_c: 1.0,
             k_p: 1.0,

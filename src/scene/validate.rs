@@ -181,6 +181,11 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         &["exosystem", "quasi_static"],
     )?;
     one_of(
+        "gains.follower_observer",
+        &s.gains.follower_observer,
+        &["finite_time", "relay"],
+    )?;
+    one_of(
         "gains.external_share",
         &s.gains.external_share,
         &["measured", "model"],

@@ -176,6 +176,13 @@ impl World {
         let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
         let graph = Graph::from_spec(&scene.graph, scene.team.n, scene.team.leader - 1)
             .map_err(|(k, m)| SceneError::new(file, k, m))?;
+        let farthest = graph
+            .hops_from(scene.team.leader - 1)
+            .into_iter()
+            .filter(|&h| h != usize::MAX)
+            .max()
+            .unwrap_or(0);
+        let reference_horizon_ticks = (farthest * (scene.graph.delay_ticks + 1)) as u64;
         let object_spec = ObjectSpec {
             mass_kg: o.mass_kg,
             inertia: cylinder_inertia(o.mass_kg, o.radius_m, o.height_m),
@@ -312,6 +319,7 @@ impl World {
                 is_leader: k == scene.team.leader - 1,
                 leader: RobotId(scene.team.leader - 1),
                 neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
+                reference_horizon_ticks,
                 model: model.clone(),
                 x_wr,
                 ee_body,
