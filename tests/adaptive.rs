@@ -306,13 +306,14 @@ fn joint_speed_limits_are_respected_and_counted() {
     assert!(s.velocity_limit_ticks.iter().all(|&k| k > 100));
 }
 
-/// `gains.human_share_filter_s` (the paper's −(1/N)^iĥ_h in term c, through a 0.2 s low-pass):
-/// with the robots compensating their share of the human's pull, the study's tracking errors
-/// fall well below those of the default (which leaves the pull to the feedback).
+/// `gains.human_share_filter_s` (the paper's −(1/N)^iĥ_h in term c, through a 0.2 s low-pass, as
+/// the study runs it): with the robots compensating their share of the human's pull, the
+/// study's tracking errors fall well below those without it (which leaves the pull to the
+/// feedback). Measured: RMS 0.69 vs 2.05 cm, last second 3.2 vs 8.4 mm, ‖h_int‖ RMS 2.6 vs 5.3 N.
 #[test]
 fn the_human_share_lowers_the_studys_tracking_error() {
-    let (with, _) = common::run_paper("study_human_share", &["gains.human_share_filter_s=0.2"]);
-    let (without, _) = common::paper_default();
+    let (with, _) = common::paper_default();
+    let (without, _) = common::run_paper("study_no_human_share", &["gains.human_share_filter_s=0"]);
     let f = |s: &comanip::run::Summary| {
         (
             s.tracking_error_pos_rms_m.unwrap(),
@@ -320,7 +321,7 @@ fn the_human_share_lowers_the_studys_tracking_error() {
             s.internal_wrench_error_rms_N.unwrap(),
         )
     };
-    let (a, b) = (f(&with), f(without));
+    let (a, b) = (f(with), f(&without));
     println!(
         "with vs without the human share: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m; \
          ‖h_int‖ rms {:.1} vs {:.1} N; t_c {:?} vs {:?} s",
@@ -328,4 +329,68 @@ fn the_human_share_lowers_the_studys_tracking_error() {
     );
     assert_eq!(with.status, "completed");
     assert!(a.0 < 0.5 * b.0 && a.1 < 0.5 * b.1 && a.2 < b.2);
+}
+
+/// Why `human_params_rel_error_xy_final` cannot reach 0.1 with Table 2's λ = 0.998: the RLS
+/// (13)–(15) itself, fed the *true* human force and the object's true Σ_h motion of the study
+/// (no estimation error, no filter), still carries the 400 → 50 N/m ramp of [17, 18] s into
+/// the last second (exponential forgetting keeps λ^1500 ≈ 5 % of the ramp's data at 19.5 s).
+/// λ = 0.995 forgets it. Measured: 0.20 at λ = 0.998, 0.05 at λ = 0.995, on ideal data.
+#[test]
+fn the_rls_forgetting_of_table_2_limits_the_final_human_parameter_error() {
+    use comanip::control::human_rls::{HumanRls, Pi};
+    use comanip::math::Vec3;
+    use comanip::run::human_params_rel_error_xy;
+    let (_, m) = common::paper_default();
+    let t = m.column("time_s");
+    let col3 = |base: &str| -> Vec<Vec3> {
+        let c: Vec<Vec<f64>> = ["x", "y", "z"]
+            .iter()
+            .map(|a| m.column(&format!("{base}/{a}")))
+            .collect();
+        (0..t.len())
+            .map(|k| Vec3::new(c[0][k], c[1][k], c[2][k]))
+            .collect()
+    };
+    // Σ_h is the object's centre here (grasp point 0): its position and velocity.
+    let (p, v, f) = (
+        col3("plots/object/position"),
+        col3("plots/object/velocity"),
+        col3("plots/human/force"),
+    );
+    const NAMES: [&str; 9] = [
+        "d_x", "d_y", "d_z", "k_x", "k_y", "k_z", "kp_x", "kp_y", "kp_z",
+    ];
+    let truth: Vec<Vec<f64>> = NAMES
+        .iter()
+        .map(|n| m.column(&format!("plots/leader/pi_true/{n}")))
+        .collect();
+    let truth_at = |k: usize| -> [f64; 9] { std::array::from_fn(|i| truth[i][k]) };
+    let final_error = |lambda: f64| {
+        let mut rls = HumanRls::new(
+            Pi::from_column_slice(&truth_at(0)),
+            1e4,
+            lambda,
+            0.1,
+            0.5,
+            0.2,
+            1e-3,
+        );
+        let (mut sum, mut count) = (0.0, 0);
+        for k in 0..t.len() {
+            rls.update(&p[k], &v[k], &f[k]);
+            if t[k] > t[t.len() - 1] - 1.0 {
+                let hat: [f64; 9] = std::array::from_fn(|i| rls.pi[i]);
+                sum += human_params_rel_error_xy(&hat, &truth_at(k));
+                count += 1;
+            }
+        }
+        sum / count as f64
+    };
+    let (table2, faster) = (final_error(0.998), final_error(0.995));
+    println!(
+        "ideal-data RLS, xy relative error over the last second: {table2:.3} at λ = 0.998 \
+         (Table 2), {faster:.3} at λ = 0.995 (issue 10 asks ≤ 0.1)"
+    );
+    assert!(table2 > 0.1 && faster < 0.1);
 }
