@@ -228,6 +228,57 @@ fn study(engine: &str) {
     assert!(p_fin < p_rms && p_fin < 0.03 && p_rms < 0.1);
     assert!(v_fin < v_rms && v_fin < 0.06);
     assert!(s.trajectory_est_pose_error_final.unwrap() < 0.05);
+    // Issue 10, items 1–3 (Theorem 1, Figs. 9–10), from the summary keys.
+    let key = |name: &str, v: Option<f64>, limit: f64| {
+        let v = v.unwrap_or(f64::INFINITY);
+        println!("{engine}: {name} = {v:.4} (limit {limit})");
+        assert!(v <= limit, "{engine}: {name} = {v} > {limit}");
+    };
+    key(
+        "internal_wrench_error_final_N",
+        s.internal_wrench_error_final_N,
+        2.0,
+    );
+    key(
+        "internal_wrench_error_p50_N",
+        s.internal_wrench_error_p50_N,
+        5.0,
+    );
+    key(
+        "tracking_error_pos_final_m",
+        s.tracking_error_pos_final_m,
+        0.005,
+    );
+    key(
+        "tracking_error_pos_rms_m",
+        s.tracking_error_pos_rms_m,
+        0.015,
+    );
+    key(
+        "tracking_error_vel_final_mps",
+        s.tracking_error_vel_final_mps,
+        0.02,
+    );
+    key(
+        "tracking_error_z_final_m",
+        s.tracking_error_z_final_m,
+        0.002,
+    );
+    key(
+        "human_wrench_est_error_final_N",
+        s.human_wrench_est_error_final_N,
+        1.5,
+    );
+    key(
+        "human_wrench_est_error_p90_N",
+        s.human_wrench_est_error_p90_N,
+        3.0,
+    );
+    key(
+        "human_wrench_est_error_max_N",
+        s.human_wrench_est_error_max_N,
+        100.0,
+    );
     // Fig. 8: the circle shrinks while the human is stiff.
     assert!(stiff < 0.8 * soft);
     assert!(s.velocity_limit_ticks.iter().all(|&k| k == 0));
