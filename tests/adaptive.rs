@@ -357,14 +357,18 @@ fn joint_speed_limits_are_respected_and_counted() {
     assert!(s.velocity_limit_ticks.iter().all(|&k| k > 100));
 }
 
-/// `gains.human_share_filter_s` (the paper's −(1/N)^iĥ_h in term c, through a 0.2 s low-pass, as
-/// the study runs it): with the robots compensating their share of the human's pull, the
-/// study's tracking errors fall well below those without it (which leaves the pull to the
+/// `gains.human_share_filter_s` with the model share of term c (the paper's −(1/N)^iĥ_h,
+/// through a 0.2 s low-pass): with the robots compensating their share of the human's pull,
+/// the study's tracking errors fall well below those without it (which leaves the pull to the
 /// feedback). Measured: RMS 0.69 vs 2.05 cm, last second 3.2 vs 8.4 mm, ‖h_int‖ RMS 2.6 vs 5.3 N.
 #[test]
 fn the_human_share_lowers_the_studys_tracking_error() {
-    let (with, _) = common::paper_default();
-    let (without, _) = common::run_paper("study_no_human_share", &["gains.human_share_filter_s=0"]);
+    let model = "gains.external_share=\"model\"";
+    let (with, _) = common::run_paper(
+        "study_human_share",
+        &[model, "gains.human_share_filter_s=0.2"],
+    );
+    let (without, _) = common::run_paper("study_no_human_share", &[model]);
     let f = |s: &comanip::run::Summary| {
         (
             s.tracking_error_pos_rms_m.unwrap(),
@@ -372,7 +376,7 @@ fn the_human_share_lowers_the_studys_tracking_error() {
             s.internal_wrench_error_rms_N.unwrap(),
         )
     };
-    let (a, b) = (f(with), f(&without));
+    let (a, b) = (f(&with), f(&without));
     println!(
         "with vs without the human share: ‖p_v − p_o‖ rms {:.4} vs {:.4} m, final {:.4} vs {:.4} m; \
          ‖h_int‖ rms {:.1} vs {:.1} N; t_c {:?} vs {:?} s",
@@ -444,4 +448,43 @@ fn the_rls_forgetting_of_table_2_limits_the_final_human_parameter_error() {
          (Table 2), {faster:.3} at λ = 0.995 (issue 10 asks ≤ 0.1)"
     );
     assert!(table2 > 0.1 && faster < 0.1);
+}
+
+/// Issue 10, item 7: what the study keeps beside the paper's letter, each shown failing at the
+/// letter (the run stops as diverged; measured times in brackets) while the committed scene
+/// meets the issue's figures (`the_papers_study_closes_on_both_engines`):
+/// the admittance's low-pass (0: diverges at 0.59 s), the bound on ‖p̈_v‖ (none: 1.37 s),
+/// the synchronised relay (the paper's (39): 5.9 s), the weight of Δ̂u_f in ρ (the letter's 1:
+/// 0.86 s) and the low-pass on the measured term c (0.02 s: 0.47 s).
+#[test]
+fn the_letter_fails_where_the_study_departs_from_it() {
+    for (name, overrides) in [
+        (
+            "no_admittance_filter",
+            vec!["gains.admittance_filter_s=0", "duration_s=1.5"],
+        ),
+        (
+            "no_accel_limit",
+            vec!["gains.virtual_accel_limit_mps2=0", "duration_s=3"],
+        ),
+        (
+            "observer_39",
+            vec!["gains.follower_observer=\"finite_time\"", "duration_s=10"],
+        ),
+        (
+            "du_f_unit_weight",
+            vec!["gains.k_f_velocity=1", "duration_s=6"],
+        ),
+        (
+            "term_c_20ms",
+            vec!["gains.external_share_filter_s=0.02", "duration_s=1.5"],
+        ),
+    ] {
+        let (s, _) = common::run_paper(&format!("letter_{name}"), &overrides);
+        println!(
+            "{name}: {} after {:.3} s: {:?}",
+            s.status, s.sim_time_s, s.error
+        );
+        assert_eq!(s.status, "failed", "{name}");
+    }
 }
