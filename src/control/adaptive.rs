@@ -4,12 +4,12 @@
 //! Per robot i, with x_i the pose of Σ_h through its own chain (orientation differences by
 //! the log map), x̂_v its estimate of the object trajectory and x_j, ẋ_j its neighbours':
 //! e_x = (x̂_v − x_i) + k_c ∫Σ_j(x_j − x_i) (42); Δ̂u_f = k_f ∫(h_int^d − ĥ_int,i) (44);
-//! ζ = ẋ̂_v + k_c Σ_j(x_j − x_i) + k_p e_x, ρ = ζ + Δ̂u_f, s = ρ − ẋ_i (43).
+//! ζ = ẋ̂_v + k_c Σ_j(x_j − x_i) + k_p e_x, ρ = ζ + k_fv Δ̂u_f, s = ρ − ẋ_i (43).
 //! Joint references: q̇_r = J⁺ρ + (I − J⁺J)q̇₀ with a damped pseudo-inverse and the posture
 //! task q̇₀ = −k₀(q − q_home); q̈_r its time derivative (J̇⁺ and the projector's derivative by
 //! a backward difference over the tick), scaled with q̇_r to the joint speed limits;
 //! s_q = q̇_r − q̇ (so J s_q = s away from singularities).
-//! τ = Y(q, q̇, q̇_r, q̈_r)π̂ + Jᵀ(K_s s + Δu) − d₀(I − J⁺J)q̇ with (46)
+//! τ = Y(q, q̇, q̇_r, q̈_r)π̂ + Jᵀ(K_s s + Δu) + d₀ N_dynᵀ s_q with (46)
 //! Δu = κ s + h_int^d + Δ̂u_f + (1/N)h_i + (1/N)θ_i − (1/N)^iĥ_h, and π̂̇ = K_π⁻¹Yᵀs_q (47).
 //!
 //! The redundancy (the paper leaves it open): a posture task q̇₀ in the null space of q̇_r, and
@@ -18,8 +18,11 @@
 //!
 //! Choices (documented, not the paper's): κ is constant (`gains.kappa`, the paper's bounded
 //! κ_i(t) at its bound); K_π⁻¹ is diagonal, `gains.k_pi_inv` times each parameter's squared
-//! scale ([`adaptation_gains`]); the Δ̂u_f of (44) enters ρ and Δu with the
-//! same number, as in the paper (k_f then carries the units that make both sums consistent).
+//! scale ([`adaptation_gains`]); Δ̂u_f enters Δu as in (46) and ρ with the weight k_fv
+//! (`gains.k_f_velocity`, m/(N·s)) instead of the paper's 1 (a force integral in N·s added to a
+//! velocity: the study diverges at 0.86 s with 1; it runs with 0.01); term c is the measured
+//! one (`external_share = "measured"`) through a low-pass (`external_share_filter_s`) or the
+//! object model's (`"model"`). The study's values and their measurements: README.
 
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
