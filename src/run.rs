@@ -709,6 +709,22 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         times[6] += (t4b - t4) + (t5b - t5);
         // 6. record (also the failing tick, so the recording shows what went wrong)
         row.fill(&world, &extras, &initial);
+        // Every recorded signal must be finite: a non-finite estimate or figure stops the run
+        // here, named, and is not written (metrics.csv never holds NaN or inf).
+        if let Some(k) = row.values.iter().position(|v| !v.is_finite()) {
+            status = "failed";
+            // The world's own check names the joint or grasp when the state itself went bad.
+            failure = Some(match &stepped {
+                Err(e) => e.to_string(),
+                Ok(()) => format!(
+                    "non-finite {} at tick {} (t = {:.3} s)",
+                    names.get(k).map_or("signal", String::as_str),
+                    world.tick,
+                    world.time_s()
+                ),
+            });
+            break;
+        }
         if let Some(c) = csv.as_mut() {
             c.row(world.time_s(), &row.values).map_err(io(outputs
                 .metrics

@@ -347,3 +347,54 @@ fn report_renders_the_figures_of_a_run_and_of_a_sweep() {
     let e = comanip::record::report::report(&common::out_dir("report_empty"), None).unwrap_err();
     assert!(format!("{e}").contains("neither a run"));
 }
+
+/// Regression (issue 11): SIGTERM (what `timeout`, systemd and cluster schedulers send) and
+/// SIGHUP stop a run like Ctrl-C — summary `interrupted`, whole CSV rows, a readable `.rrd`.
+#[test]
+fn sigterm_and_sighup_end_a_run_like_ctrl_c() {
+    for signal in ["TERM", "HUP"] {
+        let dir = common::out_dir(&format!("signal_{signal}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_comanip"))
+            .args([
+                "run",
+                "scenes/hold.toml",
+                "--force",
+                "--duration",
+                "60",
+                "--out",
+            ])
+            .arg(&dir)
+            .current_dir(common::repo())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("comanip runs");
+        // Wait until it is ticking (metrics.csv has rows), then signal it.
+        let csv = dir.join("metrics.csv");
+        let t0 = std::time::Instant::now();
+        while std::fs::read_to_string(&csv).map_or(0, |s| s.lines().count()) < 100 {
+            assert!(t0.elapsed().as_secs() < 60, "the run did not start");
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let kill = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(child.id().to_string())
+            .status()
+            .expect("kill runs");
+        assert!(kill.success());
+        let status = child.wait().expect("comanip exits");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let widths: Vec<usize> = text.lines().map(|l| l.split(',').count()).collect();
+        println!(
+            "SIG{signal}: exit {status}, summary {}, {} rows",
+            summary["status"],
+            widths.len()
+        );
+        assert_eq!(summary["status"], "interrupted");
+        assert!(widths.iter().all(|&w| w == widths[0]), "a cut CSV row");
+        rerun_verify(&dir.join("run.rrd"));
+    }
+}
