@@ -4,6 +4,20 @@
 use super::{Scene, SceneError};
 use crate::control::graph::Graph;
 
+/// The largest team a scene may ask for (rapier's solver already fails for N ≥ 8 with the
+/// paper's object: README, Known limits).
+pub const MAX_TEAM: usize = 64;
+/// The physics step's range [s].
+pub const MIN_DT_S: f64 = 1e-5;
+pub const MAX_DT_S: f64 = 0.1;
+/// The most steps of one run (about 28 simulated hours at 1 kHz).
+pub const MAX_TICKS: f64 = 1e8;
+/// Upper bounds on the solver's substeps and PGS iterations (their cost is linear in both).
+pub const MAX_SUBSTEPS: usize = 64;
+pub const MAX_PGS_ITERATIONS: usize = 1000;
+/// Upper bound on `gains.observer_bandwidth` [rad/s] (its Riccati weights grow as ω⁶).
+pub const MAX_OBSERVER_BANDWIDTH: f64 = 1e3;
+
 pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     let err = |key: &str, msg: String| Err(SceneError::new(&s.source, key, msg));
     let positive = |key: &str, v: f64| -> Result<(), SceneError> {
@@ -15,6 +29,33 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     };
     positive("duration_s", s.duration_s)?;
     positive("physics.dt_s", s.physics.dt_s)?;
+    // Bounds that keep a run's memory and time bounded (each named in the message).
+    if !(MIN_DT_S..=MAX_DT_S).contains(&s.physics.dt_s) {
+        return err(
+            "physics.dt_s",
+            format!(
+                "expected a step in [{MIN_DT_S}, {MAX_DT_S}] s, found {:?}",
+                s.physics.dt_s
+            ),
+        );
+    }
+    let ticks = s.duration_s / s.physics.dt_s;
+    if !(1.0..=MAX_TICKS).contains(&ticks.round()) {
+        return err(
+            "duration_s",
+            format!(
+                "expected between one step (physics.dt_s = {:?} s) and {MAX_TICKS:e} steps, found \
+                 {:?} s ({ticks:.3e} steps)",
+                s.physics.dt_s, s.duration_s
+            ),
+        );
+    }
+    if s.team.n > MAX_TEAM {
+        return err(
+            "team.n",
+            format!("expected at most {MAX_TEAM} robots, found {}", s.team.n),
+        );
+    }
     if s.team.n < 2 {
         return err(
             "team.n",
@@ -87,6 +128,15 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     let graph = Graph::from_spec(&s.graph, s.team.n, s.team.leader - 1)
         .map_err(|(key, msg)| SceneError::new(&s.source, key, msg))?;
     positive("gains.observer_bandwidth", s.gains.observer_bandwidth)?;
+    if s.gains.observer_bandwidth > MAX_OBSERVER_BANDWIDTH {
+        return err(
+            "gains.observer_bandwidth",
+            format!(
+                "expected at most {MAX_OBSERVER_BANDWIDTH} rad/s, found {}",
+                s.gains.observer_bandwidth
+            ),
+        );
+    }
     // The followers' observer (39) is integrated explicitly: its fastest mode, μ₁ λ_max(H) k₃,
     // must stay well inside the explicit-Euler limit 2/dt.
     let (lmin, lmax) = graph.pinned_laplacian_range(s.team.leader - 1);
@@ -131,11 +181,20 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
-    if s.physics.substeps < 1 {
-        return err("physics.substeps", "expected at least 1".into());
+    if !(1..=MAX_SUBSTEPS).contains(&s.physics.substeps) {
+        return err(
+            "physics.substeps",
+            format!("expected 1 to {MAX_SUBSTEPS}, found {}", s.physics.substeps),
+        );
     }
-    if s.physics.pgs_iterations < 1 {
-        return err("physics.pgs_iterations", "expected at least 1".into());
+    if !(1..=MAX_PGS_ITERATIONS).contains(&s.physics.pgs_iterations) {
+        return err(
+            "physics.pgs_iterations",
+            format!(
+                "expected 1 to {MAX_PGS_ITERATIONS}, found {}",
+                s.physics.pgs_iterations
+            ),
+        );
     }
     if s.physics.joint_friction.is_nan() || s.physics.joint_friction < 0.0 {
         return err("physics.joint_friction", "expected a number ≥ 0".into());
@@ -260,13 +319,21 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("gains.k_pi_inv", s.gains.k_pi_inv),
         ("gains.kappa", s.gains.kappa),
         ("gains.observer_settle_s", s.gains.observer_settle_s),
+        ("gains.k_gamma", s.gains.k_gamma),
+        ("gains.t_h", s.gains.t_h),
+        ("gains.w_hd", s.gains.w_hd),
+        ("gains.k_f_velocity", s.gains.k_f_velocity),
+        ("gains.external_share_filter_s", s.gains.external_share_filter_s),
+        ("gains.admittance_filter_s", s.gains.admittance_filter_s),
+        ("gains.human_input_ramp_s", s.gains.human_input_ramp_s),
+        ("physics.joint_friction", s.physics.joint_friction),
         (
             "human.initial_estimate_error",
             s.human.initial_estimate_error,
         ),
     ] {
-        if v.is_nan() || v < 0.0 {
-            return err(key, format!("expected a number ≥ 0, found {v}"));
+        if !v.is_finite() || v < 0.0 {
+            return err(key, format!("expected a finite number ≥ 0, found {v}"));
         }
     }
     if s.gains.k_theta * s.physics.dt_s >= 1.0 {
@@ -297,6 +364,27 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     ] {
         if let Some(v) = v {
             positive(key, v)?;
+        }
+    }
+    // Vectors of gains: every entry finite and ≥ 0; positions: finite.
+    for (key, values) in [
+        ("gains.d_v", &s.gains.d_v[..]),
+        ("gains.q_rd", &s.gains.q_rd[..]),
+    ] {
+        if let Some(v) = values.iter().find(|v| !v.is_finite() || **v < 0.0) {
+            return err(key, format!("expected finite entries ≥ 0, found {v}"));
+        }
+    }
+    for (key, values) in [
+        ("human.desired_position_m", &s.human.desired_position_m[..]),
+        ("human.grasp_point_m", &s.human.grasp_point_m[..]),
+        ("trajectory.centre_m", &s.trajectory.centre_m[..]),
+        ("object.position_m", &s.object.position_m[..]),
+        ("object.rpy_rad", &s.object.rpy_rad[..]),
+        ("team.ik_seed", &s.team.ik_seed[..]),
+    ] {
+        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+            return err(key, format!("expected finite numbers, found {v}"));
         }
     }
     for (k, m) in s.gains.m_v.iter().enumerate() {
