@@ -15,9 +15,18 @@ pub fn run_bench(
     record: bool,
     set: &[String],
 ) -> anyhow::Result<()> {
-    println!(
+    crate::outln!(
         "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9}",
-        "N", "sense", "agents", "actuate", "physics", "record", "total", "µs/tick", "RTF", "rrd MB"
+        "N",
+        "sense",
+        "agents",
+        "actuate",
+        "physics",
+        "record",
+        "total",
+        "µs/tick",
+        "RTF",
+        "rrd MB"
     );
     for &n in teams {
         let mut s = set.to_vec();
@@ -47,7 +56,7 @@ pub fn run_bench(
             .as_ref()
             .and_then(|p| std::fs::metadata(p).ok())
             .map_or(0.0, |m| m.len() as f64 / 1e6);
-        println!(
+        crate::outln!(
             "{:>3} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>8.1} {:>9.2}",
             n,
             p.sense_us,
@@ -62,7 +71,7 @@ pub fn run_bench(
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
-    println!(
+    crate::outln!(
         "(µs per tick by phase, one core; RTF = simulated / wall time; rrd MB for {seconds} s; object 5·N/3 kg for N > 3)"
     );
     bench_care();
@@ -111,7 +120,7 @@ fn bench_care() {
         );
     }
     let axis = t0.elapsed().as_secs_f64() * 1e6 / m as f64;
-    println!(
+    crate::outln!(
         "CARE, the paper's 12-state LQT: general solver (matrix sign + Newton) {general:.0} µs per solve; \
          per-axis closed form with the exosystem Sylvester equations {axis:.1} µs per solve"
     );

@@ -18,3 +18,35 @@ pub mod run;
 pub mod scene;
 pub mod sweep;
 pub mod world;
+
+/// Writes `args` (and a newline, with `newline`) to stdout. A closed pipe (`comanip bench |
+/// head -3`) ends the process quietly with status 0, as command-line tools do, instead of the
+/// panic of `println!`; any other write error ends it with status 1 and one message.
+pub fn stdout_write(args: std::fmt::Arguments, newline: bool) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let written = if newline {
+        writeln!(out, "{args}")
+    } else {
+        write!(out, "{args}")
+    };
+    if let Err(e) = written.and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to stdout: {e}");
+        std::process::exit(1);
+    }
+}
+
+/// `println!` through [`stdout_write`].
+#[macro_export]
+macro_rules! outln {
+    ($($arg:tt)*) => { $crate::stdout_write(format_args!($($arg)*), true) };
+}
+
+/// `print!` through [`stdout_write`].
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => { $crate::stdout_write(format_args!($($arg)*), false) };
+}

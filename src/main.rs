@@ -156,7 +156,7 @@ fn real_main() -> anyhow::Result<()> {
             let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-sweep")));
             prepare_out_dir(&dir, force)?;
             let results = comanip::sweep::run_sweep(&scene, &grid, &set, &dir)?;
-            println!(
+            comanip::outln!(
                 "{} points; table in {}",
                 results.len(),
                 dir.join("sweep.csv").display()
@@ -165,7 +165,7 @@ fn real_main() -> anyhow::Result<()> {
         }
         Command::Report { dir, out } => {
             for f in comanip::record::report::report(&dir, out.as_deref())? {
-                println!("wrote {}", f.display());
+                comanip::outln!("wrote {}", f.display());
             }
             Ok(())
         }
@@ -173,7 +173,7 @@ fn real_main() -> anyhow::Result<()> {
             let scene = Scene::load(&scene, &set)?;
             // Building the world also checks that every grasp is reachable.
             comanip::world::World::build(&scene)?;
-            print!("{}", scene.to_toml());
+            comanip::out!("{}", scene.to_toml());
             eprintln!(
                 "{}: ok ({} robots, every grasp reachable)",
                 scene.source, scene.team.n
@@ -224,7 +224,7 @@ fn run_command(args: RunArgs, realtime: bool, compare: bool) -> anyhow::Result<(
         dir.display()
     );
     let s = run(&scene, &outputs, &opts)?;
-    println!(
+    comanip::outln!(
         "{}: {} ticks ({:.3} s simulated) in {:.2} s wall, {:.1}x real time; max grasp separation {:.2e} m; object moved {:.2e} m",
         s.status,
         s.ticks,
@@ -234,9 +234,9 @@ fn run_command(args: RunArgs, realtime: bool, compare: bool) -> anyhow::Result<(
         s.max_grasp_separation_m,
         s.max_object_displacement_m
     );
-    println!("wrote {}", dir.display());
+    comanip::outln!("wrote {}", dir.display());
     if let Some(c) = &s.compare {
-        println!(
+        comanip::outln!(
             "rapier vs analytic, worst grasp (relative to its RMS wrench): force RMS {:.2e}, max {:.2e}; moment RMS {:.2e}, max {:.2e}; internal RMS {:.3e} N",
             c.compare_force_rms_rel,
             c.compare_force_max_rel,

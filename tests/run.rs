@@ -398,3 +398,31 @@ fn sigterm_and_sighup_end_a_run_like_ctrl_c() {
         rerun_verify(&dir.join("run.rrd"));
     }
 }
+
+/// Regression (issue 11): `comanip bench | head -1` closed the pipe under it and panicked.
+#[test]
+fn a_closed_stdout_pipe_ends_quietly() {
+    use std::io::BufRead;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_comanip"))
+        .args(["bench", "--seconds", "0.05", "--teams", "3,3,3"])
+        .current_dir(common::repo())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("comanip runs");
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    // The reader is dropped here: the pipe closes while the bench still has rows to print.
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!(
+        "first line {first:?}; exit {}; stderr {stderr:?}",
+        out.status
+    );
+    assert!(
+        out.status.success() && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+}

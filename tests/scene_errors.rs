@@ -288,7 +288,10 @@ fn bounds_on_sizes_and_numbers() {
     for (set, key) in [
         ("team.n=9223372036854775807", "`team.n`"),
         ("team.n=100000", "`team.n`"),
-        ("gains.observer_bandwidth=1e10", "`gains.observer_bandwidth`"),
+        (
+            "gains.observer_bandwidth=1e10",
+            "`gains.observer_bandwidth`",
+        ),
         ("physics.dt_s=1e-308", "`physics.dt_s`"),
         ("physics.substeps=1000000", "`physics.substeps`"),
         ("physics.pgs_iterations=1000000", "`physics.pgs_iterations`"),
@@ -298,14 +301,17 @@ fn bounds_on_sizes_and_numbers() {
         ("gains.t_h=nan", "`gains.t_h`"),
         ("gains.w_hd=inf", "`gains.w_hd`"),
         ("gains.kappa=inf", "`gains.kappa`"),
-        ("gains.admittance_filter_s=-0.1", "`gains.admittance_filter_s`"),
+        (
+            "gains.admittance_filter_s=-0.1",
+            "`gains.admittance_filter_s`",
+        ),
         ("physics.joint_friction=inf", "`physics.joint_friction`"),
         ("gains.d_v=[1,1,1,1,1,-1]", "`gains.d_v`"),
+        ("gains.q_rd=[1,1,1,1,1,1,1,1,1,1,1,nan]", "`gains.q_rd`"),
         (
-            "gains.q_rd=[1,1,1,1,1,1,1,1,1,1,1,nan]",
-            "`gains.q_rd`",
+            "human.desired_position_m=[nan,0,0]",
+            "`human.desired_position_m`",
         ),
-        ("human.desired_position_m=[nan,0,0]", "`human.desired_position_m`"),
         ("trajectory.centre_m=[0,inf,0]", "`trajectory.centre_m`"),
         ("object.position_m=[nan,0,0.94]", "`object.position_m`"),
         ("team.ik_seed=[0,0,0,nan,0,0,0,0]", "`team.ik_seed`"),

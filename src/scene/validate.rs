@@ -323,7 +323,10 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("gains.t_h", s.gains.t_h),
         ("gains.w_hd", s.gains.w_hd),
         ("gains.k_f_velocity", s.gains.k_f_velocity),
-        ("gains.external_share_filter_s", s.gains.external_share_filter_s),
+        (
+            "gains.external_share_filter_s",
+            s.gains.external_share_filter_s,
+        ),
         ("gains.admittance_filter_s", s.gains.admittance_filter_s),
         ("gains.human_input_ramp_s", s.gains.human_input_ramp_s),
         ("physics.joint_friction", s.physics.joint_friction),
