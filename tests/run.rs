@@ -426,3 +426,25 @@ fn a_closed_stdout_pipe_ends_quietly() {
         "{stderr}"
     );
 }
+
+/// Regression (issue 11): `report` on a metrics.csv whose last row is cut off (a killed run)
+/// indexed out of bounds; now it leaves that row out, and a short row inside the file is an
+/// error naming the row.
+#[test]
+fn report_reads_a_metrics_csv_with_a_cut_last_row() {
+    common::run_hold("report_cut", &["duration_s=0.3"]);
+    let dir = common::repo().join("target/test-runs/report_cut");
+    let csv = dir.join("metrics.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    std::fs::write(&csv, &text[..text.len() - 40]).unwrap();
+    let files = comanip::record::report::report(&dir, Some(&dir.join("figs"))).unwrap();
+    assert!(!files.is_empty());
+    let mut lines: Vec<&str> = text.lines().collect();
+    lines[5] = "0.005,1.0";
+    std::fs::write(&csv, lines.join("\n")).unwrap();
+    let e = comanip::record::report::report(&dir, Some(&dir.join("figs")))
+        .unwrap_err()
+        .to_string();
+    println!("{e}");
+    assert!(e.contains("row 6"), "{e}");
+}

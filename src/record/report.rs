@@ -40,14 +40,46 @@ impl Table {
             .map(str::to_owned)
             .collect();
         let mut cols: Vec<Vec<f64>> = vec![vec![]; header.len()];
-        for (n, line) in lines.enumerate() {
-            for (k, v) in line.split(',').enumerate() {
-                let x: f64 = v.parse().with_context(|| {
-                    format!("{}: row {}: {v:?} is not a number", path.display(), n + 2)
-                })?;
-                if let Some(c) = cols.get_mut(k) {
-                    c.push(x);
+        let rows: Vec<&str> = lines.collect();
+        for (n, line) in rows.iter().enumerate() {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != header.len() {
+                // A run killed mid-write (SIGKILL, a full disk) can leave its last row cut off:
+                // that row is dropped; a short row anywhere else means the file is damaged.
+                if n + 1 == rows.len() {
+                    tracing::warn!(
+                        "{}: the last row has {} of {} fields (cut off); it is left out",
+                        path.display(),
+                        fields.len(),
+                        header.len()
+                    );
+                    break;
                 }
+                anyhow::bail!(
+                    "{}: row {} has {} fields, the header {}",
+                    path.display(),
+                    n + 2,
+                    fields.len(),
+                    header.len()
+                );
+            }
+            let values = fields
+                .iter()
+                .map(|v| {
+                    v.parse::<f64>().with_context(|| {
+                        format!("{}: row {}: {v:?} is not a number", path.display(), n + 2)
+                    })
+                })
+                .collect::<anyhow::Result<Vec<f64>>>();
+            match values {
+                Ok(values) => {
+                    for (c, x) in cols.iter_mut().zip(values) {
+                        c.push(x);
+                    }
+                }
+                // A last row cut inside a number.
+                Err(_) if n + 1 == rows.len() => break,
+                Err(e) => return Err(e),
             }
         }
         Ok(Table {
