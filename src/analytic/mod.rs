@@ -112,6 +112,28 @@ pub struct UkSolution {
 }
 
 impl UkSolution {
+    /// The "solution" of a chain that has none: NaN accelerations and wrenches.
+    fn non_finite(robots: usize, ndof: usize, rows: usize, max_separation: (f64, f64)) -> Self {
+        let nan3 = Vec3::from_element(f64::NAN);
+        UkSolution {
+            qdd: vec![DVector::from_element(ndof, f64::NAN); robots],
+            a_o: nan3,
+            alpha_o: nan3,
+            grasp: (0..robots)
+                .map(|_| JointWrench {
+                    force: nan3,
+                    couple: nan3,
+                    point: nan3,
+                })
+                .collect(),
+            rank: 0,
+            rows,
+            sigma_min: f64::NAN,
+            sigma_max: f64::NAN,
+            max_separation,
+        }
+    }
+
     /// True when the constraint Jacobian is (numerically) rank deficient: a singular chain.
     pub fn singular(&self) -> bool {
         self.rank < self.rows
@@ -210,16 +232,18 @@ pub fn solve(
     q.rows_mut(obj + 3, 3)
         .copy_from(&(human_com.fixed_rows::<3>(3) - w.cross(&(i_w * w))));
 
-    let chol = m
-        .clone()
-        .cholesky()
-        .expect("the mass matrix is positive definite");
+    // A mass matrix that is not positive definite (a state gone non-finite, an unphysical
+    // model) has no solution: the result is then non-finite, and the engine's finite check
+    // stops the run naming the tick, instead of a panic here.
+    let Some(chol) = m.clone().cholesky() else {
+        return UkSolution::non_finite(nr, n, rows, max_sep);
+    };
     let a_free = chol.solve(&q);
     // A L⁻ᵀ = (L⁻¹ Aᵀ)ᵀ.
     let l = chol.l();
-    let l_inv_at = l
-        .solve_lower_triangular(&a_mat.transpose())
-        .expect("L is invertible");
+    let Some(l_inv_at) = l.solve_lower_triangular(&a_mat.transpose()) else {
+        return UkSolution::non_finite(nr, n, rows, max_sep);
+    };
     let b_mat = l_inv_at.transpose();
     let svd = b_mat.clone().svd(true, true);
     let smax = svd.singular_values.max();

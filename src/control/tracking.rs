@@ -58,11 +58,12 @@ impl TrackingLaw {
         let j = &desired.jacobian;
         let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-6;
         let v = DVector::from_column_slice((chi[1] + self.k_ik * e).as_slice());
-        let qd_new = j.transpose()
-            * jjt
-                .cholesky()
-                .expect("damped JJᵀ is positive definite")
-                .solve(&v);
+        // Damped JJᵀ is positive definite for any finite Jacobian; a non-finite one (a state
+        // gone wrong) gives non-finite torques, which the run stops on, naming them.
+        let qd_new = match jjt.cholesky() {
+            Some(c) => j.transpose() * c.solve(&v),
+            None => DVector::from_element(j.ncols(), f64::NAN),
+        };
         self.qdd_d = (&qd_new - &self.qd_d) / dt;
         self.qd_d = qd_new;
         self.q_d += &self.qd_d * dt;
