@@ -161,6 +161,19 @@ fn real_main() -> anyhow::Result<()> {
                 results.len(),
                 dir.join("sweep.csv").display()
             );
+            let failed: Vec<String> = results
+                .iter()
+                .filter(|(_, s)| s.status != "completed")
+                .map(|(p, s)| format!("{} ({})", p.join(" "), s.status))
+                .collect();
+            if !failed.is_empty() {
+                bail!(
+                    "{} of {} points did not complete: {}",
+                    failed.len(),
+                    results.len(),
+                    failed.join(", ")
+                );
+            }
             Ok(())
         }
         Command::Report { dir, out } => {

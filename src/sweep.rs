@@ -84,13 +84,25 @@ pub fn run_sweep(
     set: &[String],
     out: &Path,
 ) -> anyhow::Result<Vec<(Vec<String>, Summary)>> {
+    for (k, axis) in grid.iter().enumerate() {
+        if grid[..k].iter().any(|a| a.key == axis.key) {
+            bail!(
+                "--set-grid {} is given twice: give all its values in one --set-grid",
+                axis.key
+            );
+        }
+    }
     let pts = points(grid);
+    // Every point is checked completely before any runs, reachability of the grasps included
+    // (building its world), so a bad value fails fast with its key.
     let scenes: Vec<(Vec<String>, Scene, PathBuf)> = pts
         .into_iter()
         .map(|p| {
             let mut o = set.to_vec();
             o.extend(p.iter().cloned());
             let s = Scene::load(scene, &o)?;
+            crate::world::World::build(&s)
+                .with_context(|| format!("sweep point {}", p.join(" ")))?;
             let dir = out.join(folder_name(&p));
             Ok((p, s, dir))
         })
@@ -117,7 +129,8 @@ pub fn run_sweep(
     Ok(results)
 }
 
-/// `sweep.csv`: the swept keys, then every top-level number (or boolean, as 0/1) of the summary.
+/// `sweep.csv`: the swept keys, the point's `status` and `error` (commas replaced by `;`), then
+/// every top-level number (or boolean, as 0/1) of the summary.
 fn write_table(
     path: &Path,
     grid: &[GridAxis],
@@ -142,15 +155,25 @@ fn write_table(
     let mut text = grid
         .iter()
         .map(|a| a.key.clone())
+        .chain(["status".to_owned(), "error".to_owned()])
         .chain(columns.iter().cloned())
         .collect::<Vec<_>>()
         .join(",");
     text.push('\n');
-    for ((point, _), row) in results.iter().zip(&rows) {
+    for ((point, summary), row) in results.iter().zip(&rows) {
         let mut cells: Vec<String> = point
             .iter()
             .map(|kv| kv.split_once('=').map_or("", |x| x.1).to_owned())
             .collect();
+        cells.push(summary.status.clone());
+        // The error text in one cell: no field or row separators.
+        cells.push(
+            summary
+                .error
+                .as_deref()
+                .unwrap_or("")
+                .replace([',', '\n', '\r'], ";"),
+        );
         for c in &columns {
             cells.push(match row.get(c) {
                 Some(serde_json::Value::Number(n)) => n.to_string(),

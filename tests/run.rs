@@ -448,3 +448,40 @@ fn report_reads_a_metrics_csv_with_a_cut_last_row() {
     println!("{e}");
     assert!(e.contains("row 6"), "{e}");
 }
+
+/// Regressions (issue 11): a sweep whose point fails still completes the others, tabulates the
+/// failure (`status`, `error`) and exits non-zero; a key given in two `--set-grid`s is refused.
+#[test]
+fn a_sweep_reports_its_failed_points_and_refuses_a_key_twice() {
+    let dir = common::out_dir("sweep_failing");
+    let sweep = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_comanip"))
+            .args(["sweep", "scenes/paper.toml", "--force", "--out"])
+            .arg(&dir)
+            .args(["--set", "record.rrd=false", "--set", "duration_s=1.0"])
+            .args(extra)
+            .current_dir(common::repo())
+            .output()
+            .expect("comanip runs")
+    };
+    // Without the admittance's low-pass the study diverges at 0.59 s (tests/adaptive.rs).
+    let out = sweep(&["--set-grid", "gains.admittance_filter_s=0,0.5"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("exit {}; {stderr}", out.status);
+    assert!(!out.status.success() && stderr.contains("1 of 2 points did not complete"));
+    let table = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = table.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(
+        &rows[0][..3],
+        &["gains.admittance_filter_s", "status", "error"]
+    );
+    assert_eq!((rows[1][1], rows[2][1]), ("failed", "completed"));
+    assert!(rows[1][2].contains("diverged") && rows[2][2].is_empty());
+    assert!(rows.iter().all(|r| r.len() == rows[0].len()));
+    let twice = sweep(&["--set-grid", "gains.k_f=0.5,1", "--set-grid", "gains.k_f=2"]);
+    let stderr = String::from_utf8_lossy(&twice.stderr);
+    assert!(
+        !twice.status.success() && stderr.contains("given twice"),
+        "{stderr}"
+    );
+}

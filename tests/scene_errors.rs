@@ -320,3 +320,13 @@ fn bounds_on_sizes_and_numbers() {
         assert!(e.contains(key), "{set}: {e}");
     }
 }
+
+/// Regression (issue 11): the scene's name is the default output folder under runs/; a name
+/// with a path in it wrote outside runs/.
+#[test]
+fn the_name_is_a_plain_folder_name() {
+    for name in ["\"../escape\"", "\"/tmp/anywhere\"", "\"..\"", "\"\""] {
+        let e = rejected(&[&format!("name={name}")]);
+        assert!(e.contains("`name`"), "{e}");
+    }
+}

@@ -27,6 +27,23 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             err(key, format!("expected a finite number > 0, found {v}"))
         }
     };
+    // The name is the default output folder under runs/: a plain folder name only.
+    if s.name.is_empty()
+        || s.name == "."
+        || s.name == ".."
+        || s.name
+            .chars()
+            .any(|c| c == '/' || c == '\\' || c.is_control())
+    {
+        return err(
+            "name",
+            format!(
+                "expected a plain folder name (no '/', '\\', control characters, '.' or '..'), \
+                 found {:?}",
+                s.name
+            ),
+        );
+    }
     positive("duration_s", s.duration_s)?;
     positive("physics.dt_s", s.physics.dt_s)?;
     // Bounds that keep a run's memory and time bounded (each named in the message).
