@@ -411,8 +411,13 @@ pub const DIVERGED_SEPARATION_M: f64 = 0.01;
 /// (the adaptive law keeps its references within the limits; a healthy run stays below 1.1×).
 pub const DIVERGED_SPEED_FACTOR: f64 = 10.0;
 
+/// An object faster than this [m/s, and rad/s] means the simulation diverged (the paper's
+/// study moves it at up to 2.5 m/s).
+pub const DIVERGED_OBJECT_SPEED_MPS: f64 = 50.0;
+
 /// Whether the state after a step shows a diverged simulation: a grasp opened past
-/// [`DIVERGED_SEPARATION_M`] or a joint faster than [`DIVERGED_SPEED_FACTOR`] times its limit
+/// [`DIVERGED_SEPARATION_M`], the object faster than [`DIVERGED_OBJECT_SPEED_MPS`], or a joint
+/// faster than [`DIVERGED_SPEED_FACTOR`] times its limit
 /// (a team that flies off together keeps its grasps closed). The message names the tick, the
 /// robot and the quantity.
 fn diverged(world: &World) -> Option<String> {
@@ -429,6 +434,15 @@ fn diverged(world: &World) -> Option<String> {
                 i + 1
             ));
         }
+    }
+    let (v, w) = world.object_velocity();
+    if v.norm() > DIVERGED_OBJECT_SPEED_MPS || w.norm() > DIVERGED_OBJECT_SPEED_MPS {
+        return Some(format!(
+            "{at}: the object moves at {:.3e} m/s and {:.3e} rad/s (the limit is \
+             {DIVERGED_OBJECT_SPEED_MPS})",
+            v.norm(),
+            w.norm()
+        ));
     }
     for i in 0..world.robots.len() {
         let (_, qd) = world.joint_state(i);
