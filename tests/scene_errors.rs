@@ -330,3 +330,62 @@ fn the_name_is_a_plain_folder_name() {
         assert!(e.contains("`name`"), "{e}");
     }
 }
+
+/// Regression (issue 11): URDF inertial and joint data must be physical and finite; each
+/// refusal names the link or joint (a NaN limit used to panic, a negative mass or an
+/// indefinite inertia to run and diverge).
+#[test]
+fn urdf_data_must_be_physical() {
+    let text =
+        std::fs::read_to_string(common::repo().join("assets/urdf/mobile_smart_six.urdf")).unwrap();
+    let inertia = r#"<inertia ixx="1.542" ixy="0" ixz="0" iyy="1.542" iyz="0" izz="3.0"/>"#;
+    let limit = r#"<limit lower="-1.484" upper="2.705" effort="2000" velocity="2.793"/>"#;
+    let origin = r#"<origin xyz="0.15 0 0.45" rpy="0 0 0"/>"#;
+    for (from, to, names) in [
+        (
+            r#"<mass value="50"/>"#,
+            r#"<mass value="-50"/>"#,
+            "`carriage`",
+        ),
+        (
+            r#"<mass value="50"/>"#,
+            r#"<mass value="nan"/>"#,
+            "`carriage`",
+        ),
+        (
+            inertia,
+            r#"<inertia ixx="-1.542" ixy="0" ixz="0" iyy="1.542" iyz="0" izz="3.0"/>"#,
+            "`carriage`",
+        ),
+        (
+            inertia,
+            r#"<inertia ixx="1.0" ixy="0" ixz="0" iyy="1.0" iyz="0" izz="3.0"/>"#,
+            "triangle",
+        ),
+        (
+            inertia,
+            r#"<inertia ixx="inf" ixy="0" ixz="0" iyy="1.542" iyz="0" izz="3.0"/>"#,
+            "`carriage`",
+        ),
+        (
+            limit,
+            r#"<limit lower="nan" upper="2.705" effort="2000" velocity="2.793"/>"#,
+            "`j2`",
+        ),
+        (
+            limit,
+            r#"<limit lower="-1.484" upper="2.705" effort="-5" velocity="2.793"/>"#,
+            "`j2`",
+        ),
+        (origin, r#"<origin xyz="nan 0 0.45" rpy="0 0 0"/>"#, "`j2`"),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let bad = text.replacen(from, to, 1);
+        let e = comanip::model::Model::from_urdf_str(&bad, "bad.urdf")
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        println!("{to} -> {e}");
+        assert!(e.starts_with("bad.urdf") && e.contains(names), "{e}");
+    }
+}

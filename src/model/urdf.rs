@@ -91,7 +91,94 @@ fn combine(parts: &[Mass]) -> Mass {
     Mass { m, com, inertia }
 }
 
+/// The physical checks on one link's `<inertial>`: a finite mass ≥ 0, a finite origin, and an
+/// inertia (when the mass is > 0) that is symmetric positive definite with principal moments
+/// satisfying the triangle inequality (each at most the sum of the other two), as every rigid
+/// body's does.
+fn check_inertial(link: &urdf_rs::Link) -> Result<(), String> {
+    let name = &link.name;
+    let inertial = &link.inertial;
+    let m = inertial.mass.value;
+    if !m.is_finite() || m < 0.0 {
+        return Err(format!(
+            "link `{name}`: mass {m} (expected a finite number ≥ 0)"
+        ));
+    }
+    let o = &inertial.origin;
+    if o.xyz.0.iter().chain(&o.rpy.0).any(|v| !v.is_finite()) {
+        return Err(format!(
+            "link `{name}`: the <inertial> origin {:?} {:?} is not finite",
+            o.xyz.0, o.rpy.0
+        ));
+    }
+    let i = &inertial.inertia;
+    let entries = [i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz];
+    if entries.iter().any(|v| !v.is_finite()) {
+        return Err(format!("link `{name}`: inertia {entries:?} is not finite"));
+    }
+    if m > 0.0 {
+        let i_l = Mat3::new(
+            i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+        );
+        let mut p = i_l.symmetric_eigenvalues().as_slice().to_vec();
+        p.sort_by(f64::total_cmp);
+        let scale = p[2].abs().max(1e-12);
+        if p[0] <= 0.0 {
+            return Err(format!(
+                "link `{name}`: inertia is not positive definite (principal moments {p:?})"
+            ));
+        }
+        if p[2] > p[0] + p[1] + 1e-9 * scale {
+            return Err(format!(
+                "link `{name}`: principal moments {p:?} break the triangle inequality \
+                 (the largest exceeds the sum of the others: no rigid body has them)"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The checks on one joint's numbers: a finite origin and axis, limits that are numbers.
+fn check_joint(j: &urdf_rs::Joint) -> Result<(), String> {
+    let o = &j.origin;
+    if o.xyz.0.iter().chain(&o.rpy.0).any(|v| !v.is_finite()) {
+        return Err(format!(
+            "joint `{}`: origin {:?} {:?} is not finite",
+            j.name, o.xyz.0, o.rpy.0
+        ));
+    }
+    if j.axis.xyz.0.iter().any(|v| !v.is_finite()) {
+        return Err(format!(
+            "joint `{}`: axis {:?} is not finite",
+            j.name, j.axis.xyz.0
+        ));
+    }
+    let l = &j.limit;
+    if [l.lower, l.upper, l.effort, l.velocity]
+        .iter()
+        .any(|v| v.is_nan())
+    {
+        return Err(format!(
+            "joint `{}`: a limit is NaN (lower {}, upper {}, effort {}, velocity {})",
+            j.name, l.lower, l.upper, l.effort, l.velocity
+        ));
+    }
+    if l.effort < 0.0 || l.velocity < 0.0 {
+        return Err(format!(
+            "joint `{}`: effort {} and velocity {} must be ≥ 0 (0: unlimited)",
+            j.name, l.effort, l.velocity
+        ));
+    }
+    Ok(())
+}
+
 fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
+    for link in &robot.links {
+        check_inertial(link)?;
+    }
+    for j in &robot.joints {
+        check_joint(j)?;
+    }
     let links: HashMap<&str, &urdf_rs::Link> =
         robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
