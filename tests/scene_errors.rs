@@ -389,3 +389,27 @@ fn urdf_data_must_be_physical() {
         assert!(e.starts_with("bad.urdf") && e.contains(names), "{e}");
     }
 }
+
+/// Regressions (issue 11): a table given as an array (`gains = []` reset every gain,
+/// `physics = [...]` set fields by position), an override with a line break (it was cut
+/// there), and robots sharing a grasp point are refused, by key.
+#[test]
+fn tables_are_tables_lines_are_lines_grasps_are_apart() {
+    for (set, key) in [
+        ("gains=[]", "`gains`"),
+        ("physics=[\"analytic\",0.0005]", "`physics`"),
+        ("team.formation=[1]", "`team.formation`"),
+        ("gains.hold=[]", "`gains.hold`"),
+        ("gains.k_f=0.5\n1.0", "`gains.k_f`"),
+        (
+            "team.grasps_m=[[1,0,0],[1,0,0],[-1,0,0]]",
+            "`team.grasps_m`",
+        ),
+    ] {
+        let e = rejected(&[set]);
+        assert!(e.contains(key), "{set}: {e}");
+    }
+    // The same inside a scene file.
+    let e = rejected_text("gains = [1.0]\n");
+    assert!(e.contains("`gains`"), "{e}");
+}

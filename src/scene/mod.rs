@@ -580,6 +580,17 @@ impl Scene {
         if !doc.contains_key("name") {
             doc.insert("name".into(), toml::Value::String(default_name.into()));
         }
+        // serde would fill a struct from an array by position (`gains = []` resets every gain,
+        // `physics = ["analytic", 0.0005]` sets fields in order): tables must be tables.
+        if let Ok(toml::Value::Table(reference)) = toml::Value::try_from(Scene::default()) {
+            check_tables(&doc, &reference, "").map_err(|key| {
+                SceneError::new(
+                    file,
+                    key,
+                    "expected a table (`[section]` or `{ key = … }`)".to_string(),
+                )
+            })?;
+        }
         let mut scene: Scene =
             serde_path_to_error::deserialize(toml::Value::Table(doc)).map_err(|e| {
                 let key = e.path().to_string();
@@ -636,6 +647,25 @@ impl SceneError {
     }
 }
 
+/// The first key (dotted) whose value is not a table where the scene's structure has one.
+fn check_tables(doc: &toml::Table, reference: &toml::Table, prefix: &str) -> Result<(), String> {
+    for (key, value) in doc {
+        let Some(toml::Value::Table(sub)) = reference.get(key) else {
+            continue;
+        };
+        let path = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        match value {
+            toml::Value::Table(t) => check_tables(t, sub, &path)?,
+            _ => return Err(path),
+        }
+    }
+    Ok(())
+}
+
 /// Sets `a.b.c = value` in the TOML tree; the value is parsed as TOML, else taken as a string.
 fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<(), (String, String)> {
     let Some((key, raw)) = assignment.split_once('=') else {
@@ -646,6 +676,12 @@ fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<(), (String
     };
     let key = key.trim();
     let raw = raw.trim();
+    if raw.contains(['\n', '\r']) {
+        return Err((
+            key.to_owned(),
+            "an override's value must be one line (it was cut at the line break before)".into(),
+        ));
+    }
     let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
         .ok()
         .and_then(|mut t| t.remove("v"))

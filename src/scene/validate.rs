@@ -15,6 +15,8 @@ pub const MAX_TICKS: f64 = 1e8;
 /// Upper bounds on the solver's substeps and PGS iterations (their cost is linear in both).
 pub const MAX_SUBSTEPS: usize = 64;
 pub const MAX_PGS_ITERATIONS: usize = 1000;
+/// The least distance between two robots' grasp points [m].
+pub const MIN_GRASP_SPACING_M: f64 = 0.05;
 /// Upper bound on `gains.observer_bandwidth` [rad/s] (its Riccati weights grow as ω⁶).
 pub const MAX_OBSERVER_BANDWIDTH: f64 = 1e3;
 
@@ -122,6 +124,24 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                     s.object.radius_m, s.object.height_m
                 ),
             );
+        }
+    }
+    // Two robots cannot hold the object at one point (their grippers would overlap).
+    let points = s.grasp_points();
+    for (a, pa) in points.iter().enumerate() {
+        for (b, pb) in points.iter().enumerate().skip(a + 1) {
+            let d = ((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2) + (pa[2] - pb[2]).powi(2))
+                .sqrt();
+            if !(d >= MIN_GRASP_SPACING_M) {
+                return err(
+                    "team.grasps_m",
+                    format!(
+                        "robots {} and {} grasp {d:.3} m apart (at least {MIN_GRASP_SPACING_M} m)",
+                        a + 1,
+                        b + 1
+                    ),
+                );
+            }
         }
     }
     if !inside(&s.human.grasp_point_m) {
