@@ -132,7 +132,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         for (b, pb) in points.iter().enumerate().skip(a + 1) {
             let d = ((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2) + (pa[2] - pb[2]).powi(2))
                 .sqrt();
-            if !(d >= MIN_GRASP_SPACING_M) {
+            if d.is_nan() || d < MIN_GRASP_SPACING_M {
                 return err(
                     "team.grasps_m",
                     format!(
