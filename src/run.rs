@@ -39,11 +39,9 @@ pub enum RunError {
     Scene(#[from] SceneError),
     #[error(transparent)]
     Record(#[from] RecordError),
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    /// (The source is part of the message, not a chained cause, so it is printed once.)
+    #[error("{path}: {error}")]
+    Io { path: String, error: std::io::Error },
 }
 
 /// How to run.
@@ -537,8 +535,12 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     let names = Row::signal_names(&world, &extras, &initial);
     let io = |p: &Path| {
         let path = p.display().to_string();
-        move |source| RunError::Io { path, source }
+        move |error| RunError::Io { path, error }
     };
+    let metrics_path = outputs
+        .metrics
+        .clone()
+        .unwrap_or_else(|| std::path::PathBuf::from("metrics.csv"));
     let mut csv = match &outputs.metrics {
         Some(p) => Some(MetricsCsv::create(p, &names).map_err(io(p))?),
         None => None,
@@ -739,19 +741,27 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
             });
             break;
         }
-        if let Some(c) = csv.as_mut() {
-            c.row(world.time_s(), &row.values).map_err(io(outputs
-                .metrics
-                .as_deref()
-                .unwrap_or(Path::new("metrics.csv"))))?;
+        // A write error (a full disk) ends the run as failed; the summary is still written
+        // if the disk allows it.
+        if let Some(c) = csv.as_mut()
+            && let Err(e) = c.row(world.time_s(), &row.values)
+        {
+            status = "failed";
+            failure = Some(format!("writing {}: {e}", metrics_path.display()));
+            csv = None;
+            break;
         }
         if let Some(r) = rrd.as_mut() {
             r.push_scalars(world.tick, &row.values);
             if world.tick % every_3d == 0 {
                 r.push_frame(world.tick, &world);
             }
-            if world.tick % flush_every == 0 {
-                r.flush()?;
+            if world.tick % flush_every == 0
+                && let Err(e) = r.flush()
+            {
+                status = "failed";
+                failure = Some(e.to_string());
+                break;
             }
         }
         for (d, a) in &world.truth.separations {
@@ -806,14 +816,20 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     }
     bar.finish_and_clear();
     let wall = wall0.elapsed().as_secs_f64();
-    if let Some(c) = csv {
-        c.finish().map_err(io(outputs
-            .metrics
-            .as_deref()
-            .unwrap_or(Path::new("metrics.csv"))))?;
+    // Closing the files: a failure here is the run's error unless it already had one.
+    if let Some(c) = csv
+        && let Err(e) = c.finish()
+        && failure.is_none()
+    {
+        status = "failed";
+        failure = Some(format!("writing {}: {e}", metrics_path.display()));
     }
-    if let Some(r) = rrd {
-        r.finish()?;
+    if let Some(r) = rrd
+        && let Err(e) = r.finish()
+        && failure.is_none()
+    {
+        status = "failed";
+        failure = Some(e.to_string());
     }
     let per_tick = |d: Duration| {
         if done > 0 {

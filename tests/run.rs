@@ -485,3 +485,62 @@ fn a_sweep_reports_its_failed_points_and_refuses_a_key_twice() {
         "{stderr}"
     );
 }
+
+/// Regression (issue 11): a write error (here metrics.csv on /dev/full, a full disk) ends the
+/// run as `failed` with its message printed once, and the summary is still written.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_write_error_fails_the_run_once_and_leaves_a_summary() {
+    let dir = common::out_dir("disk_full");
+    std::os::unix::fs::symlink("/dev/full", dir.join("metrics.csv")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_comanip"))
+        .args(["run", "scenes/hold.toml", "--force", "--duration", "0.5"])
+        .args(["--set", "record.rrd=false", "--out"])
+        .arg(&dir)
+        .current_dir(common::repo())
+        .output()
+        .expect("comanip runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("exit {}; {stderr}", out.status);
+    assert!(!out.status.success());
+    assert_eq!(
+        stderr.matches("No space left on device").count(),
+        1,
+        "{stderr}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "failed");
+}
+
+/// Regression (issue 11): after SIGKILL (nothing can be handled) every metrics.csv row on disk
+/// is whole: rows reach the buffered writer one whole row at a time.
+#[test]
+fn after_sigkill_every_metrics_row_on_disk_is_whole() {
+    let dir = common::out_dir("sigkill");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_comanip"))
+        .args(["run", "scenes/hold.toml", "--force", "--duration", "60"])
+        .args(["--set", "record.rrd=false", "--out"])
+        .arg(&dir)
+        .current_dir(common::repo())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("comanip runs");
+    let csv = dir.join("metrics.csv");
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&csv).map_or(0, |m| m.len()) < 200_000 {
+        assert!(t0.elapsed().as_secs() < 60, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let widths: Vec<usize> = text.lines().map(|l| l.split(',').count()).collect();
+    println!(
+        "{} rows on disk after SIGKILL, ends with a newline: {}",
+        widths.len(),
+        text.ends_with('\n')
+    );
+    assert!(text.ends_with('\n') && widths.iter().all(|&w| w == widths[0]));
+}

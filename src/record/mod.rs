@@ -37,6 +37,10 @@ pub struct MetricsCsv {
     out: BufWriter<File>,
     path: PathBuf,
     fmt: ryu::Buffer,
+    /// The row being formatted: it goes to the buffered writer in one `write_all`, so the
+    /// buffer only ever holds whole rows and what reaches the disk (also before a SIGKILL)
+    /// ends at a row boundary.
+    line: Vec<u8>,
 }
 
 impl MetricsCsv {
@@ -51,16 +55,20 @@ impl MetricsCsv {
             out,
             path: path.to_owned(),
             fmt: ryu::Buffer::new(),
+            line: Vec::new(),
         })
     }
 
     pub fn row(&mut self, time_s: f64, values: &[f64]) -> std::io::Result<()> {
-        self.out.write_all(self.fmt.format(time_s).as_bytes())?;
+        self.line.clear();
+        self.line
+            .extend_from_slice(self.fmt.format(time_s).as_bytes());
         for v in values {
-            self.out.write_all(b",")?;
-            self.out.write_all(self.fmt.format(*v).as_bytes())?;
+            self.line.push(b',');
+            self.line.extend_from_slice(self.fmt.format(*v).as_bytes());
         }
-        self.out.write_all(b"\n")
+        self.line.push(b'\n');
+        self.out.write_all(&self.line)
     }
 
     pub fn finish(mut self) -> std::io::Result<PathBuf> {
