@@ -127,3 +127,63 @@ fn mutated_scenes_are_accepted_or_refused_by_key_never_a_panic() {
     }
     println!("{ran} accepted mutants ran 20 ticks each without a panic");
 }
+
+/// URDF mutants (issue 11): attribute values of the built-in robot replaced by extreme,
+/// non-finite or garbage ones go through the model loader and, when accepted, through a world
+/// build of the paper's team with that robot: accepted or refused by link or joint, no panic.
+#[test]
+fn mutated_urdfs_are_accepted_or_refused_by_name_never_a_panic() {
+    let urdf =
+        std::fs::read_to_string(common::repo().join("assets/urdf/mobile_smart_six.urdf")).unwrap();
+    // Every attribute value that is a number list: (start, end) byte ranges inside quotes.
+    let mut ranges = vec![];
+    let bytes = urdf.as_bytes();
+    let mut k = 0;
+    while let Some(q) = urdf[k..].find("=\"") {
+        let start = k + q + 2;
+        let Some(len) = urdf[start..].find('"') else {
+            break;
+        };
+        let value = &urdf[start..start + len];
+        if value
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_digit() || c == '-')
+        {
+            ranges.push((start, start + len));
+        }
+        k = start + len + 1;
+    }
+    assert!(bytes.len() > 1000 && ranges.len() > 50);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+    let dir = common::out_dir("fuzz_urdf");
+    let (mut accepted, mut refused) = (0, 0);
+    for n in 0..300 {
+        let (a, b) = ranges[rng.random_range(0..ranges.len())];
+        let v = [
+            "nan", "inf", "-inf", "-1", "0", "1e308", "1e-308", "x", "", "1 2", "-1e9",
+        ][rng.random_range(0..11)];
+        let text = format!("{}{v}{}", &urdf[..a], &urdf[b..]);
+        let path = dir.join(format!("m{n}.urdf"));
+        std::fs::write(&path, &text).unwrap();
+        let outcome = std::panic::catch_unwind(|| {
+            let set = vec![format!("team.urdf={:?}", path.display().to_string())];
+            match Scene::load(&common::repo().join("scenes/paper.toml"), &set) {
+                Err(e) => Err(e.to_string()),
+                Ok(scene) => World::build(&scene).map(|_| ()).map_err(|e| e.to_string()),
+            }
+        });
+        match outcome {
+            Err(_) => panic!("URDF mutant {n} ({v} at byte {a}) panicked"),
+            Ok(Err(e)) => {
+                assert!(
+                    e.contains('`'),
+                    "URDF mutant {n}: a refusal naming nothing: {e}"
+                );
+                refused += 1;
+            }
+            Ok(Ok(())) => accepted += 1,
+        }
+    }
+    println!("300 URDF mutants: {accepted} accepted, {refused} refused");
+}
