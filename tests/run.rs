@@ -224,6 +224,43 @@ fn a_diverging_run_never_reports_success() {
     assert!(e.contains("tick") && e.contains("robot"), "{e}");
     assert!(s.ticks < 500);
     assert!(s.max_grasp_separation_m.is_finite());
+    // A human spring of 1e9 N/m (k dt²/m ≫ 1) diverges the same way.
+    let scene = common::run_paper_scene(&["duration_s=0.5", "human.stiffness.x=[[0.0,1e9]]"]);
+    let s = run(&scene, &outputs, &RunOptions::default()).unwrap();
+    println!("stiff human: {}: {:?}", s.status, s.error);
+    assert_eq!(s.status, "failed");
+}
+
+/// Regressions (issue 11): `bench --teams 100000` aborted on an allocation, `bench` with the
+/// analytic engine at N = 12 panicked in a Cholesky factorisation; both now end with an error
+/// message and status 1.
+#[test]
+fn bench_refuses_or_reports_instead_of_aborting() {
+    for args in [
+        vec!["bench", "--seconds", "0.05", "--teams", "100000"],
+        vec![
+            "bench",
+            "--seconds",
+            "0.3",
+            "--teams",
+            "12",
+            "--set",
+            "physics.engine=analytic",
+        ],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_comanip"))
+            .args(&args)
+            .current_dir(common::repo())
+            .output()
+            .expect("comanip runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        println!("{args:?}: {} {stderr}", out.status);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(
+            stderr.contains("error:") && !stderr.contains("panicked"),
+            "{stderr}"
+        );
+    }
 }
 
 #[test]
@@ -514,13 +551,20 @@ fn a_write_error_fails_the_run_once_and_leaves_a_summary() {
 }
 
 /// Regression (issue 11): after SIGKILL (nothing can be handled) every metrics.csv row on disk
-/// is whole: rows reach the buffered writer one whole row at a time.
+/// is whole (rows reach the buffered writer one whole row at a time), and Rerun's own reader
+/// reads the `.rrd` back up to its last flush (the file has no footer: `rrd verify` refuses it).
 #[test]
 fn after_sigkill_every_metrics_row_on_disk_is_whole() {
     let dir = common::out_dir("sigkill");
     let mut child = Command::new(env!("CARGO_BIN_EXE_comanip"))
-        .args(["run", "scenes/hold.toml", "--force", "--duration", "60"])
-        .args(["--set", "record.rrd=false", "--out"])
+        .args([
+            "run",
+            "scenes/hold.toml",
+            "--force",
+            "--duration",
+            "60",
+            "--out",
+        ])
         .arg(&dir)
         .current_dir(common::repo())
         .stdout(std::process::Stdio::null())
@@ -529,7 +573,8 @@ fn after_sigkill_every_metrics_row_on_disk_is_whole() {
         .expect("comanip runs");
     let csv = dir.join("metrics.csv");
     let t0 = std::time::Instant::now();
-    while std::fs::metadata(&csv).map_or(0, |m| m.len()) < 200_000 {
+    // Past the first .rrd flush (every simulated second): about 2 s of rows.
+    while std::fs::metadata(&csv).map_or(0, |m| m.len()) < 2_000_000 {
         assert!(t0.elapsed().as_secs() < 60, "the run did not start");
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
@@ -543,4 +588,26 @@ fn after_sigkill_every_metrics_row_on_disk_is_whole() {
         text.ends_with('\n')
     );
     assert!(text.ends_with('\n') && widths.iter().all(|&w| w == widths[0]));
+    let read = Command::new(common::rerun_python())
+        .args([
+            "-W",
+            "ignore",
+            "-c",
+            "import sys; from rerun.experimental import RrdReader; \
+             s = RrdReader(sys.argv[1]).stream().collect(); \
+             t = s.reader(index='sim_time', contents='/plots/object/**').to_arrow_table(); \
+             print(t.num_rows)",
+        ])
+        .arg(dir.join("run.rrd"))
+        .output()
+        .expect("the provisioned Python runs");
+    let rows: usize = String::from_utf8_lossy(&read.stdout)
+        .trim()
+        .parse()
+        .unwrap_or(0);
+    println!(
+        "the .rrd read back: {rows} rows of plots/object {}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    assert!(read.status.success() && rows > 0);
 }
