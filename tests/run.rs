@@ -611,3 +611,35 @@ fn after_sigkill_every_metrics_row_on_disk_is_whole() {
     );
     assert!(read.status.success() && rows > 0);
 }
+
+/// Regression (issue 11): a sweep point whose grasps are out of reach is refused before any
+/// point runs (reachability was checked only when the point ran).
+#[test]
+fn a_sweep_checks_every_points_reach_before_running() {
+    let dir = common::out_dir("sweep_unreachable");
+    let out = Command::new(env!("CARGO_BIN_EXE_comanip"))
+        .args(["sweep", "scenes/hold.toml", "--force", "--out"])
+        .arg(&dir)
+        .args(["--set", "duration_s=0.1", "--set", "record.rrd=false"])
+        .args(["--set-grid", "team.formation.standoff_m=1.2,6.0"])
+        .current_dir(common::repo())
+        .output()
+        .expect("comanip runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("exit {}; {stderr}", out.status);
+    assert!(
+        !out.status.success() && stderr.contains("standoff_m=6.0"),
+        "{stderr}"
+    );
+    let ran = std::fs::read_dir(&dir).unwrap().count();
+    assert_eq!(ran, 0, "no point ran");
+}
+
+/// Regression: `report` on a sweep folder whose sweep.csv has no rows draws nothing, no panic.
+#[test]
+fn report_on_an_empty_sweep_table() {
+    let dir = common::out_dir("sweep_empty");
+    std::fs::write(dir.join("sweep.csv"), "gains.k_f,status,error,ticks\n").unwrap();
+    let r = comanip::record::report::report(&dir, Some(&dir.join("figs")));
+    println!("{r:?}");
+}

@@ -315,6 +315,13 @@ fn bounds_on_sizes_and_numbers() {
         ("trajectory.centre_m=[0,inf,0]", "`trajectory.centre_m`"),
         ("object.position_m=[nan,0,0.94]", "`object.position_m`"),
         ("team.ik_seed=[0,0,0,nan,0,0,0,0]", "`team.ik_seed`"),
+        ("graph.delay_ticks=1000000000", "`graph.delay_ticks`"),
+        ("team.formation.phase_deg=nan", "`team.formation.phase_deg`"),
+        ("gains.k_c=inf", "`gains.k_c`"),
+        (
+            "gains.external_share_filter_s=-1",
+            "`gains.external_share_filter_s`",
+        ),
     ] {
         let e = rejected(&[set]);
         assert!(e.contains(key), "{set}: {e}");

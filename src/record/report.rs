@@ -521,6 +521,9 @@ fn sweep_trends(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let Some(x) = column(header[0]) else {
         return Ok(vec![]);
     };
+    if x.is_empty() {
+        return Ok(vec![]);
+    }
     let mut order: Vec<usize> = (0..x.len()).collect();
     order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
     let (lo, hi) = (x[order[0]], x[order[order.len() - 1]]);

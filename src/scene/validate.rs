@@ -15,6 +15,8 @@ pub const MAX_TICKS: f64 = 1e8;
 /// Upper bounds on the solver's substeps and PGS iterations (their cost is linear in both).
 pub const MAX_SUBSTEPS: usize = 64;
 pub const MAX_PGS_ITERATIONS: usize = 1000;
+/// The longest message delay [ticks] (messages in flight are held in memory).
+pub const MAX_DELAY_TICKS: usize = 10_000;
 /// The least distance between two robots' grasp points [m].
 pub const MIN_GRASP_SPACING_M: f64 = 0.05;
 /// Upper bound on `gains.observer_bandwidth` [rad/s] (its Riccati weights grow as ω⁶).
@@ -161,6 +163,24 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         if let Some(p) = sch.problem() {
             return err(key, p);
         }
+    }
+    if s.graph.delay_ticks > MAX_DELAY_TICKS {
+        return err(
+            "graph.delay_ticks",
+            format!(
+                "expected at most {MAX_DELAY_TICKS} ticks, found {}",
+                s.graph.delay_ticks
+            ),
+        );
+    }
+    if !s.team.formation.phase_deg.is_finite() {
+        return err(
+            "team.formation.phase_deg",
+            format!(
+                "expected a finite angle, found {}",
+                s.team.formation.phase_deg
+            ),
+        );
     }
     let graph = Graph::from_spec(&s.graph, s.team.n, s.team.leader - 1)
         .map_err(|(key, msg)| SceneError::new(&s.source, key, msg))?;
