@@ -99,6 +99,15 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         );
     }
     positive("team.formation.standoff_m", s.team.formation.standoff_m)?;
+    if !s.team.formation.phase_deg.is_finite() {
+        return err(
+            "team.formation.phase_deg",
+            format!(
+                "expected a finite angle, found {}",
+                s.team.formation.phase_deg
+            ),
+        );
+    }
     positive("object.mass_kg", s.object.mass_kg)?;
     positive("object.radius_m", s.object.radius_m)?;
     positive("object.height_m", s.object.height_m)?;
@@ -170,15 +179,6 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             format!(
                 "expected at most {MAX_DELAY_TICKS} ticks, found {}",
                 s.graph.delay_ticks
-            ),
-        );
-    }
-    if !s.team.formation.phase_deg.is_finite() {
-        return err(
-            "team.formation.phase_deg",
-            format!(
-                "expected a finite angle, found {}",
-                s.team.formation.phase_deg
             ),
         );
     }
