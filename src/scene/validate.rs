@@ -320,10 +320,10 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         positive("trajectory.radius_m", s.trajectory.radius_m)?;
         positive("trajectory.period_s", s.trajectory.period_s)?;
     }
-    if s.trajectory.ramp_s.is_nan() || s.trajectory.ramp_s < 0.0 {
+    if !s.trajectory.ramp_s.is_finite() || s.trajectory.ramp_s < 0.0 {
         return err(
             "trajectory.ramp_s",
-            format!("expected a time ≥ 0, found {}", s.trajectory.ramp_s),
+            format!("expected a finite time ≥ 0, found {}", s.trajectory.ramp_s),
         );
     }
     if s.team.leader_layer == "shared_control"
