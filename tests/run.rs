@@ -231,35 +231,35 @@ fn a_diverging_run_never_reports_success() {
     assert_eq!(s.status, "failed");
 }
 
-/// Regressions (issue 11): `bench --teams 100000` aborted on an allocation, `bench` with the
-/// analytic engine at N = 12 panicked in a Cholesky factorisation; both now end with an error
-/// message and status 1.
+/// Regressions (issue 11): `bench --teams 100000` aborted on an allocation (now refused, status
+/// 1); `bench` with the analytic engine at N = 12 panicked in a Cholesky factorisation (now it
+/// runs, or reports a divergence with status 1; never a panic).
 #[test]
 fn bench_refuses_or_reports_instead_of_aborting() {
-    for args in [
-        vec!["bench", "--seconds", "0.05", "--teams", "100000"],
-        vec![
-            "bench",
-            "--seconds",
-            "0.3",
-            "--teams",
-            "12",
-            "--set",
-            "physics.engine=analytic",
-        ],
-    ] {
+    let analytic = [
+        "bench",
+        "--seconds",
+        "0.3",
+        "--teams",
+        "12",
+        "--set",
+        "physics.engine=analytic",
+    ];
+    let huge = ["bench", "--seconds", "0.05", "--teams", "100000"];
+    for (args, codes) in [(&huge[..], &[1][..]), (&analytic[..], &[0, 1][..])] {
         let out = Command::new(env!("CARGO_BIN_EXE_comanip"))
-            .args(&args)
+            .args(args)
             .current_dir(common::repo())
             .output()
             .expect("comanip runs");
         let stderr = String::from_utf8_lossy(&out.stderr);
         println!("{args:?}: {} {stderr}", out.status);
-        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        let code = out.status.code().unwrap_or(-1);
         assert!(
-            stderr.contains("error:") && !stderr.contains("panicked"),
+            codes.contains(&code) && !stderr.contains("panicked"),
             "{stderr}"
         );
+        assert!(code == 0 || stderr.contains("error:"), "{stderr}");
     }
 }
 
