@@ -387,32 +387,39 @@ fn report_renders_the_figures_of_a_run_and_of_a_sweep() {
 
 /// Regression (issue 11): SIGTERM (what `timeout`, systemd and cluster schedulers send) and
 /// SIGHUP stop a run like Ctrl-C — summary `interrupted`, whole CSV rows, a readable `.rrd`.
+/// `comanip run scenes/hold.toml` for 60 s into `dir`, returned once its metrics.csv has
+/// `bytes` bytes.
+fn long_hold_run(dir: &std::path::Path, bytes: u64) -> std::process::Child {
+    let child = Command::new(env!("CARGO_BIN_EXE_comanip"))
+        .args([
+            "run",
+            "scenes/hold.toml",
+            "--force",
+            "--duration",
+            "60",
+            "--out",
+        ])
+        .arg(dir)
+        .current_dir(common::repo())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("comanip runs");
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(dir.join("metrics.csv")).map_or(0, |m| m.len()) < bytes {
+        assert!(t0.elapsed().as_secs() < 60, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child
+}
+
 #[test]
 fn sigterm_and_sighup_end_a_run_like_ctrl_c() {
     for signal in ["TERM", "HUP"] {
         let dir = common::out_dir(&format!("signal_{signal}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_comanip"))
-            .args([
-                "run",
-                "scenes/hold.toml",
-                "--force",
-                "--duration",
-                "60",
-                "--out",
-            ])
-            .arg(&dir)
-            .current_dir(common::repo())
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .expect("comanip runs");
-        // Wait until it is ticking (metrics.csv has rows), then signal it.
+        // Signal it once it is ticking (metrics.csv has rows).
+        let mut child = long_hold_run(&dir, 100_000);
         let csv = dir.join("metrics.csv");
-        let t0 = std::time::Instant::now();
-        while std::fs::read_to_string(&csv).map_or(0, |s| s.lines().count()) < 100 {
-            assert!(t0.elapsed().as_secs() < 60, "the run did not start");
-            std::thread::sleep(std::time::Duration::from_millis(50));
-        }
         let kill = Command::new("kill")
             .arg(format!("-{signal}"))
             .arg(child.id().to_string())
@@ -556,28 +563,9 @@ fn a_write_error_fails_the_run_once_and_leaves_a_summary() {
 #[test]
 fn after_sigkill_every_metrics_row_on_disk_is_whole() {
     let dir = common::out_dir("sigkill");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_comanip"))
-        .args([
-            "run",
-            "scenes/hold.toml",
-            "--force",
-            "--duration",
-            "60",
-            "--out",
-        ])
-        .arg(&dir)
-        .current_dir(common::repo())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("comanip runs");
-    let csv = dir.join("metrics.csv");
-    let t0 = std::time::Instant::now();
     // Past the first .rrd flush (every simulated second): about 2 s of rows.
-    while std::fs::metadata(&csv).map_or(0, |m| m.len()) < 2_000_000 {
-        assert!(t0.elapsed().as_secs() < 60, "the run did not start");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    let mut child = long_hold_run(&dir, 2_000_000);
+    let csv = dir.join("metrics.csv");
     child.kill().unwrap();
     child.wait().unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
