@@ -88,7 +88,18 @@ impl RobotAgent {
             .operational_frame(&setup.q_initial, &vec![0.0; setup.model.ndof()])
             .pose;
         let reference = Reference::from_spec(&scene.trajectory, &initial);
-        let reference_start = reference.chi(0.0);
+        // What the leader publishes at t = 0, which every robot can compute: x_r,d(0) when the
+        // leader publishes the reference, the object's pose at rest when it runs the virtual
+        // object. Followers start from it; the relay's log holds it as χ_v of tick 0.
+        let start = if scene.team.leader_layer == "reference" {
+            reference.chi(0.0)
+        } else {
+            [
+                crate::math::pose_vector(&initial),
+                crate::math::Vec6::zeros(),
+                crate::math::Vec6::zeros(),
+            ]
+        };
         let low_level = match scene.team.low_level.as_str() {
             "track" => LowLevel::Track(TrackingLaw::new(&setup)),
             "adaptive" => LowLevel::Adaptive(Box::new(AdaptiveLaw::new(scene, &setup))),
@@ -101,18 +112,6 @@ impl RobotAgent {
             });
             Role::Leader { reference, shared }
         } else {
-            // Followers start from what the leader publishes at t = 0, which every robot can
-            // compute: x_r,d(0) when the leader publishes the reference, the object's pose at
-            // rest when it runs the virtual object. The observer then tracks the leader.
-            let start = if scene.team.leader_layer == "reference" {
-                reference.chi(0.0)
-            } else {
-                [
-                    crate::math::pose_vector(&initial),
-                    crate::math::Vec6::zeros(),
-                    crate::math::Vec6::zeros(),
-                ]
-            };
             Role::Follower {
                 estimate: if g.follower_observer == "relay" {
                     FollowerEstimate::Relay
@@ -128,18 +127,8 @@ impl RobotAgent {
         };
         let k = setup.neighbours.len();
         RobotAgent {
-            log: (g.follower_observer == "relay").then(|| {
-                let start = if scene.team.leader_layer == "reference" {
-                    reference_start
-                } else {
-                    [
-                        crate::math::pose_vector(&initial),
-                        crate::math::Vec6::zeros(),
-                        crate::math::Vec6::zeros(),
-                    ]
-                };
-                LeaderLog::new(start, setup.reference_horizon_ticks)
-            }),
+            log: (g.follower_observer == "relay")
+                .then(|| LeaderLog::new(start, setup.reference_horizon_ticks)),
             setup,
             low_level,
             wrench,

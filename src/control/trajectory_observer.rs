@@ -14,7 +14,10 @@
 //! ≥ ½ (the LQR gain margin): the linear part is Hurwitz when μ₁ λ_min(H) ≥ ½. The sign term
 //! with μ₂ above the leader's jerk bound makes the tracking finite-time (the paper's [33]).
 //! Orientation coordinates are rotation vectors, treated linearly (valid away from ±π, as for
-//! the paper's constant orientation).
+//! the paper's constant orientation). The observer integrates [`SUBSTEPS`] substeps per tick.
+//!
+//! Beside it, not the paper's: the synchronised relay [`LeaderLog`]
+//! (`gains.follower_observer = "relay"`), what the paper's study runs.
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
