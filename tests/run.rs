@@ -631,3 +631,49 @@ fn report_on_an_empty_sweep_table() {
     let r = comanip::record::report::report(&dir, Some(&dir.join("figs")));
     println!("{r:?}");
 }
+
+/// Issue 17: every view title and recorded entity name renders in the viewer's font (no
+/// combining marks: "π̂_h" drew as "π" and a box), and the robots' colours are distinct, the
+/// leader's its own.
+#[test]
+fn viewer_strings_have_no_combining_marks_and_robot_colours_differ() {
+    let combining = |c: char| {
+        matches!(c, '\u{300}'..='\u{36F}' | '\u{1AB0}'..='\u{1AFF}' | '\u{1DC0}'..='\u{1DFF}'
+            | '\u{20D0}'..='\u{20FF}' | '\u{FE20}'..='\u{FE2F}')
+    };
+    let (_, m) = common::run_paper("viewer_names", &["duration_s=0.01"]);
+    let titles = comanip::record::rrd::view_titles(&m.header, 0);
+    let strings: Vec<&str> = m
+        .header
+        .iter()
+        .map(String::as_str)
+        .chain(titles.iter().map(|(_, t)| t.as_str()))
+        .collect();
+    let bad: Vec<&&str> = strings
+        .iter()
+        .filter(|s| s.chars().any(combining))
+        .collect();
+    println!(
+        "{} names and {} titles checked",
+        m.header.len(),
+        titles.len()
+    );
+    assert!(bad.is_empty(), "combining marks in {bad:?}");
+    assert!(titles.iter().any(|(_, t)| t.contains("leader")));
+    for leader in [0, 2] {
+        let colours: Vec<_> = (0..9)
+            .map(|i| comanip::record::rrd::robot_color(i, leader))
+            .collect();
+        for a in 0..9 {
+            for b in a + 1..9 {
+                assert_ne!(
+                    colours[a],
+                    colours[b],
+                    "robots {} and {} share a colour",
+                    a + 1,
+                    b + 1
+                );
+            }
+        }
+    }
+}

@@ -75,48 +75,59 @@ fn err(path: &str, e: impl std::fmt::Display) -> RecordError {
 }
 
 impl RrdWriter {
+    /// `leader` is the leader's 0-based index (its colour and the per-robot view).
     pub fn create(
         path: &Path,
         world: &World,
         scalar_names: Vec<String>,
+        leader: usize,
     ) -> Result<RrdWriter, RecordError> {
         use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimeSeriesView, Vertical};
         let p = path.display().to_string();
+        let titles = view_titles(&scalar_names, leader);
+        let title = |k: &str| {
+            titles
+                .iter()
+                .find(|(key, _)| *key == k)
+                .map_or("", |(_, t)| t)
+        };
         let mut plots = vec![
-            TimeSeriesView::new("object")
+            TimeSeriesView::new(title("object"))
                 .with_origin("plots/object")
                 .into(),
-            TimeSeriesView::new("human")
+            TimeSeriesView::new(title("human"))
                 .with_origin("plots/human")
                 .into(),
-            TimeSeriesView::new("robot 1")
-                .with_origin("plots/robot_1")
+            TimeSeriesView::new(title("robot"))
+                .with_origin(format!("plots/robot_{}", leader + 1))
                 .into(),
         ];
         // With the leader's shared-control layer: x_v against x_r,d (Fig. 8) and the human
         // parameters against their estimates (Fig. 7).
         if scalar_names.iter().any(|n| n == "plots/leader/x_v/x") {
             plots.push(
-                TimeSeriesView::new("x_v and x_r,d (Fig. 8)")
+                TimeSeriesView::new(title("x_v"))
                     .with_origin("plots/leader")
                     .with_contents(["+ $origin/x_v/**", "+ $origin/x_rd/**"])
                     .into(),
             );
             plots.push(
-                TimeSeriesView::new("π̂_h and π_h (Fig. 7)")
+                TimeSeriesView::new(title("pi"))
                     .with_origin("plots/leader")
                     .with_contents(["+ $origin/pi_hat/**", "+ $origin/pi_true/**"])
                     .into(),
             );
         }
         plots.push(
-            TimeSeriesView::new("Newton–Euler residual")
+            TimeSeriesView::new(title("newton"))
                 .with_origin("plots/newton")
                 .into(),
         );
         let blueprint = Blueprint::new(
             Horizontal::new([
-                Spatial3DView::new("team").with_origin("world").into(),
+                Spatial3DView::new(title("team"))
+                    .with_origin("world")
+                    .into(),
                 Vertical::new(plots).into(),
             ])
             .with_column_shares([0.55, 0.45]),
@@ -141,11 +152,11 @@ impl RrdWriter {
             grasp_arrows: vec![],
             human: vec![],
         };
-        w.log_static(world)?;
+        w.log_static(world, leader)?;
         Ok(w)
     }
 
-    fn log_static(&mut self, world: &World) -> Result<(), RecordError> {
+    fn log_static(&mut self, world: &World, leader: usize) -> Result<(), RecordError> {
         let rec = &self.rec;
         let path = self.path.clone();
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
@@ -158,11 +169,7 @@ impl RrdWriter {
             for b in &model.bodies {
                 self.pose_entities.push(format!("{base}/{}", b.name));
             }
-            let color = if i == 0 {
-                Color::from_rgb(60, 110, 220)
-            } else {
-                Color::from_rgb(230, 120, 40)
-            };
+            let color = robot_color(i, leader);
             for (k, v) in model.visuals.iter().enumerate() {
                 let parent = v.body.map_or(format!("{base}/root"), |b| {
                     format!("{base}/{}", model.bodies[b].name)
@@ -321,4 +328,42 @@ impl RrdWriter {
         drop(self.rec);
         flushed.and(closed)
     }
+}
+
+/// The blueprint's view titles by role, in plain Unicode letters (the viewer's font draws no
+/// combining marks: "π̂" showed as "π" and a box). `leader` is 0-based.
+pub fn view_titles(scalar_names: &[String], leader: usize) -> Vec<(&'static str, String)> {
+    let mut t = vec![
+        ("team", format!("team (leader: robot {}, blue)", leader + 1)),
+        ("object", "object".to_owned()),
+        ("human", "human".to_owned()),
+        ("robot", format!("robot {} (leader)", leader + 1)),
+        ("newton", "Newton–Euler residual".to_owned()),
+    ];
+    if scalar_names.iter().any(|n| n == "plots/leader/x_v/x") {
+        t.push(("x_v", "x_v and x_r,d (Fig. 8)".to_owned()));
+        t.push(("pi", "pi_h estimate and pi_h (Fig. 7)".to_owned()));
+    }
+    t
+}
+
+/// Robot `i`'s colour (0-based): the leader blue, the others from a palette of distinct hues
+/// without blue, in order.
+pub fn robot_color(i: usize, leader: usize) -> Color {
+    const FOLLOWERS: [(u8, u8, u8); 8] = [
+        (230, 120, 40),
+        (60, 170, 90),
+        (150, 90, 200),
+        (200, 60, 60),
+        (140, 100, 60),
+        (220, 100, 170),
+        (160, 160, 50),
+        (40, 160, 160),
+    ];
+    if i == leader {
+        return Color::from_rgb(60, 110, 220);
+    }
+    let k = if i < leader { i } else { i - 1 };
+    let (r, g, b) = FOLLOWERS[k % FOLLOWERS.len()];
+    Color::from_rgb(r, g, b)
 }
