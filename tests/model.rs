@@ -413,3 +413,25 @@ fn null_space_torque_leaves_the_task_unaccelerated() {
     );
     assert!(worst.iter().all(|&e| e < 1e-9));
 }
+
+/// Issue 17: the holonomic base has the same inertia along x and y. The carriage between its
+/// two prismatic joints is a virtual link (1 g); the base's mass sits on the platform, which
+/// moves in x and y. So M[base_x, base_x] and M[base_y, base_y] (the whole robot's mass) differ
+/// by the carriage's gram, at any configuration, in our CRBA and in rapier's multibody.
+#[test]
+fn the_base_has_the_same_inertia_along_x_and_y() {
+    let m = common::model();
+    let x_wr = common::placement();
+    let total: f64 = m.bodies.iter().map(|b| b.mass).sum();
+    for seed in SEEDS {
+        let (q, _, _) = common::random_state(&m, seed);
+        let mass = crba(&m, &x_wr, &q);
+        println!(
+            "seed {seed}: M_xx = {:.6} kg, M_yy = {:.6} kg (total {total:.3} kg)",
+            mass[(0, 0)],
+            mass[(1, 1)]
+        );
+        assert!((mass[(0, 0)] - total).abs() < 1e-9);
+        assert!((mass[(0, 0)] - mass[(1, 1)]).abs() <= 1e-3 + 1e-9);
+    }
+}

@@ -345,34 +345,34 @@ fn the_name_is_a_plain_folder_name() {
 fn urdf_data_must_be_physical() {
     let text =
         std::fs::read_to_string(common::repo().join("assets/urdf/mobile_smart_six.urdf")).unwrap();
-    let inertia = r#"<inertia ixx="1.542" ixy="0" ixz="0" iyy="1.542" iyz="0" izz="3.0"/>"#;
+    let inertia = r#"<inertia ixx="14.167" ixy="0" ixz="0" iyy="14.167" iyz="0" izz="26.667"/>"#;
     let limit = r#"<limit lower="-1.484" upper="2.705" effort="2000" velocity="2.793"/>"#;
     let origin = r#"<origin xyz="0.15 0 0.45" rpy="0 0 0"/>"#;
     for (from, to, names) in [
         (
-            r#"<mass value="50"/>"#,
-            r#"<mass value="-50"/>"#,
-            "`carriage`",
+            r#"<mass value="250"/>"#,
+            r#"<mass value="-250"/>"#,
+            "`platform`",
         ),
         (
-            r#"<mass value="50"/>"#,
+            r#"<mass value="250"/>"#,
             r#"<mass value="nan"/>"#,
-            "`carriage`",
+            "`platform`",
         ),
         (
             inertia,
-            r#"<inertia ixx="-1.542" ixy="0" ixz="0" iyy="1.542" iyz="0" izz="3.0"/>"#,
-            "`carriage`",
+            r#"<inertia ixx="-14.167" ixy="0" ixz="0" iyy="14.167" iyz="0" izz="26.667"/>"#,
+            "`platform`",
         ),
         (
             inertia,
-            r#"<inertia ixx="1.0" ixy="0" ixz="0" iyy="1.0" iyz="0" izz="3.0"/>"#,
+            r#"<inertia ixx="1.0" ixy="0" ixz="0" iyy="1.0" iyz="0" izz="26.667"/>"#,
             "triangle",
         ),
         (
             inertia,
-            r#"<inertia ixx="inf" ixy="0" ixz="0" iyy="1.542" iyz="0" izz="3.0"/>"#,
-            "`carriage`",
+            r#"<inertia ixx="inf" ixy="0" ixz="0" iyy="14.167" iyz="0" izz="26.667"/>"#,
+            "`platform`",
         ),
         (
             limit,

@@ -20,27 +20,28 @@
 <robot name="mobile_smart_six">
   <link name="world"/>
 
-  <!-- carriage: box 0.6 x 0.6 x 0.1 m, 50 kg -->
+  <!-- carriage: the virtual link between the holonomic base's x and y joints (negligible
+       mass, no visual); the base's mass and inertia sit on the platform, which moves in x
+       and y, so the base has the same inertia along both -->
   <joint name="base_x" type="prismatic">
     <parent link="world"/><child link="carriage"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
     <limit lower="-10" upper="10" effort="3000" velocity="3.0"/>
   </joint>
   <link name="carriage">
-    <inertial><origin xyz="0 0 0.05"/><mass value="50"/>
-      <inertia ixx="1.542" ixy="0" ixz="0" iyy="1.542" iyz="0" izz="3.0"/></inertial>
-    <visual><origin xyz="0 0 0.05"/><geometry><box size="0.6 0.6 0.1"/></geometry></visual>
+    <inertial><origin xyz="0 0 0"/><mass value="0.001"/>
+      <inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial>
   </link>
 
-  <!-- platform: box 0.8 x 0.8 x 0.2 m, 200 kg -->
+  <!-- platform: box 0.8 x 0.8 x 0.2 m, 250 kg (the whole base) -->
   <joint name="base_y" type="prismatic">
     <parent link="carriage"/><child link="platform"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
     <limit lower="-10" upper="10" effort="3000" velocity="3.0"/>
   </joint>
   <link name="platform">
-    <inertial><origin xyz="0 0 0.2"/><mass value="200"/>
-      <inertia ixx="11.333" ixy="0" ixz="0" iyy="11.333" iyz="0" izz="21.333"/></inertial>
+    <inertial><origin xyz="0 0 0.2"/><mass value="250"/>
+      <inertia ixx="14.167" ixy="0" ixz="0" iyy="14.167" iyz="0" izz="26.667"/></inertial>
     <visual><origin xyz="0 0 0.2"/><geometry><box size="0.8 0.8 0.2"/></geometry></visual>
   </link>
 
