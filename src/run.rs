@@ -546,7 +546,13 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         None => None,
     };
     let mut rrd = match &outputs.rrd {
-        Some(p) => Some(RrdWriter::create(p, &world, names.clone(), leader)?),
+        Some(p) => Some(RrdWriter::create(
+            p,
+            &world,
+            names.clone(),
+            leader,
+            scene.duration_s,
+        )?),
         None => None,
     };
     let every_3d = ((1.0 / (scene.record.rate_3d_hz * scene.physics.dt_s)).round() as u64).max(1);

@@ -632,38 +632,101 @@ fn report_on_an_empty_sweep_table() {
     println!("{r:?}");
 }
 
-/// Issue 17: every view title and recorded entity name renders in the viewer's font (no
-/// combining marks: "π̂_h" drew as "π" and a box), and the robots' colours are distinct, the
-/// leader's its own.
+/// The unit of a recorded signal, from its name alone (the test's own reading of the names,
+/// independent of the layout's `unit` field).
+fn unit_of(entity: &str) -> &'static str {
+    let last = entity.rsplit('/').next().unwrap_or("");
+    let parent = entity.rsplit('/').nth(1).unwrap_or("");
+    if entity.contains("/pi_hat/") || entity.contains("/pi_true/") {
+        return match last.split('_').next() {
+            Some("d") => "N·s/m",
+            Some("k") => "N/m",
+            _ => "N",
+        };
+    }
+    match (parent, last) {
+        (_, "displacement_m" | "grasp_separation_m") => "m",
+        (_, "grasp_rotation_rad") => "rad",
+        (_, "torque_norm" | "residual_moment_Nm") => "N·m",
+        (_, l) if l.ends_with("_N") => "N",
+        ("position" | "x_v" | "x_rd", _) => "m",
+        ("velocity", _) => "m/s",
+        ("angular_velocity", _) => "rad/s",
+        ("force", _) => "N",
+        (_, "fx" | "fy" | "fz") => "N",
+        (_, "mx" | "my" | "mz") => "N·m",
+        _ => "?",
+    }
+}
+
+/// Issue 17: every view title, legend name and recorded entity name renders in the viewer's
+/// font (no combining marks: "π̂_h" drew as "π" and a box); every plot has one unit; the
+/// robots' colours are distinct, the leader's its own and named in the legends.
 #[test]
-fn viewer_strings_have_no_combining_marks_and_robot_colours_differ() {
+fn viewer_layout_one_unit_per_plot_plain_letters_distinct_colours() {
+    use comanip::record::blueprint::{layout, robot_color};
     let combining = |c: char| {
         matches!(c, '\u{300}'..='\u{36F}' | '\u{1AB0}'..='\u{1AFF}' | '\u{1DC0}'..='\u{1DFF}'
             | '\u{20D0}'..='\u{20FF}' | '\u{FE20}'..='\u{FE2F}')
     };
     let (_, m) = common::run_paper("viewer_names", &["duration_s=0.01"]);
-    let titles = comanip::record::rrd::view_titles(&m.header, 0);
-    let strings: Vec<&str> = m
-        .header
-        .iter()
-        .map(String::as_str)
-        .chain(titles.iter().map(|(_, t)| t.as_str()))
-        .collect();
+    let n = 3;
+    let l = layout(
+        &m.header,
+        n,
+        0,
+        Some([(10.0, 40.0), (0.0, 400.0), (0.0, 100.0)]),
+    );
+    let mut strings: Vec<&str> = m.header.iter().map(String::as_str).collect();
+    strings.push(&l.team_title);
+    let mut plots = 0;
+    for p in l.groups.iter().flatten() {
+        plots += 1;
+        strings.push(&p.title);
+        let units: std::collections::BTreeSet<&str> =
+            p.series.iter().map(|x| unit_of(&x.entity)).collect();
+        println!("{:60} {:?}", p.title, units);
+        assert_eq!(
+            units.into_iter().collect::<Vec<_>>(),
+            vec![p.unit],
+            "{} mixes units",
+            p.title
+        );
+        assert!(p.title.ends_with(&format!("[{}]", p.unit)));
+        for x in &p.series {
+            assert!(m.header.contains(&x.entity), "{} is not recorded", x.entity);
+            strings.push(&x.name);
+        }
+    }
     let bad: Vec<&&str> = strings
         .iter()
         .filter(|s| s.chars().any(combining))
         .collect();
-    println!(
-        "{} names and {} titles checked",
-        m.header.len(),
-        titles.len()
-    );
+    println!("{} strings of {plots} plots checked", strings.len());
     assert!(bad.is_empty(), "combining marks in {bad:?}");
-    assert!(titles.iter().any(|(_, t)| t.contains("leader")));
+    // Grasp separation and rotation each have a plot of their own; Fig. 7 has its ranges.
+    let find = |t: &str| l.groups.iter().flatten().find(|p| p.title.starts_with(t));
+    let sep = find("grasp separation").expect("a grasp separation plot");
+    assert!(
+        sep.series
+            .iter()
+            .all(|x| x.entity.ends_with("grasp_separation_m"))
+    );
+    assert!(find("grasp rotation").is_some());
+    let k = find("stiffness").expect("a Fig. 7 stiffness plot");
+    let (lo, hi) = k.y_range.expect("Fig. 7 has a y range");
+    assert!(
+        lo < 0.0 && lo > -200.0 && hi > 400.0 && hi < 600.0,
+        "{lo}..{hi}"
+    );
+    // Per-robot plots: the robot's own colour, the leader named.
+    assert_eq!(sep.series[0].name, "robot 1 (leader)");
+    for (i, x) in sep.series.iter().enumerate() {
+        assert_eq!(x.color, Some(robot_color(i, 0)));
+    }
+    assert!(l.team_title.contains("leader"));
     for leader in [0, 2] {
-        let colours: Vec<_> = (0..9)
-            .map(|i| comanip::record::rrd::robot_color(i, leader))
-            .collect();
+        let colours: Vec<_> = (0..9).map(|i| robot_color(i, leader)).collect();
         for a in 0..9 {
             for b in a + 1..9 {
                 assert_ne!(
@@ -676,4 +739,126 @@ fn viewer_strings_have_no_combining_marks_and_robot_colours_differ() {
             }
         }
     }
+}
+
+/// A recorded pose [tx, ty, tz, qx, qy, qz, qw] as an isometry (f32 values widened).
+fn iso_of(p: &[f64]) -> comanip::math::Iso3 {
+    use comanip::math::{Iso3, Quat};
+    let q = nalgebra::Quaternion::new(p[6], p[3], p[4], p[5]);
+    Iso3::from_parts(Vec3::new(p[0], p[1], p[2]).into(), Quat::from_quaternion(q))
+}
+
+/// `x` as the recording stores it: each component rounded to f32.
+fn f32_rounded(x: &comanip::math::Iso3) -> [f64; 7] {
+    let t = x.translation.vector;
+    let q = x.rotation;
+    [t.x, t.y, t.z, q.i, q.j, q.k, q.w].map(|v| v as f32 as f64)
+}
+
+/// Issue 17: no visual can drift from its link. The `.rrd`, read back with Rerun's own reader,
+/// holds at every frame each link's world pose and each robot's joint positions (f64); at six
+/// times over a 2 s paper run every link's recorded pose must be the model's FK at the recorded
+/// q, as the recording stores numbers (each component rounded to f32: equal within 1e-9 m and
+/// 1e-9 in each quaternion component, up to the quaternion's sign); every visual must hang
+/// under its own link with its URDF offset, so the viewer draws it at FK ∘ x_bv (checked
+/// in f64 from the recorded parts: within 2e-6 m, the f32 storage of positions of a few
+/// metres, and 1e-6 rad).
+#[test]
+fn every_recorded_visual_sits_on_its_link_at_the_fk_of_the_recorded_joints() {
+    use comanip::model::kinematics::body_poses;
+    let scene = common::run_paper_scene(&["duration_s=2"]);
+    let dir = common::out_dir("visual_poses");
+    let outputs = Outputs::new(&dir, true, false);
+    let s = run(&scene, &outputs, &RunOptions::default()).expect("run");
+    assert_eq!(s.status, "completed");
+    let (world, _) = World::build(&scene).expect("world");
+    let model = &world.model;
+    let out = Command::new(common::rerun_python())
+        .arg(common::repo().join("tests/read_rrd_poses.py"))
+        .arg(&dir)
+        .arg("6")
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "reader failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let data: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let nums = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .expect("array")
+            .iter()
+            .map(|x| x.as_f64().expect("number"))
+            .collect()
+    };
+    let visuals = data["visuals"].as_object().expect("visuals");
+    let (mut n_links, mut n_vis) = (0, 0);
+    let (mut worst_stored, mut worst_t, mut worst_r): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    let mut times = std::collections::BTreeSet::new();
+    for f in data["frames"].as_array().expect("frames") {
+        let robot = f["robot"].as_str().unwrap();
+        let i: usize = robot.trim_start_matches("robot_").parse::<usize>().unwrap() - 1;
+        let q = nums(&f["q"]);
+        assert_eq!(q.len(), model.ndof());
+        times.insert((f["time_s"].as_f64().unwrap() * 1e3).round() as i64);
+        let fk = body_poses(model, &world.placements[i], &q);
+        let links = f["links"].as_object().expect("links");
+        assert_eq!(
+            links.len(),
+            model.bodies.len(),
+            "{robot}: one entity per link"
+        );
+        for (b, body) in model.bodies.iter().enumerate() {
+            let rec = nums(&links[&body.name]);
+            // As stored: the recording is FK rounded to f32 (the quaternion up to its sign).
+            let want = f32_rounded(&fk[b]);
+            let sign = if want[3..]
+                .iter()
+                .zip(&rec[3..])
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                < 0.0
+            {
+                -1.0
+            } else {
+                1.0
+            };
+            for k in 0..7 {
+                let w = if k >= 3 { sign * want[k] } else { want[k] };
+                worst_stored = worst_stored.max((rec[k] - w).abs());
+            }
+            n_links += 1;
+            // Each visual of this link: under the link's entity, drawn at FK ∘ x_bv.
+            for (k, v) in model.visuals.iter().enumerate() {
+                if v.body != Some(b) {
+                    continue;
+                }
+                let e = format!("/world/{robot}/{}/visual_{k}", body.name);
+                let vis = visuals
+                    .get(&e)
+                    .unwrap_or_else(|| panic!("{e} not recorded"));
+                assert_eq!(
+                    vis["parent"].as_str().unwrap(),
+                    format!("/world/{robot}/{}", body.name)
+                );
+                let drawn = iso_of(&rec) * iso_of(&nums(&vis["pose"]));
+                let truth = fk[b] * v.x_bv;
+                worst_t = worst_t.max((drawn.translation.vector - truth.translation.vector).norm());
+                worst_r = worst_r.max(drawn.rotation.angle_to(&truth.rotation));
+                n_vis += 1;
+            }
+        }
+    }
+    println!(
+        "{n_links} link poses and {n_vis} visual poses at {} times (ms {:?}): recorded − f32(FK) \
+         max {worst_stored:.1e} (limit 1e-9); visual drawn − FK∘x_bv max {worst_t:.2e} m \
+         (limit 2e-6), {worst_r:.2e} rad (limit 1e-6)",
+        times.len(),
+        times
+    );
+    assert!(times.len() >= 5, "frames at {times:?}");
+    assert!(n_vis >= 3 * (model.visuals.len() - 1));
+    assert!(worst_stored <= 1e-9);
+    assert!(worst_t <= 2e-6 && worst_r <= 1e-6);
 }

@@ -1,6 +1,7 @@
 //! Everything a run writes: the `.rrd` for the Rerun viewer ([`rrd`]), `metrics.csv` (one row
 //! per tick, the same scalar series as `plots/…` in the `.rrd`) and `summary.json`.
 
+pub mod blueprint;
 pub mod report;
 pub mod rrd;
 pub mod signals;

@@ -12,6 +12,7 @@ use rerun::{
     Scalars, TimeColumn, Transform3D,
 };
 
+use super::blueprint::{self, robot_color};
 use crate::math::{Iso3, Vec3};
 use crate::model::Shape;
 use crate::world::World;
@@ -65,6 +66,9 @@ pub struct RrdWriter {
     /// Per frame: grasp force arrows (origin, vector), the human hand and force.
     grasp_arrows: Vec<Vec<([f32; 3], [f32; 3])>>,
     human: Vec<([f32; 3], [f32; 3])>,
+    /// Per robot, per frame: q [m, rad] (f64, `state/robot_i/joint_positions`), so that a
+    /// reader can check every link's recorded pose against the model's FK.
+    joint_positions: Vec<Vec<f64>>,
 }
 
 fn err(path: &str, e: impl std::fmt::Display) -> RecordError {
@@ -75,69 +79,29 @@ fn err(path: &str, e: impl std::fmt::Display) -> RecordError {
 }
 
 impl RrdWriter {
-    /// `leader` is the leader's 0-based index (its colour and the per-robot view).
+    /// `leader` is the leader's 0-based index (its colour and the per-robot views);
+    /// `duration_s` the run's length (the Fig. 7 axis ranges come from the true π_h over it).
     pub fn create(
         path: &Path,
         world: &World,
         scalar_names: Vec<String>,
         leader: usize,
+        duration_s: f64,
     ) -> Result<RrdWriter, RecordError> {
-        use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, TimeSeriesView, Vertical};
         let p = path.display().to_string();
-        let titles = view_titles(&scalar_names, leader);
-        let title = |k: &str| {
-            titles
-                .iter()
-                .find(|(key, _)| *key == k)
-                .map_or("", |(_, t)| t)
-        };
-        let mut plots = vec![
-            TimeSeriesView::new(title("object"))
-                .with_origin("plots/object")
-                .into(),
-            TimeSeriesView::new(title("human"))
-                .with_origin("plots/human")
-                .into(),
-            TimeSeriesView::new(title("robot"))
-                .with_origin(format!("plots/robot_{}", leader + 1))
-                .into(),
-        ];
-        // With the leader's shared-control layer: x_v against x_r,d (Fig. 8) and the human
-        // parameters against their estimates (Fig. 7).
-        if scalar_names.iter().any(|n| n == "plots/leader/x_v/x") {
-            plots.push(
-                TimeSeriesView::new(title("x_v"))
-                    .with_origin("plots/leader")
-                    .with_contents(["+ $origin/x_v/**", "+ $origin/x_rd/**"])
-                    .into(),
-            );
-            plots.push(
-                TimeSeriesView::new(title("pi"))
-                    .with_origin("plots/leader")
-                    .with_contents(["+ $origin/pi_hat/**", "+ $origin/pi_true/**"])
-                    .into(),
-            );
-        }
-        plots.push(
-            TimeSeriesView::new(title("newton"))
-                .with_origin("plots/newton")
-                .into(),
-        );
-        let blueprint = Blueprint::new(
-            Horizontal::new([
-                Spatial3DView::new(title("team"))
-                    .with_origin("world")
-                    .into(),
-                Vertical::new(plots).into(),
-            ])
-            .with_column_shares([0.55, 0.45]),
-        );
         // NOTE: `enabled(true)`: RERUN=off in the environment must not silently drop the file.
         let rec = rerun::RecordingStreamBuilder::new("comanip")
             .enabled(true)
-            .with_blueprint(blueprint)
             .save(path)
             .map_err(|e| err(&p, e))?;
+        let layout = blueprint::layout(
+            &scalar_names,
+            world.robots.len(),
+            leader,
+            Some(pi_true_range(world, duration_s)),
+        );
+        blueprint::send(&rec, &layout).map_err(|e| err(&p, e))?;
+        blueprint::log_series_styles(&rec, &layout).map_err(|e| err(&p, e))?;
         let n_sig = scalar_names.len();
         let mut w = RrdWriter {
             rec,
@@ -151,6 +115,7 @@ impl RrdWriter {
             poses: vec![],
             grasp_arrows: vec![],
             human: vec![],
+            joint_positions: vec![vec![]; world.robots.len()],
         };
         w.log_static(world, leader)?;
         Ok(w)
@@ -202,7 +167,8 @@ impl RrdWriter {
         }
         self.pose_entities.push("world/object".into());
         self.poses = (0..self.pose_entities.len()).map(|_| vec![]).collect();
-        // The object is a cylinder along its z; its radius and height from its inertia.
+        // The object is a cylinder along its z; its radius and height from its inertia. Grey: the
+        // robots' colours are theirs alone.
         let i = &world.object_spec.inertia;
         let m = world.object_spec.mass_kg;
         let r = (2.0 * i[(2, 2)] / m).sqrt();
@@ -210,7 +176,7 @@ impl RrdWriter {
         rec.log_static(
             "world/object/geom",
             &Cylinders3D::from_lengths_and_radii([h as f32], [r as f32])
-                .with_colors([Color::from_rgb(90, 180, 120)]),
+                .with_colors([Color::from_rgb(175, 175, 175)]),
         )
         .map_err(|x| err(&path, x))?;
         Ok(())
@@ -229,6 +195,7 @@ impl RrdWriter {
         self.frame_ticks.push(tick as i64);
         let mut k = 0;
         for i in 0..world.robots.len() {
+            self.joint_positions[i].extend(world.joint_state(i).0.iter());
             for x in world.link_poses(i) {
                 self.poses[k].push(pose32(&x));
                 k += 1;
@@ -286,6 +253,19 @@ impl RrdWriter {
                     )
                     .map_err(|x| err(&path, x))?;
             }
+            for (i, q) in self.joint_positions.iter().enumerate() {
+                let per_frame = q.len() / self.frame_ticks.len();
+                let cols = Scalars::new(q.iter().copied())
+                    .columns(std::iter::repeat_n(per_frame, self.frame_ticks.len()))
+                    .map_err(|x| err(&path, x))?;
+                self.rec
+                    .send_columns(
+                        format!("state/robot_{}/joint_positions", i + 1),
+                        [self.times(&self.frame_ticks)],
+                        cols,
+                    )
+                    .map_err(|x| err(&path, x))?;
+            }
             let n = self.grasp_arrows.first().map_or(0, Vec::len);
             let arrows = Arrows3D::from_vectors(self.grasp_arrows.iter().flatten().map(|a| a.1))
                 .with_origins(self.grasp_arrows.iter().flatten().map(|a| a.0));
@@ -318,6 +298,7 @@ impl RrdWriter {
         self.poses.iter_mut().for_each(Vec::clear);
         self.grasp_arrows.clear();
         self.human.clear();
+        self.joint_positions.iter_mut().for_each(Vec::clear);
         Ok(())
     }
 
@@ -330,40 +311,19 @@ impl RrdWriter {
     }
 }
 
-/// The blueprint's view titles by role, in plain Unicode letters (the viewer's font draws no
-/// combining marks: "π̂" showed as "π" and a box). `leader` is 0-based.
-pub fn view_titles(scalar_names: &[String], leader: usize) -> Vec<(&'static str, String)> {
-    let mut t = vec![
-        ("team", format!("team (leader: robot {}, blue)", leader + 1)),
-        ("object", "object".to_owned()),
-        ("human", "human".to_owned()),
-        ("robot", format!("robot {} (leader)", leader + 1)),
-        ("newton", "Newton–Euler residual".to_owned()),
-    ];
-    if scalar_names.iter().any(|n| n == "plots/leader/x_v/x") {
-        t.push(("x_v", "x_v and x_r,d (Fig. 8)".to_owned()));
-        t.push(("pi", "pi_h estimate and pi_h (Fig. 7)".to_owned()));
+/// Per group of π_h = [d; k; K p_h,d], the true values' (min, max) over `[0, duration_s]`
+/// (sampled every 10 ms: the schedules are piecewise linear in time).
+fn pi_true_range(world: &World, duration_s: f64) -> [(f64, f64); 3] {
+    let mut r = [(f64::INFINITY, f64::NEG_INFINITY); 3];
+    let steps = (duration_s / 0.01).ceil().max(1.0) as usize;
+    for k in 0..=steps {
+        let pi = world.human.parameters(duration_s * k as f64 / steps as f64);
+        for (g, range) in r.iter_mut().enumerate() {
+            for v in &pi[3 * g..3 * g + 3] {
+                range.0 = range.0.min(*v);
+                range.1 = range.1.max(*v);
+            }
+        }
     }
-    t
-}
-
-/// Robot `i`'s colour (0-based): the leader blue, the others from a palette of distinct hues
-/// without blue, in order.
-pub fn robot_color(i: usize, leader: usize) -> Color {
-    const FOLLOWERS: [(u8, u8, u8); 8] = [
-        (230, 120, 40),
-        (60, 170, 90),
-        (150, 90, 200),
-        (200, 60, 60),
-        (140, 100, 60),
-        (220, 100, 170),
-        (160, 160, 50),
-        (40, 160, 160),
-    ];
-    if i == leader {
-        return Color::from_rgb(60, 110, 220);
-    }
-    let k = if i < leader { i } else { i - 1 };
-    let (r, g, b) = FOLLOWERS[k % FOLLOWERS.len()];
-    Color::from_rgb(r, g, b)
+    r
 }
