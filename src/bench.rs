@@ -16,10 +16,12 @@ pub fn run_bench(
     set: &[String],
 ) -> anyhow::Result<()> {
     crate::outln!(
-        "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9}",
+        "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9}",
         "N",
         "sense",
         "agents",
+        "bus",
+        "truth",
         "actuate",
         "physics",
         "record",
@@ -61,10 +63,12 @@ pub fn run_bench(
             .and_then(|p| std::fs::metadata(p).ok())
             .map_or(0.0, |m| m.len() as f64 / 1e6);
         crate::outln!(
-            "{:>3} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>8.1} {:>9.2}",
+            "{:>3} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>8.1} {:>9.2}",
             n,
             p.sense_us,
             p.agents_us,
+            p.bus_us,
+            p.truth_us,
             p.actuate_us,
             p.physics_us,
             p.record_us,

@@ -6,7 +6,8 @@
 //!
 //! Layout (DESIGN.md §1): [`scene`] (validated TOML), [`model`] (the robot's own model from
 //! its URDF), [`world`] (rapier: robots, object, grasps, human, sensors), [`control`] (agents
-//! and the bus), [`record`] (Rerun `.rrd`, metrics, summary), [`run`] (the tick).
+//! and the bus), [`sim`] (the tick, [`sim::Simulation::tick`], and the summary), [`record`] (Rerun
+//! `.rrd`, metrics), [`run`] (the run loop).
 
 pub mod analytic;
 pub mod bench;
@@ -16,6 +17,7 @@ pub mod model;
 pub mod record;
 pub mod run;
 pub mod scene;
+pub mod sim;
 pub mod sweep;
 pub mod world;
 

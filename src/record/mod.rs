@@ -5,6 +5,7 @@ pub mod blueprint;
 pub mod report;
 pub mod rrd;
 pub mod signals;
+pub mod sink;
 
 use std::fs::File;
 use std::io::{BufWriter, Write};

@@ -31,6 +31,25 @@ pub struct TickExtras {
 }
 
 impl TickExtras {
+    /// Takes this tick's estimates, effort and comparison from its report.
+    pub fn observe(&mut self, r: &crate::sim::TickReport) {
+        let e = &r.errors;
+        self.human_est_error.clone_from(&e.human);
+        self.internal_est_error.clone_from(&e.internal);
+        self.chi_est_error.clone_from(&e.chi);
+        self.human_est.clone_from(&e.human_est);
+        self.internal_true.clone_from(&e.internal_true);
+        self.chi_est_parts.clone_from(&e.chi_parts);
+        self.law.clone_from(&e.law);
+        if let (Some(l), Some(chi)) = (&e.leader.leader, e.leader.chi_v) {
+            self.leader = Some((l.clone(), r.seen.pi_true, chi[0]));
+        }
+        self.torque_norms.clone_from(&r.torque_norms);
+        if r.compare.is_some() {
+            self.compare.clone_from(&r.compare);
+        }
+    }
+
     /// Sizes the per-robot estimate signals for `n` robots (zeros).
     pub fn set_estimates(&mut self, n: usize) {
         self.human_est = vec![Vec6::zeros(); n];

@@ -129,32 +129,29 @@ pub fn run_scene(scene: Scene, name: &str) -> (comanip::run::Summary, Metrics) {
     (s, m)
 }
 
-/// Steps the paper scene (with overrides) `ticks` times with its agents, without the bus (the
-/// agents see empty inboxes); calls `each(tick, world, torques, f_h, stepped)` before every
-/// physics step (`stepped = false`) and after it (`true`).
+/// Steps the hold scene (with overrides) `ticks` times with the production tick
+/// ([`comanip::sim::Simulation::tick_observed`]: agents, bus, actuation, human, physics); calls
+/// `each(tick, world, applied torques, f_h, stepped)` right before every physics step
+/// (`stepped = false`) and after it (`true`).
 pub fn drive(
     overrides: &[&str],
     ticks: usize,
     mut each: impl FnMut(usize, &comanip::world::World, &[nalgebra::DVector<f64>], &Vec3, bool),
 ) {
     let scene = hold_scene(overrides);
-    let (mut world, setups) = comanip::world::World::build(&scene).unwrap();
-    let n = world.robots.len();
-    let mut agents = comanip::run::build_agents(&scene, setups);
+    let mut sim = comanip::sim::Simulation::new(&scene, false).expect("scene builds");
     for tick in 0..ticks {
-        let sensors: Vec<_> = (0..n).map(|i| world.sense(i)).collect();
-        world.clear_forces();
         let mut torques = vec![];
-        for (i, a) in agents.iter_mut().enumerate() {
-            let mut tau = a.step(&sensors[i], &[]).torques;
-            world.actuate(i, &mut tau);
-            torques.push(tau);
-        }
-        world.apply_human();
-        let f_h = world.truth.human_wrench.fixed_rows::<3>(0).into_owned();
-        each(tick, &world, &torques, &f_h, false);
-        world.step().unwrap();
-        each(tick, &world, &torques, &f_h, true);
+        let mut f_h = Vec3::zeros();
+        let report = sim
+            .tick_observed(|w, tau| {
+                torques = tau.to_vec();
+                f_h = w.truth.human_wrench.fixed_rows::<3>(0).into_owned();
+                each(tick, w, tau, &f_h, false);
+            })
+            .expect("finite torques");
+        assert_eq!(report.step_error, None, "tick {tick}");
+        each(tick, &sim.world, &torques, &f_h, true);
     }
 }
 

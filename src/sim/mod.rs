@@ -1,0 +1,322 @@
+//! The simulation: the world, the robots' agents, the bus between them and the optional
+//! analytic comparison, advanced one tick at a time by [`Simulation::tick`].
+//!
+//! One tick (1 ms by default) is, in order, each phase timed:
+//!
+//! ```text
+//! sensors  = world.sense(i)                 for every robot i       (sense)
+//! τ_i, m_i = agent_i.step(sensors_i, inbox_i)                       (agents)
+//! bus.exchange(m)            delivered along the graph, later ticks (bus)
+//! errors   = estimates − truth of the state the sensors saw         (truth; plots only)
+//! stop if some τ_i is non-finite
+//! world.actuate(i, τ_i)      saturated at the URDF limits           (actuate)
+//! world.apply_human()        the scripted spring-damper (3)         (human)
+//! world.step()               one rapier or analytic step            (physics)
+//! ```
+//!
+//! The run loop ([`crate::run`]) records what the tick reports, feeds the summary and checks
+//! the state for divergence ([`health`]); the tests step the same function.
+
+pub mod health;
+pub mod summary;
+
+use std::time::{Duration, Instant};
+
+use nalgebra::DVector;
+
+use crate::analytic::compare::{CompareTick, Comparison};
+use crate::control::agent::{Agent, LawTerms, Message, RobotSetup, Telemetry};
+use crate::control::bus::Bus;
+use crate::control::graph::Graph;
+use crate::control::robot_agent::RobotAgent;
+use crate::control::trajectory_observer::chi_error;
+use crate::math::{Vec3, Vec6};
+use crate::scene::{Scene, SceneError};
+use crate::world::World;
+
+/// The tick's phases, in order, for the per-phase times.
+pub const PHASES: [&str; 8] = [
+    "sense", "agents", "bus", "truth", "actuate", "human", "physics", "compare",
+];
+
+/// Errors of the agents' estimates against the truth of the step their sensors saw.
+#[derive(Clone, Debug, Default)]
+pub struct EstimateErrors {
+    /// ‖^iĥ_h − h_h‖, ‖ĥ_int,i − h_int,i‖, ‖^iχ̂_v − χ_v‖ per robot.
+    pub human: Vec<f64>,
+    pub internal: Vec<f64>,
+    pub chi: Vec<f64>,
+    /// ‖^ix̂_v − x_v‖ (position and rotation-vector entries), ‖^iẋ̂_v − ẋ_v‖, ‖^iẍ̂_v − ẍ_v‖.
+    pub chi_parts: Vec<[f64; 3]>,
+    /// The adaptive law's terms per robot.
+    pub law: Vec<Option<LawTerms>>,
+    /// ^iĥ_h per robot and the true h_int,i.
+    pub human_est: Vec<Vec6>,
+    pub internal_true: Vec<Vec6>,
+    /// Whether each robot's low level was at its joint speed limits.
+    pub velocity_limited: Vec<bool>,
+    /// The leader's telemetry.
+    pub leader: Telemetry,
+}
+
+/// The truth of the state the agents' sensors saw this tick (before the step).
+#[derive(Clone, Debug)]
+pub struct Seen {
+    /// Simulated time of that state [s].
+    pub time_s: f64,
+    /// The object's human grasp point Σ_h: position [m] and velocity [m/s], world.
+    pub p_h: Vec3,
+    pub v_h: Vec3,
+    /// ‖f_h‖ of the human force applied during the previous step [N].
+    pub human_force_norm: f64,
+    /// The human's true π_h = [d; k; K p_h,d] at `time_s`.
+    pub pi_true: [f64; 9],
+}
+
+/// What one tick did, for the recorders and the summary.
+#[derive(Clone, Debug)]
+pub struct TickReport {
+    /// The tick's index (0-based; the world is at tick `index + 1` after it).
+    pub index: u64,
+    pub errors: EstimateErrors,
+    pub seen: Seen,
+    /// ‖τ_i‖ after saturation, and whether some joint of robot i was saturated.
+    pub torque_norms: Vec<f64>,
+    pub saturated: Vec<bool>,
+    /// The analytic comparison of this tick (`comanip compare`).
+    pub compare: Option<CompareTick>,
+    /// The physics step's own failure (a non-finite state, named); the tick is still reported
+    /// so that the recording shows it.
+    pub step_error: Option<String>,
+    /// Wall time of each of [`PHASES`].
+    pub phases: [Duration; 8],
+}
+
+/// A tick that could not be completed.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum TickError {
+    /// A controller returned a non-finite torque: the world is not actuated with it.
+    #[error("{0}")]
+    NonFiniteTorque(String),
+}
+
+pub struct Simulation {
+    pub world: World,
+    pub agents: Vec<Box<dyn Agent>>,
+    pub bus: Bus,
+    /// The leader's index (0-based).
+    pub leader: usize,
+    comparison: Option<Comparison>,
+    human_enabled: bool,
+    outgoing: Vec<Message>,
+}
+
+/// Builds the agents of a scene. Each robot's object model carries the scene's seeded error
+/// (uniform ±`team.object_model_error` on the mass and each principal inertia).
+pub fn build_agents(scene: &Scene, setups: Vec<RobotSetup>) -> Vec<Box<dyn Agent>> {
+    use rand::{Rng, SeedableRng};
+    let e = scene.team.object_model_error;
+    setups
+        .into_iter()
+        .map(|mut s| {
+            let mut rng =
+                rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x000B_1EC7 + s.id.0 as u64));
+            let mut factor = || {
+                if e > 0.0 {
+                    1.0 + rng.random_range(-e..e)
+                } else {
+                    1.0
+                }
+            };
+            s.object.mass_kg *= factor();
+            for k in 0..3 {
+                s.object.inertia[(k, k)] *= factor();
+            }
+            Box::new(RobotAgent::new(scene, s)) as Box<dyn Agent>
+        })
+        .collect()
+}
+
+impl Simulation {
+    /// The scene's world, agents and bus; with `compare`, the analytic reference evaluated at
+    /// every tick.
+    pub fn new(scene: &Scene, compare: bool) -> Result<Simulation, SceneError> {
+        let (world, setups) = World::build(scene)?;
+        let leader = scene.team.leader - 1;
+        let graph = Graph::from_spec(&scene.graph, scene.team.n, leader)
+            .map_err(|(k, m)| SceneError::new(&scene.source, k, m))?;
+        let bus = Bus::new(
+            graph,
+            scene.graph.delay_ticks,
+            scene.graph.loss_probability,
+            scene.seed,
+        );
+        let agents = build_agents(scene, setups);
+        let comparison = compare.then(|| Comparison::new(&world));
+        Ok(Simulation {
+            outgoing: Vec::with_capacity(agents.len()),
+            world,
+            agents,
+            bus,
+            leader,
+            comparison,
+            human_enabled: scene.human.enabled,
+        })
+    }
+
+    /// The analytic comparison, when on.
+    pub fn comparison(&self) -> Option<&Comparison> {
+        self.comparison.as_ref()
+    }
+
+    /// One tick: the phases of the module doc, in order.
+    pub fn tick(&mut self) -> Result<TickReport, TickError> {
+        self.tick_observed(|_, _| {})
+    }
+
+    /// [`Simulation::tick`], calling `before_physics(world, applied torques)` right before
+    /// the physics step (tests compare the analytic solution at that state).
+    pub fn tick_observed(
+        &mut self,
+        mut before_physics: impl FnMut(&World, &[DVector<f64>]),
+    ) -> Result<TickReport, TickError> {
+        let mut clock = PhaseClock::start();
+        let index = self.world.tick;
+        let sensors: Vec<_> = (0..self.agents.len())
+            .map(|i| self.world.sense(i))
+            .collect();
+        clock.lap(0);
+        let mut torques = self.step_agents(&sensors);
+        clock.lap(1);
+        self.bus.exchange(&self.outgoing);
+        clock.lap(2);
+        let (errors, seen) = self.compare_with_truth();
+        clock.lap(3);
+        if let Some(e) = health::non_finite_torque(&self.world, &torques) {
+            return Err(TickError::NonFiniteTorque(e));
+        }
+        let (torque_norms, saturated) = self.actuate(&mut torques);
+        clock.lap(4);
+        self.world.apply_human();
+        clock.lap(5);
+        if let Some(c) = self.comparison.as_mut() {
+            c.before_step(&self.world, &torques);
+        }
+        before_physics(&self.world, &torques);
+        clock.lap(7);
+        let step_error = self.world.step().err().map(|e| e.to_string());
+        clock.lap(6);
+        let compare = self.comparison.as_mut().map(|c| c.after_step(&self.world));
+        clock.lap(7);
+        Ok(TickReport {
+            index,
+            errors,
+            seen,
+            torque_norms,
+            saturated,
+            compare,
+            step_error,
+            phases: clock.phases,
+        })
+    }
+
+    /// Every agent on its own sensors and inbox; their messages wait in `outgoing`.
+    fn step_agents(
+        &mut self,
+        sensors: &[crate::control::agent::LocalSensors],
+    ) -> Vec<DVector<f64>> {
+        self.outgoing.clear();
+        let mut torques = Vec::with_capacity(self.agents.len());
+        for (i, agent) in self.agents.iter_mut().enumerate() {
+            let out = agent.step(&sensors[i], self.bus.inbox(i));
+            torques.push(out.torques);
+            self.outgoing.push(out.message);
+        }
+        torques
+    }
+
+    /// Saturates and applies the torques; returns ‖τ_i‖ after saturation and whether a joint
+    /// of robot i was saturated.
+    fn actuate(&mut self, torques: &mut [DVector<f64>]) -> (Vec<f64>, Vec<bool>) {
+        self.world.clear_forces();
+        torques
+            .iter_mut()
+            .enumerate()
+            .map(|(i, tau)| {
+                let saturated = self.world.actuate(i, tau) > 0;
+                (tau.norm(), saturated)
+            })
+            .unzip()
+    }
+
+    /// The agents' estimates against the truth of the state their sensors saw.
+    fn compare_with_truth(&self) -> (EstimateErrors, Seen) {
+        let w = &self.world;
+        let (p_h, v_h) = w.human_point();
+        let seen = Seen {
+            time_s: w.time_s(),
+            p_h,
+            v_h,
+            human_force_norm: if self.human_enabled {
+                w.truth.human_wrench.fixed_rows::<3>(0).norm()
+            } else {
+                0.0
+            },
+            pi_true: w.human.parameters(w.time_s()),
+        };
+        (estimate_errors(w, &self.agents, self.leader), seen)
+    }
+}
+
+fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> EstimateErrors {
+    let t = &world.truth;
+    let n = agents.len();
+    let mean: Vec6 = t.grasp_wrenches.iter().sum::<Vec6>() / n as f64;
+    let mut tel: Vec<_> = agents.iter().map(|a| a.telemetry()).collect();
+    let chi_v = tel[leader].chi_v;
+    let mut e = EstimateErrors::default();
+    for (i, ti) in tel.iter().enumerate() {
+        let h_int = t.grasp_wrenches[i] - mean;
+        let hh = ti.human_wrench.unwrap_or_default();
+        e.human.push((hh - t.human_wrench).norm());
+        e.internal
+            .push(ti.internal_wrench.map_or(0.0, |w| (w - h_int).norm()));
+        let (full, parts) = match (ti.chi_v, chi_v) {
+            (Some(a), Some(b)) => (
+                chi_error(&a, &b),
+                std::array::from_fn(|d| (a[d] - b[d]).norm()),
+            ),
+            _ => (0.0, [0.0; 3]),
+        };
+        e.chi.push(full);
+        e.chi_parts.push(parts);
+        e.law.push(ti.law);
+        e.human_est.push(hh);
+        e.internal_true.push(h_int);
+        e.velocity_limited.push(ti.velocity_limited);
+    }
+    e.leader = tel.swap_remove(leader);
+    e
+}
+
+/// Accumulates the wall time of each phase of one tick.
+struct PhaseClock {
+    last: Instant,
+    phases: [Duration; 8],
+}
+
+impl PhaseClock {
+    fn start() -> PhaseClock {
+        PhaseClock {
+            last: Instant::now(),
+            phases: [Duration::ZERO; 8],
+        }
+    }
+
+    /// Adds the time since the previous lap to phase `k`.
+    fn lap(&mut self, k: usize) {
+        let now = Instant::now();
+        self.phases[k] += now - self.last;
+        self.last = now;
+    }
+}
