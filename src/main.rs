@@ -54,6 +54,14 @@ enum Command {
         /// Replace the files of a non-empty output directory.
         #[arg(long)]
         force: bool,
+        /// Where the points run: `local` (this machine's cores) or `ray` (one Ray task per
+        /// point, through the Python package: `python3 -m comanip sweep`, or $COMANIP_PYTHON).
+        #[arg(long, value_enum, default_value_t = Backend::Local)]
+        backend: Backend,
+        /// The Ray cluster for `--backend ray` (e.g. `auto`, `ray://head:10001`; default: join
+        /// the running one or start a local one).
+        #[arg(long)]
+        ray_address: Option<String>,
     },
     /// PNG figures like the paper's Figs. 7–16 from a run or a sweep directory.
     Report {
@@ -105,21 +113,12 @@ struct RunArgs {
     force: bool,
 }
 
-/// Refuses to write into a non-empty directory unless `force`; creates it otherwise.
 fn prepare_out_dir(dir: &Path, force: bool) -> anyhow::Result<()> {
-    if dir.exists() {
-        let non_empty = std::fs::read_dir(dir)
-            .with_context(|| format!("cannot read output directory {}", dir.display()))?
-            .next()
-            .is_some();
-        if non_empty && !force {
-            bail!(
-                "output directory {} is not empty; pass --force to replace its files or --out to choose another",
-                dir.display()
-            );
-        }
-    }
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+    comanip::record::prepare_out_dir(
+        dir,
+        force,
+        "pass --force to replace its files or --out to choose another",
+    )
 }
 
 fn main() {
@@ -147,35 +146,12 @@ fn real_main() -> anyhow::Result<()> {
             set,
             out,
             force,
-        } => {
-            let grid: Vec<comanip::sweep::GridAxis> = set_grid
-                .iter()
-                .map(|g| comanip::sweep::GridAxis::parse(g))
-                .collect::<anyhow::Result<_>>()?;
-            let name = Scene::load(&scene, &set)?.name;
-            let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-sweep")));
-            prepare_out_dir(&dir, force)?;
-            let results = comanip::sweep::run_sweep(&scene, &grid, &set, &dir)?;
-            comanip::outln!(
-                "{} points; table in {}",
-                results.len(),
-                dir.join("sweep.csv").display()
-            );
-            let failed: Vec<String> = results
-                .iter()
-                .filter(|(_, s)| s.status != "completed")
-                .map(|(p, s)| format!("{} ({})", p.join(" "), s.status))
-                .collect();
-            if !failed.is_empty() {
-                bail!(
-                    "{} of {} points did not complete: {}",
-                    failed.len(),
-                    results.len(),
-                    failed.join(", ")
-                );
-            }
-            Ok(())
-        }
+            backend,
+            ray_address,
+        } => match backend {
+            Backend::Local => sweep_command(&scene, &set_grid, &set, out, force),
+            Backend::Ray => sweep_on_ray(&scene, &set_grid, &set, out, force, ray_address),
+        },
         Command::Report { dir, out } => {
             for f in comanip::record::report::report(&dir, out.as_deref())? {
                 comanip::outln!("wrote {}", f.display());
@@ -201,6 +177,100 @@ fn real_main() -> anyhow::Result<()> {
             set,
         } => comanip::bench::run_bench(&scene, seconds, &teams, record, &set),
     }
+}
+
+/// `comanip sweep` on this machine's cores.
+fn sweep_command(
+    scene: &Path,
+    set_grid: &[String],
+    set: &[String],
+    out: Option<PathBuf>,
+    force: bool,
+) -> anyhow::Result<()> {
+    let grid: Vec<comanip::sweep::GridAxis> = set_grid
+        .iter()
+        .map(|g| comanip::sweep::GridAxis::parse(g))
+        .collect::<anyhow::Result<_>>()?;
+    let name = Scene::load(scene, set)?.name;
+    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-sweep")));
+    prepare_out_dir(&dir, force)?;
+    let results = comanip::sweep::run_sweep(scene, &grid, set, &dir)?;
+    comanip::outln!(
+        "{} points; table in {}",
+        results.len(),
+        dir.join("sweep.csv").display()
+    );
+    let failed: Vec<String> = results
+        .iter()
+        .filter(|(_, s)| s.status != "completed")
+        .map(|(p, s)| format!("{} ({})", p.join(" "), s.status))
+        .collect();
+    if !failed.is_empty() {
+        bail!(
+            "{} of {} points did not complete: {}",
+            failed.len(),
+            results.len(),
+            failed.join(", ")
+        );
+    }
+    Ok(())
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    Local,
+    Ray,
+}
+
+/// `comanip sweep --backend ray`: the Python package's sweep (`python3 -m comanip sweep`),
+/// where Ray lives; the same arguments, the same `sweep.csv`.
+fn sweep_on_ray(
+    scene: &Path,
+    grid: &[String],
+    set: &[String],
+    out: Option<PathBuf>,
+    force: bool,
+    ray_address: Option<String>,
+) -> anyhow::Result<()> {
+    let python = std::env::var("COMANIP_PYTHON").unwrap_or_else(|_| "python3".into());
+    let found = std::process::Command::new(&python)
+        .args(["-c", "import comanip, ray"])
+        .output()
+        .with_context(|| {
+            format!("--backend ray runs {python} (set COMANIP_PYTHON to choose one)")
+        })?;
+    if !found.status.success() {
+        bail!(
+            "--backend ray needs the Python package and Ray in {python}: pip install ./python \
+             ray (or set COMANIP_PYTHON); it said: {}",
+            String::from_utf8_lossy(&found.stderr).trim()
+        );
+    }
+    let mut cmd = std::process::Command::new(&python);
+    cmd.args(["-m", "comanip", "sweep"]).arg(scene);
+    for g in grid {
+        cmd.arg("--set-grid").arg(g);
+    }
+    for o in set {
+        cmd.arg("--set").arg(o);
+    }
+    if let Some(o) = out {
+        cmd.arg("--out").arg(o);
+    }
+    if force {
+        cmd.arg("--force");
+    }
+    cmd.args(["--backend", "ray"]);
+    if let Some(a) = ray_address {
+        cmd.args(["--ray-address", &a]);
+    }
+    let status = cmd
+        .status()
+        .with_context(|| format!("running {python} -m comanip"))?;
+    if !status.success() {
+        bail!("the Ray sweep failed ({status})");
+    }
+    Ok(())
 }
 
 fn run_command(args: RunArgs, realtime: bool, compare: bool) -> anyhow::Result<()> {

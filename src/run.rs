@@ -191,11 +191,26 @@ fn record(
 /// summary; a numerical failure is reported in it (status `failed`) after the recording is
 /// closed.
 pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summary, RunError> {
+    run_with_sinks(scene, outputs, opts, vec![])
+}
+
+/// [`run`], also recording every tick into `extra` sinks (after the files'; each is told the
+/// signal names first).
+pub fn run_with_sinks(
+    scene: &Scene,
+    outputs: &Outputs,
+    opts: &RunOptions,
+    extra: Vec<Box<dyn Sink>>,
+) -> Result<Summary, RunError> {
     let mut sim = Simulation::new(scene, opts.compare)?;
     let initial = sim.world.object_pose().translation.vector;
     let mut extras = initial_extras(scene, &sim);
     let names = Row::signal_names(&sim.world, &extras, &initial);
     let mut sinks = open_sinks(scene, &sim, outputs, &names)?;
+    for mut s in extra {
+        s.start(&names);
+        sinks.push(s);
+    }
     let mut summary = SummaryBuilder::new(scene, &sim.world);
     let ticks = scene.ticks();
     let bar = progress_bar(opts.progress, ticks);
@@ -271,8 +286,10 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
         realtime: pacer.map(Pacer::stats),
     };
     let summary = summary.finish(ending, scene, &sim);
-    let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
-    std::fs::write(&outputs.summary, json + "\n").map_err(io_error(&outputs.summary))?;
+    if let Some(path) = &outputs.summary {
+        let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
+        std::fs::write(path, json + "\n").map_err(io_error(path))?;
+    }
     Ok(summary)
 }
 

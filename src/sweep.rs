@@ -76,14 +76,23 @@ fn folder_name(point: &[String]) -> String {
         .collect()
 }
 
-/// Runs every point; returns (point, summary) in grid order. Every point's scene is checked
-/// before any runs, so a bad value fails fast with its key.
-pub fn run_sweep(
+/// One point of a sweep: its overrides (`key=value`, grid order), its checked scene and its
+/// output folder.
+#[derive(Clone, Debug)]
+pub struct SweepPoint {
+    pub overrides: Vec<String>,
+    pub scene: Scene,
+    pub dir: PathBuf,
+}
+
+/// Checks the grid and every point's scene completely, reachability of the grasps included
+/// (building its world), before anything runs, so a bad value fails fast with its key.
+pub fn prepare(
     scene: &Path,
     grid: &[GridAxis],
     set: &[String],
     out: &Path,
-) -> anyhow::Result<Vec<(Vec<String>, Summary)>> {
+) -> anyhow::Result<Vec<SweepPoint>> {
     for (k, axis) in grid.iter().enumerate() {
         if grid[..k].iter().any(|a| a.key == axis.key) {
             bail!(
@@ -92,10 +101,7 @@ pub fn run_sweep(
             );
         }
     }
-    let pts = points(grid);
-    // Every point is checked completely before any runs, reachability of the grasps included
-    // (building its world), so a bad value fails fast with its key.
-    let scenes: Vec<(Vec<String>, Scene, PathBuf)> = pts
+    points(grid)
         .into_iter()
         .map(|p| {
             let mut o = set.to_vec();
@@ -104,85 +110,102 @@ pub fn run_sweep(
             crate::world::World::build(&s)
                 .with_context(|| format!("sweep point {}", p.join(" ")))?;
             let dir = out.join(folder_name(&p));
-            Ok((p, s, dir))
+            Ok(SweepPoint {
+                overrides: p,
+                scene: s,
+                dir,
+            })
         })
-        .collect::<anyhow::Result<_>>()?;
-    let results: Vec<anyhow::Result<(Vec<String>, Summary)>> = scenes
+        .collect()
+}
+
+/// Runs one point into its folder.
+pub fn run_point(p: &SweepPoint) -> anyhow::Result<Summary> {
+    std::fs::create_dir_all(&p.dir)
+        .with_context(|| format!("cannot create {}", p.dir.display()))?;
+    let outputs = Outputs::new(&p.dir, p.scene.record.rrd, p.scene.record.metrics);
+    let summary = run(&p.scene, &outputs, &RunOptions::default())?;
+    eprintln!(
+        "{}: {} ({:.1}× real time)",
+        p.overrides.join(" "),
+        summary.status,
+        summary.real_time_factor
+    );
+    Ok(summary)
+}
+
+/// Runs every point; returns (point, summary) in grid order and writes `out/sweep.csv`.
+pub fn run_sweep(
+    scene: &Path,
+    grid: &[GridAxis],
+    set: &[String],
+    out: &Path,
+) -> anyhow::Result<Vec<(Vec<String>, Summary)>> {
+    let pts = prepare(scene, grid, set, out)?;
+    let results: Vec<(Vec<String>, Summary)> = pts
         .into_par_iter()
-        .map(|(p, s, dir)| {
-            std::fs::create_dir_all(&dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-            let outputs = Outputs::new(&dir, s.record.rrd, s.record.metrics);
-            let summary = run(&s, &outputs, &RunOptions::default())?;
-            eprintln!(
-                "{}: {} ({:.1}× real time)",
-                p.join(" "),
-                summary.status,
-                summary.real_time_factor
-            );
-            Ok((p, summary))
-        })
+        .map(|p| Ok((p.overrides.clone(), run_point(&p)?)))
+        .collect::<anyhow::Result<_>>()?;
+    let keys: Vec<String> = grid.iter().map(|a| a.key.clone()).collect();
+    let rows: Vec<(Vec<String>, serde_json::Value)> = results
+        .iter()
+        .map(|(p, s)| (p.clone(), serde_json::to_value(s).unwrap_or_default()))
         .collect();
-    let results: Vec<(Vec<String>, Summary)> =
-        results.into_iter().collect::<anyhow::Result<_>>()?;
-    write_table(&out.join("sweep.csv"), grid, &results)?;
+    let path = out.join("sweep.csv");
+    std::fs::write(&path, table_csv(&keys, &rows))
+        .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(results)
 }
 
-/// `sweep.csv`: the swept keys, the point's `status` and `error` (commas replaced by `;`), then
-/// every top-level number (or boolean, as 0/1) of the summary.
-fn write_table(
-    path: &Path,
-    grid: &[GridAxis],
-    results: &[(Vec<String>, Summary)],
-) -> anyhow::Result<()> {
-    let rows: Vec<serde_json::Map<String, serde_json::Value>> = results
+/// The table of a sweep, header first: the swept keys, each point's `status` and `error`
+/// (commas and line breaks replaced by `;`), then every top-level number (or boolean, as
+/// 0/1) of the summaries (the columns of the first summary that has numbers; a point without
+/// a summary, say a lost worker, has only its status and error).
+pub fn table(keys: &[String], results: &[(Vec<String>, serde_json::Value)]) -> Vec<Vec<String>> {
+    let columns: Vec<String> = results
         .iter()
-        .map(|(_, s)| match serde_json::to_value(s) {
-            Ok(serde_json::Value::Object(m)) => m,
-            _ => Default::default(),
-        })
-        .collect();
-    let columns: Vec<String> = rows
-        .first()
+        .filter_map(|(_, v)| v.as_object())
         .map(|m| {
             m.iter()
+                // `status` and `error` have their own columns, first.
+                .filter(|(k, _)| !matches!(k.as_str(), "status" | "error"))
                 .filter(|(_, v)| v.is_number() || v.is_boolean() || v.is_null())
                 .map(|(k, _)| k.clone())
-                .collect()
+                .collect::<Vec<_>>()
         })
+        .find(|c: &Vec<String>| c.len() > 2)
         .unwrap_or_default();
-    let mut text = grid
+    let header = keys
         .iter()
-        .map(|a| a.key.clone())
+        .cloned()
         .chain(["status".to_owned(), "error".to_owned()])
         .chain(columns.iter().cloned())
-        .collect::<Vec<_>>()
-        .join(",");
-    text.push('\n');
-    for ((point, summary), row) in results.iter().zip(&rows) {
+        .collect();
+    let mut rows = vec![header];
+    for (point, summary) in results {
+        let text = |k: &str| summary.get(k).and_then(|v| v.as_str()).unwrap_or("");
         let mut cells: Vec<String> = point
             .iter()
             .map(|kv| kv.split_once('=').map_or("", |x| x.1).to_owned())
             .collect();
-        cells.push(summary.status.clone());
-        // The error text in one cell: no field or row separators.
-        cells.push(
-            summary
-                .error
-                .as_deref()
-                .unwrap_or("")
-                .replace([',', '\n', '\r'], ";"),
-        );
+        cells.push(text("status").to_owned());
+        cells.push(text("error").replace([',', '\n', '\r'], ";"));
         for c in &columns {
-            cells.push(match row.get(c) {
+            cells.push(match summary.get(c) {
                 Some(serde_json::Value::Number(n)) => n.to_string(),
                 Some(serde_json::Value::Bool(b)) => (*b as u8).to_string(),
                 _ => String::new(),
             });
         }
-        text.push_str(&cells.join(","));
-        text.push('\n');
+        rows.push(cells);
     }
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    rows
+}
+
+/// [`table`] as `sweep.csv` text.
+pub fn table_csv(keys: &[String], results: &[(Vec<String>, serde_json::Value)]) -> String {
+    table(keys, results)
+        .iter()
+        .map(|r| r.join(",") + "\n")
+        .collect()
 }

@@ -52,7 +52,8 @@ fn hold_scene_holds_still_for_20_s_and_its_recording_reads_back() {
     assert!(s.max_grasp_separation_m < 1e-4);
     // The three files, and the summary keys the issue names.
     let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&outputs.summary).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(outputs.summary.as_ref().unwrap()).unwrap())
+            .unwrap();
     for key in [
         "ticks",
         "sim_time_s",

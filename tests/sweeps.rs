@@ -159,3 +159,50 @@ fn heavier_virtual_object_moves_slower_with_less_effort() {
     println!("M_v,p → mean ‖ṗ_h‖ [m/s]: {speed:.4?}");
     assert!(speed[4] < 0.5 * speed[0] && speed[3] < speed[0]);
 }
+
+/// The sweep table (`sweep.csv`): one column per key, `status` and `error` once each and the
+/// error in its own column, and the same cells whether the summaries come as values or
+/// through their JSON text (as from a Ray worker: every f64 read back exactly).
+#[test]
+fn sweep_table_has_each_column_once_and_survives_json() {
+    use comanip::sweep::table;
+    let run = |o: &[&str]| {
+        let (s, _) = common::run_paper("sweep_table", o);
+        serde_json::to_value(&s).unwrap()
+    };
+    let ok = run(&["duration_s=0.2", "record.metrics=false"]);
+    let bad = run(&[
+        "duration_s=0.2",
+        "record.metrics=false",
+        "human.stiffness.x=[[0.0,1e9]]",
+    ]);
+    let keys = vec!["human.stiffness.x".to_string()];
+    let points = |a: &serde_json::Value, b: &serde_json::Value| {
+        vec![
+            (vec!["human.stiffness.x=50".to_string()], a.clone()),
+            (vec!["human.stiffness.x=1e9".to_string()], b.clone()),
+        ]
+    };
+    let t = table(&keys, &points(&ok, &bad));
+    let header = &t[0];
+    let mut unique = header.clone();
+    unique.sort();
+    unique.dedup();
+    println!("{} columns: {:?} …", header.len(), &header[..6]);
+    assert_eq!(unique.len(), header.len(), "a column twice in {header:?}");
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    assert_eq!(t[2][col("status")], "failed");
+    assert!(
+        t[2][col("error")].contains("diverged"),
+        "{:?}",
+        t[2][col("error")]
+    );
+    assert_eq!(t[1][col("error")], "");
+    let through_json = |v: &serde_json::Value| -> serde_json::Value {
+        serde_json::from_str(&serde_json::to_string(v).unwrap()).unwrap()
+    };
+    assert_eq!(
+        table(&keys, &points(&through_json(&ok), &through_json(&bad))),
+        t
+    );
+}

@@ -13,12 +13,29 @@ use std::path::{Path, PathBuf};
 
 pub use signals::Row;
 
+/// Refuses to write into a non-empty directory unless `force` (nothing the user had is
+/// replaced silently); creates it otherwise. `hint` ends the refusal (how to force or move).
+pub fn prepare_out_dir(dir: &Path, force: bool, hint: &str) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if dir.exists() {
+        let non_empty = std::fs::read_dir(dir)
+            .with_context(|| format!("cannot read output directory {}", dir.display()))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            anyhow::bail!("output directory {} is not empty; {hint}", dir.display());
+        }
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+}
+
 /// Output files of a run.
 pub struct Outputs {
     pub dir: PathBuf,
     pub rrd: Option<PathBuf>,
     pub metrics: Option<PathBuf>,
-    pub summary: PathBuf,
+    /// `summary.json` (`None`: the summary is only returned, e.g. to Python).
+    pub summary: Option<PathBuf>,
 }
 
 impl Outputs {
@@ -27,7 +44,18 @@ impl Outputs {
             dir: dir.to_owned(),
             rrd: rrd.then(|| dir.join("run.rrd")),
             metrics: metrics.then(|| dir.join("metrics.csv")),
-            summary: dir.join("summary.json"),
+            summary: Some(dir.join("summary.json")),
+        }
+    }
+
+    /// No files at all: the summary is returned and the signals go to the sinks given to
+    /// [`crate::run::run_with_sinks`].
+    pub fn none() -> Outputs {
+        Outputs {
+            dir: PathBuf::new(),
+            rrd: None,
+            metrics: None,
+            summary: None,
         }
     }
 }

@@ -9,6 +9,8 @@ use crate::world::World;
 /// A recorder of ticks. `record` gets the tick's signal row (named by the names the sink was
 /// created with) and the world after the step; an error ends the run as failed.
 pub trait Sink {
+    /// The signal names, in row order, before the first tick (for sinks made before them).
+    fn start(&mut self, _names: &[String]) {}
     fn record(&mut self, tick: u64, world: &World, row: &[f64]) -> Result<(), String>;
     /// Flushes and closes the output (also after a failure or an interruption).
     fn finish(self: Box<Self>) -> Result<(), String>;
@@ -74,5 +76,39 @@ impl Sink for RrdSink {
 
     fn finish(self: Box<Self>) -> Result<(), String> {
         self.writer.finish().map_err(|e| e.to_string())
+    }
+}
+
+/// The signals of a run in memory, column by column (`time_s` first, then the rows' names):
+/// what `metrics.csv` would hold, without a file.
+#[derive(Clone, Debug, Default)]
+pub struct MetricsTable {
+    pub names: Vec<String>,
+    pub columns: Vec<Vec<f64>>,
+}
+
+/// Fills a shared [`MetricsTable`].
+pub struct MemorySink(pub std::sync::Arc<std::sync::Mutex<MetricsTable>>);
+
+impl Sink for MemorySink {
+    fn start(&mut self, names: &[String]) {
+        let mut t = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        t.names = std::iter::once("time_s".to_owned())
+            .chain(names.iter().cloned())
+            .collect();
+        t.columns = vec![vec![]; t.names.len()];
+    }
+
+    fn record(&mut self, _tick: u64, world: &World, row: &[f64]) -> Result<(), String> {
+        let mut t = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let values = std::iter::once(world.time_s()).chain(row.iter().copied());
+        for (col, v) in t.columns.iter_mut().zip(values) {
+            col.push(v);
+        }
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), String> {
+        Ok(())
     }
 }

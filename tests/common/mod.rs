@@ -166,56 +166,71 @@ pub const RERUN_SDK: &str = "rerun-sdk[datafusion]==0.36.3";
 pub fn rerun_python() -> PathBuf {
     static READY: std::sync::OnceLock<Result<PathBuf, String>> = std::sync::OnceLock::new();
     READY
-        .get_or_init(provision_rerun_sdk)
+        .get_or_init(|| {
+            python_env(
+                "rerun-sdk-0.36.3",
+                &[RERUN_SDK],
+                "the tests read .rrd files back with it",
+            )
+        })
         .clone()
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn provision_rerun_sdk() -> Result<PathBuf, String> {
+/// Runs `cmd`; its output in the error when it fails.
+pub fn run_checked(cmd: &mut std::process::Command, what: &str) -> Result<(), String> {
+    let out = cmd
+        .output()
+        .map_err(|e| format!("{what}: could not start it ({e})"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{what} failed:\n{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        ))
+    }
+}
+
+/// The Python of a virtual environment `target/tmp/<name>` with `packages` (pinned pip
+/// requirements) installed: made on first use (`python3 -m venv` + pip), reused while its
+/// marker file lists the same packages. `why` says what the tests need them for.
+pub fn python_env(name: &str, packages: &[&str], why: &str) -> Result<PathBuf, String> {
     use std::process::Command;
-    let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rerun-sdk-0.36.3");
+    let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let python = venv.join("bin").join("python");
     // Written only after a complete install, so an interrupted one is redone.
     let marker = venv.join(".comanip-installed");
-    if std::fs::read_to_string(&marker).is_ok_and(|s| s.trim() == RERUN_SDK) {
+    let wanted = packages.join("\n");
+    if std::fs::read_to_string(&marker).is_ok_and(|s| s.trim() == wanted) {
         return Ok(python);
     }
-    let run = |cmd: &mut Command, what: &str| -> Result<(), String> {
-        let out = cmd
-            .output()
-            .map_err(|e| format!("{what}: could not start it ({e})"))?;
-        if out.status.success() {
-            Ok(())
-        } else {
-            Err(format!(
-                "{what} failed:\n{}{}",
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
-            ))
-        }
-    };
     eprintln!(
-        "provisioning {RERUN_SDK} into {} (first test run only; ~1 GB from PyPI)",
+        "provisioning {} into {} (first test run only; from PyPI)",
+        packages.join(" "),
         venv.display()
     );
     let _ = std::fs::remove_dir_all(&venv);
-    run(
+    run_checked(
         Command::new("python3").args(["-m", "venv"]).arg(&venv),
         "python3 -m venv (the tests need Python 3 with its venv module)",
     )?;
-    run(
-        Command::new(&python).args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            RERUN_SDK,
-        ]),
+    run_checked(
+        Command::new(&python)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+            ])
+            .args(packages),
         &format!(
-            "pip install \"{RERUN_SDK}\" (the tests read .rrd files back with it; is PyPI reachable?)"
+            "pip install {} ({why}; is PyPI reachable?)",
+            packages.join(" ")
         ),
     )?;
-    std::fs::write(&marker, RERUN_SDK).map_err(|e| format!("{}: {e}", marker.display()))?;
+    std::fs::write(&marker, wanted).map_err(|e| format!("{}: {e}", marker.display()))?;
     Ok(python)
 }

@@ -1,0 +1,239 @@
+//! `comanip._comanip`: the Rust core behind the Python package (`python/comanip/`).
+//!
+//! Thin on purpose: every function takes what the CLI takes (a scene path or text, `key=value`
+//! overrides in `--set` syntax) and returns plain data (JSON text, names, little-endian f64
+//! bytes); the Python side turns them into dicts and numpy arrays, and drives Ray. Runs
+//! release the GIL, so Python threads simulate in parallel; a run polls for Ctrl-C every
+//! 50 ms and stops at the next tick, its files closed, before `KeyboardInterrupt` is raised.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use comanip::record::Outputs;
+use comanip::record::sink::{MemorySink, MetricsTable, Sink};
+use comanip::run::{RunOptions, run_with_sinks};
+use comanip::scene::Scene;
+use pyo3::exceptions::{PyOSError, PyRuntimeError};
+use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+
+pyo3::create_exception!(
+    _comanip,
+    SceneError,
+    pyo3::exceptions::PyValueError,
+    "A scene that does not load or validate: the message names the file, the key and what was expected, as the CLI's does."
+);
+
+fn scene_error(e: impl std::fmt::Display) -> PyErr {
+    SceneError::new_err(e.to_string())
+}
+
+/// Loads and validates a scene the way `comanip check` does (every grasp reachable).
+fn load_checked(scene: &Path, overrides: &[String]) -> PyResult<Scene> {
+    let s = Scene::load(scene, overrides).map_err(scene_error)?;
+    comanip::world::World::build(&s).map_err(scene_error)?;
+    Ok(s)
+}
+
+/// The resolved scene as JSON (all defaults filled in); raises `SceneError`.
+#[pyfunction]
+fn check(scene: PathBuf, overrides: Vec<String>) -> PyResult<String> {
+    let s = load_checked(&scene, &overrides)?;
+    serde_json::to_string(&s).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// Runs `f` on a thread of its own with the GIL released, polling for Ctrl-C; on an
+/// interrupt sets `stop`, waits for `f` to end (a run ends at its next tick), and raises.
+fn detached<T: Send + 'static>(
+    py: Python<'_>,
+    stop: Arc<AtomicBool>,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> PyResult<T> {
+    let handle = std::thread::spawn(f);
+    loop {
+        let finished = py.detach(|| {
+            for _ in 0..50 {
+                if handle.is_finished() {
+                    return true;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            false
+        });
+        if finished {
+            break;
+        }
+        if let Err(e) = py.check_signals() {
+            stop.store(true, Ordering::Relaxed);
+            let _ = py.detach(|| handle.join());
+            return Err(e);
+        }
+    }
+    handle
+        .join()
+        .map_err(|_| PyRuntimeError::new_err("the simulation thread panicked"))
+}
+
+/// Runs a scene. Returns (summary JSON, the metrics' column names, each column as little-endian
+/// f64 bytes). With `out`, writes `summary.json`, and `metrics.csv`/`run.rrd` as the scene's
+/// `record` asks (with `record` false: neither); `force` replaces a non-empty `out`.
+#[pyfunction]
+#[pyo3(signature = (scene, overrides, out=None, record=true, force=false))]
+fn run(
+    py: Python<'_>,
+    scene: PathBuf,
+    overrides: Vec<String>,
+    out: Option<PathBuf>,
+    record: bool,
+    force: bool,
+) -> PyResult<(String, Vec<String>, Vec<Py<PyBytes>>)> {
+    let s = Scene::load(&scene, &overrides).map_err(scene_error)?;
+    let outputs = match &out {
+        Some(dir) => {
+            comanip::record::prepare_out_dir(
+                dir,
+                force,
+                "pass force=True to replace its files or out= to choose another",
+            )
+            .map_err(|e| PyOSError::new_err(format!("{e:#}")))?;
+            Outputs::new(dir, record && s.record.rrd, record && s.record.metrics)
+        }
+        None => Outputs::none(),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let opts = RunOptions {
+        stop: Some(stop.clone()),
+        ..RunOptions::default()
+    };
+    let table = Arc::new(Mutex::new(MetricsTable::default()));
+    let shared = table.clone();
+    let result = detached(py, stop, move || {
+        let sink: Box<dyn Sink> = Box::new(MemorySink(shared));
+        run_with_sinks(&s, &outputs, &opts, vec![sink]).map_err(|e| e.to_string())
+    })?;
+    let summary = result.map_err(scene_error)?;
+    let json =
+        serde_json::to_string(&summary).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let table = std::mem::take(&mut *table.lock().unwrap_or_else(|e| e.into_inner()));
+    let columns = table
+        .columns
+        .iter()
+        .map(|c| {
+            let bytes: Vec<u8> = c.iter().flat_map(|v| v.to_le_bytes()).collect();
+            PyBytes::new(py, &bytes).unbind()
+        })
+        .collect();
+    if summary.status == "interrupted" {
+        py.check_signals()?;
+    }
+    Ok((json, table.names, columns))
+}
+
+/// The points of a sweep, every one checked before any runs (as `comanip sweep` does):
+/// a list of (overrides of the point, its output folder). Raises `SceneError`.
+#[pyfunction]
+fn sweep_points(
+    scene: PathBuf,
+    grid: Vec<(String, Vec<String>)>,
+    overrides: Vec<String>,
+    out: PathBuf,
+) -> PyResult<Vec<(Vec<String>, PathBuf)>> {
+    let axes = grid_axes(grid);
+    let pts = comanip::sweep::prepare(&scene, &axes, &overrides, &out)
+        .map_err(|e| scene_error(format!("{e:#}")))?;
+    Ok(pts.into_iter().map(|p| (p.overrides, p.dir)).collect())
+}
+
+/// Runs a whole sweep on this machine's cores (rayon, as `comanip sweep`), the GIL released;
+/// writes `out/sweep.csv` and returns its rows, header first.
+#[pyfunction]
+fn sweep_local(
+    py: Python<'_>,
+    scene: PathBuf,
+    grid: Vec<(String, Vec<String>)>,
+    overrides: Vec<String>,
+    out: PathBuf,
+) -> PyResult<Vec<Vec<String>>> {
+    let axes = grid_axes(grid);
+    let keys: Vec<String> = axes.iter().map(|a| a.key.clone()).collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let results = detached(py, stop, move || {
+        comanip::sweep::run_sweep(&scene, &axes, &overrides, &out).map_err(|e| format!("{e:#}"))
+    })?
+    .map_err(scene_error)?;
+    let rows: Vec<(Vec<String>, serde_json::Value)> = results
+        .into_iter()
+        .map(|(p, s)| (p, serde_json::to_value(&s).unwrap_or_default()))
+        .collect();
+    Ok(comanip::sweep::table(&keys, &rows))
+}
+
+fn grid_axes(grid: Vec<(String, Vec<String>)>) -> Vec<comanip::sweep::GridAxis> {
+    grid.into_iter()
+        .map(|(key, values)| comanip::sweep::GridAxis { key, values })
+        .collect()
+}
+
+/// Runs one sweep point into its folder: the scene from its text (so that a worker on another
+/// machine needs no copy of the file; `file` names it in messages, relative paths resolve
+/// against `base_dir`). Returns the summary JSON.
+#[pyfunction]
+fn run_point(
+    py: Python<'_>,
+    text: String,
+    file: String,
+    base_dir: PathBuf,
+    overrides: Vec<String>,
+    dir: PathBuf,
+) -> PyResult<String> {
+    let name = Path::new(&file)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
+    let scene =
+        Scene::from_toml_str(&text, &file, &name, base_dir, &overrides).map_err(scene_error)?;
+    let point = comanip::sweep::SweepPoint {
+        overrides,
+        scene,
+        dir,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let summary = detached(py, stop, move || {
+        comanip::sweep::run_point(&point).map_err(|e| format!("{e:#}"))
+    })?
+    .map_err(PyRuntimeError::new_err)?;
+    serde_json::to_string(&summary).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// The sweep table, header first, from (point overrides, summary JSON or None) in grid
+/// order: the rows of the CLI's `sweep.csv`, cell for cell.
+#[pyfunction]
+fn sweep_table(
+    keys: Vec<String>,
+    results: Vec<(Vec<String>, String)>,
+) -> PyResult<Vec<Vec<String>>> {
+    let rows: Vec<(Vec<String>, serde_json::Value)> = results
+        .into_iter()
+        .map(|(p, json)| {
+            serde_json::from_str(&json)
+                .map(|v| (p, v))
+                .map_err(|e| PyRuntimeError::new_err(format!("summary JSON: {e}")))
+        })
+        .collect::<PyResult<_>>()?;
+    Ok(comanip::sweep::table(&keys, &rows))
+}
+
+#[pymodule]
+fn _comanip(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("SceneError", m.py().get_type::<SceneError>())?;
+    m.add_function(wrap_pyfunction!(check, m)?)?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_points, m)?)?;
+    m.add_function(wrap_pyfunction!(run_point, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_local, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
