@@ -49,7 +49,7 @@ pub fn run_bench(
         let dir = tempdir(n)?;
         let outputs = Outputs::new(&dir, record, record);
         let summary = run(&scene, &outputs, &RunOptions::default())?;
-        if summary.status != "completed" {
+        if summary.status != crate::run::RunStatus::Completed {
             anyhow::bail!(
                 "N = {n}: run {}: {}",
                 summary.status,
@@ -106,7 +106,7 @@ fn bench_care() {
         crate::math::Vec3::new(0.0, 0.0, 0.94),
     );
     let spec = crate::scene::TrajectorySpec {
-        kind: "circle".into(),
+        kind: crate::scene::TrajectoryKind::Circle,
         ..Default::default()
     };
     let reference = Reference::from_spec(&spec, &crate::math::Iso3::identity());

@@ -11,6 +11,7 @@
 
 pub mod analytic;
 pub mod bench;
+pub mod choice;
 pub mod control;
 pub mod math;
 pub mod model;

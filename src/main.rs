@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
 
 use comanip::record::Outputs;
-use comanip::run::{RunOptions, run};
+use comanip::run::{RunOptions, RunStatus, run};
 use comanip::scene::Scene;
 
 #[derive(Parser)]
@@ -202,7 +202,7 @@ fn sweep_command(
     );
     let failed: Vec<String> = results
         .iter()
-        .filter(|(_, s)| s.status != "completed")
+        .filter(|(_, s)| s.status != RunStatus::Completed)
         .map(|(p, s)| format!("{} ({})", p.join(" "), s.status))
         .collect();
     if !failed.is_empty() {
@@ -328,12 +328,12 @@ fn run_command(args: RunArgs, realtime: bool, compare: bool) -> anyhow::Result<(
             c.compare_internal_rms_N
         );
     }
-    match s.status.as_str() {
-        "failed" => bail!("run failed: {}", s.error.unwrap_or_default()),
-        "interrupted" => bail!(
+    match s.status {
+        RunStatus::Failed => bail!("run failed: {}", s.error.unwrap_or_default()),
+        RunStatus::Interrupted => bail!(
             "run interrupted at t = {:.3} s; outputs are readable",
             s.sim_time_s
         ),
-        _ => Ok(()),
+        RunStatus::Completed => Ok(()),
     }
 }

@@ -19,7 +19,8 @@ pub use crate::sim::health::{
 };
 use crate::sim::summary::{Ending, SummaryBuilder};
 pub use crate::sim::summary::{
-    PhaseTimes, RealtimeStats, Summary, human_params_rel_error, human_params_rel_error_xy,
+    PhaseTimes, RealtimeStats, RunStatus, Summary, human_params_rel_error,
+    human_params_rel_error_xy,
 };
 use crate::sim::{Simulation, TickReport, health};
 
@@ -62,14 +63,12 @@ fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
         ..TickExtras::default()
     };
     extras.set_estimates(n);
-    if scene.team.low_level == "adaptive" {
+    if scene.team.low_level == crate::scene::LowLevelLaw::Adaptive {
         extras.law = vec![Some(Default::default()); n];
     }
-    if let Some(l) = sim.agents[sim.leader]
-        .telemetry()
-        .leader
-        .or_else(|| (scene.team.leader_layer == "shared_control").then(Default::default))
-    {
+    if let Some(l) = sim.agents[sim.leader].telemetry().leader.or_else(|| {
+        (scene.team.leader_layer == crate::scene::LeaderLayer::SharedControl).then(Default::default)
+    }) {
         extras.leader = Some((l, sim.world.human.parameters(0.0), Default::default()));
     }
     if sim.comparison().is_some() {
@@ -147,13 +146,13 @@ impl Pacer {
 
 /// The run's end so far: `completed` until a tick fails or the run is stopped.
 struct Outcome {
-    status: &'static str,
+    status: RunStatus,
     error: Option<String>,
 }
 
 impl Outcome {
     fn fail(&mut self, e: String) {
-        self.status = "failed";
+        self.status = RunStatus::Failed;
         self.error = Some(e);
     }
 }
@@ -222,7 +221,7 @@ pub fn run_with_sinks(
     });
     let mut row = Row::new();
     let mut end = Outcome {
-        status: "completed",
+        status: RunStatus::Completed,
         error: None,
     };
     let wall0 = Instant::now();
@@ -233,7 +232,7 @@ pub fn run_with_sinks(
             .as_ref()
             .is_some_and(|s| s.load(Ordering::Relaxed))
         {
-            end.status = "interrupted";
+            end.status = RunStatus::Interrupted;
             break;
         }
         let t_start = Instant::now();

@@ -236,7 +236,7 @@ fn followers_track_the_leaders_circle_in_finite_time_on_a_line_of_six() {
     let g = Graph::new(n, &(1..n).map(|i| (i - 1, i)).collect::<Vec<_>>());
     let reference = Reference::from_spec(
         &TrajectorySpec {
-            kind: "circle".into(),
+            kind: comanip::scene::TrajectoryKind::Circle,
             ..Default::default()
         },
         &Iso3::identity(),

@@ -236,7 +236,7 @@ fn lqt_with_estimated_and_true_human_parameters_agree_after_t_c() {
 /// Steady state of the virtual object under the LQT alone (no switching), from x_r,d(0).
 fn lqt_run(w: &LqtWeights, mode: Feedforward, seconds: f64) -> (f64, f64) {
     let spec = TrajectorySpec {
-        kind: "circle".into(),
+        kind: comanip::scene::TrajectoryKind::Circle,
         ..Default::default()
     };
     let reference = Reference::from_spec(&spec, &Iso3::identity());
@@ -304,7 +304,7 @@ fn optimal_control_limits_and_stability_over_the_papers_sweeps() {
     assert!(e_h < 1e-6);
     // Closed-loop stability for every weight of the paper's sweeps (Figs. 11–16).
     let spec = TrajectorySpec {
-        kind: "circle".into(),
+        kind: comanip::scene::TrajectoryKind::Circle,
         ..Default::default()
     };
     let reference = Reference::from_spec(&spec, &Iso3::identity());
@@ -344,7 +344,7 @@ fn exosystem_feedforward_equals_the_backward_integration_of_eq_24() {
     // bounded solution, which the Sylvester equation gives in closed form: V w(t).
     let w = weights(2500.0, 0.1, 2.0, 50.0, 1.0);
     let spec = TrajectorySpec {
-        kind: "circle".into(),
+        kind: comanip::scene::TrajectoryKind::Circle,
         ..Default::default()
     };
     let reference = Reference::from_spec(&spec, &Iso3::identity());

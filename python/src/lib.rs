@@ -125,7 +125,7 @@ fn run(
             PyBytes::new(py, &bytes).unbind()
         })
         .collect();
-    if summary.status == "interrupted" {
+    if summary.status == comanip::run::RunStatus::Interrupted {
         py.check_signals()?;
     }
     Ok((json, table.names, columns))

@@ -33,7 +33,7 @@ pub struct CompareStats {
     pub min_rank_deficit: usize,
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 #[allow(non_snake_case)]
 pub struct CompareSummary {
     pub compare_force_rms_rel: f64,

@@ -35,6 +35,15 @@ use crate::model::kinematics::FrameState;
 use crate::model::regressor::{parameters, regressor_products};
 use crate::scene::Scene;
 
+crate::choice! {
+    /// Term c of (46) (`gains.external_share`): the measured share (h_i + θ_i − ^iĥ_h)/N, the
+    /// paper's, or (1/N)·the object's wrench for ẍ̂_v from its model.
+    pub enum ExternalShare {
+        Measured = "measured",
+        Model = "model",
+    }
+}
+
 /// x_a − x_b for poses as `[p; rotation vector]`: position difference and log map.
 pub fn pose_difference(a: &Vec6, b: &Vec6) -> Vec6 {
     let qa = crate::math::Quat::from_scaled_axis(a.fixed_rows::<3>(3).into_owned());
@@ -200,7 +209,7 @@ impl AdaptiveLaw {
             c_filter_s: g.external_share_filter_s,
             human_share: Vec6::zeros(),
             human_filter_s: g.human_share_filter_s,
-            model_share: g.external_share == "model",
+            model_share: g.external_share == ExternalShare::Model,
         }
     }
 

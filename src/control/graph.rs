@@ -5,6 +5,18 @@ use nalgebra::DMatrix;
 
 use crate::scene::GraphSpec;
 
+crate::choice! {
+    /// The communication graph's shape (`graph.topology`); `star`'s centre is the leader,
+    /// `edges` reads `graph.edges`.
+    pub enum Topology {
+        Line = "line",
+        Ring = "ring",
+        Star = "star",
+        Complete = "complete",
+        Edges = "edges",
+    }
+}
+
 /// Index of a robot in the team (0-based).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct RobotId(pub usize);
@@ -22,17 +34,17 @@ pub struct Graph {
 impl Graph {
     /// Builds the graph of a scene. Errors carry (key, message).
     pub fn from_spec(spec: &GraphSpec, n: usize, leader: usize) -> Result<Graph, (String, String)> {
-        let edges: Vec<(usize, usize)> = match spec.topology.as_str() {
-            "line" => (1..n).map(|i| (i - 1, i)).collect(),
-            "ring" => (0..n).map(|i| (i, (i + 1) % n)).collect(),
-            "star" => (0..n)
+        let edges: Vec<(usize, usize)> = match spec.topology {
+            Topology::Line => (1..n).map(|i| (i - 1, i)).collect(),
+            Topology::Ring => (0..n).map(|i| (i, (i + 1) % n)).collect(),
+            Topology::Star => (0..n)
                 .filter(|&i| i != leader)
                 .map(|i| (leader, i))
                 .collect(),
-            "complete" => (0..n)
+            Topology::Complete => (0..n)
                 .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
                 .collect(),
-            "edges" => {
+            Topology::Edges => {
                 let mut e = vec![];
                 for (k, &[a, b]) in spec.edges.iter().enumerate() {
                     if a < 1 || a > n || b < 1 || b > n {
@@ -48,20 +60,12 @@ impl Graph {
                 }
                 e
             }
-            other => {
-                return Err((
-                    "graph.topology".into(),
-                    format!(
-                        "expected one of \"line\", \"ring\", \"star\", \"complete\", \"edges\", found {other:?}"
-                    ),
-                ));
-            }
         };
-        if spec.topology != "edges" && !spec.edges.is_empty() {
+        if spec.topology != Topology::Edges && !spec.edges.is_empty() {
             return Err((
                 "graph.edges".into(),
                 format!(
-                    "edges are only read with topology = \"edges\" (topology is {:?})",
+                    "edges are only read with topology = \"edges\" (topology is \"{}\")",
                     spec.topology
                 ),
             ));
@@ -207,7 +211,7 @@ mod tests {
     #[test]
     fn disconnected_graph_is_reported_with_its_components() {
         let spec = GraphSpec {
-            topology: "edges".into(),
+            topology: Topology::Edges,
             edges: vec![[1, 2], [3, 4]],
             ..Default::default()
         };

@@ -170,11 +170,13 @@ fn axis_sylvester(
     Some(Matrix2x3::from_column_slice(v.as_slice()))
 }
 
-/// How v of (24) is computed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Feedforward {
-    Exosystem,
-    QuasiStatic,
+crate::choice! {
+    /// How v of (24) is computed (`gains.lqt_feedforward`): exactly from the exosystem of the
+    /// reference (the circle or a constant target), or quasi-statically.
+    pub enum Feedforward {
+        Exosystem = "exosystem",
+        QuasiStatic = "quasi_static",
+    }
 }
 
 /// One coordinate's solved LQT.

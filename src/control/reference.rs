@@ -5,6 +5,15 @@ use crate::control::trajectory_observer::Chi;
 use crate::math::{Iso3, Vec3, Vec6, rotation_log, stack};
 use crate::scene::TrajectorySpec;
 
+crate::choice! {
+    /// x_r,d's shape (`trajectory.kind`): stay at the initial pose, or a circle in the world's
+    /// xy plane at constant orientation.
+    pub enum TrajectoryKind {
+        Hold = "hold",
+        Circle = "circle",
+    }
+}
+
 #[derive(Clone, Debug)]
 pub enum Reference {
     /// Stay at a pose.
@@ -23,15 +32,15 @@ pub enum Reference {
 impl Reference {
     /// The reference of a scene; `initial` is Σ_h's pose at t = 0 (for `hold` and the orientation).
     pub fn from_spec(spec: &TrajectorySpec, initial: &Iso3) -> Reference {
-        match spec.kind.as_str() {
-            "circle" => Reference::Circle {
+        match spec.kind {
+            TrajectoryKind::Circle => Reference::Circle {
                 centre: Vec3::from(spec.centre_m),
                 radius: spec.radius_m,
                 period: spec.period_s,
                 orientation: rotation_log(&initial.rotation),
                 ramp: spec.ramp_s,
             },
-            _ => Reference::Hold { pose: *initial },
+            TrajectoryKind::Hold => Reference::Hold { pose: *initial },
         }
     }
 

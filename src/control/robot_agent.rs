@@ -16,7 +16,7 @@ use super::hold::HoldLaw;
 use super::reference::Reference;
 use super::shared_control::SharedControl;
 use super::tracking::TrackingLaw;
-use super::trajectory_observer::{Chi, LeaderLog, TrajectoryObserver, predict};
+use super::trajectory_observer::{Chi, FollowerObserver, LeaderLog, TrajectoryObserver, predict};
 use super::wrench_observer::WrenchObserver;
 use crate::math::Vec6;
 use crate::scene::Scene;
@@ -34,6 +34,25 @@ enum Role {
     Follower {
         estimate: FollowerEstimate,
     },
+}
+
+crate::choice! {
+    /// The low-level law every robot runs (`team.low_level`): hold its initial configuration,
+    /// track x_v in joint space, or the adaptive law (41)–(47).
+    pub enum LowLevelLaw {
+        Hold = "hold",
+        Track = "track",
+        Adaptive = "adaptive",
+    }
+}
+
+crate::choice! {
+    /// What the leader publishes as χ_v (`team.leader_layer`): the virtual object of the
+    /// shared-control layer (8)–(25), or x_v = x_r,d.
+    pub enum LeaderLayer {
+        SharedControl = "shared_control",
+        Reference = "reference",
+    }
 }
 
 /// How a follower estimates χ_v (`gains.follower_observer`).
@@ -91,7 +110,7 @@ impl RobotAgent {
         // What the leader publishes at t = 0, which every robot can compute: x_r,d(0) when the
         // leader publishes the reference, the object's pose at rest when it runs the virtual
         // object. Followers start from it; the relay's log holds it as χ_v of tick 0.
-        let start = if scene.team.leader_layer == "reference" {
+        let start = if scene.team.leader_layer == LeaderLayer::Reference {
             reference.chi(0.0)
         } else {
             [
@@ -100,34 +119,30 @@ impl RobotAgent {
                 crate::math::Vec6::zeros(),
             ]
         };
-        let low_level = match scene.team.low_level.as_str() {
-            "track" => LowLevel::Track(TrackingLaw::new(&setup)),
-            "adaptive" => LowLevel::Adaptive(Box::new(AdaptiveLaw::new(scene, &setup))),
-            _ => LowLevel::Hold(hold),
+        let low_level = match scene.team.low_level {
+            LowLevelLaw::Track => LowLevel::Track(TrackingLaw::new(&setup)),
+            LowLevelLaw::Adaptive => LowLevel::Adaptive(Box::new(AdaptiveLaw::new(scene, &setup))),
+            LowLevelLaw::Hold => LowLevel::Hold(hold),
         };
         let role = if setup.is_leader {
-            let shared = (scene.team.leader_layer == "shared_control").then(|| {
+            let shared = (scene.team.leader_layer == LeaderLayer::SharedControl).then(|| {
                 let x0 = crate::math::pose_vector(&initial);
                 Box::new(SharedControl::new(scene, reference.clone(), x0))
             });
             Role::Leader { reference, shared }
         } else {
             Role::Follower {
-                estimate: if g.follower_observer == "relay" {
-                    FollowerEstimate::Relay
-                } else {
-                    FollowerEstimate::FiniteTime(TrajectoryObserver::new(
-                        g.mu1,
-                        g.mu2,
-                        g.observer_bandwidth,
-                        start,
-                    ))
+                estimate: match g.follower_observer {
+                    FollowerObserver::Relay => FollowerEstimate::Relay,
+                    FollowerObserver::FiniteTime => FollowerEstimate::FiniteTime(
+                        TrajectoryObserver::new(g.mu1, g.mu2, g.observer_bandwidth, start),
+                    ),
                 },
             }
         };
         let k = setup.neighbours.len();
         RobotAgent {
-            log: (g.follower_observer == "relay")
+            log: (g.follower_observer == FollowerObserver::Relay)
                 .then(|| LeaderLog::new(start, setup.reference_horizon_ticks)),
             setup,
             low_level,
@@ -140,7 +155,7 @@ impl RobotAgent {
                     spec: scene.human.clone(),
                 }
             }),
-            track_reference: (scene.team.leader_layer == "reference")
+            track_reference: (scene.team.leader_layer == LeaderLayer::Reference)
                 .then(|| Reference::from_spec(&scene.trajectory, &initial)),
             own_history: std::collections::VecDeque::with_capacity(OWN_HISTORY),
             telemetry: Telemetry::default(),

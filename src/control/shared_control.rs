@@ -84,11 +84,7 @@ impl SharedControl {
             virt: VirtualObject::new(g.m_v, initial),
             reference,
             lqt: None,
-            mode: if g.lqt_feedforward == "quasi_static" {
-                Feedforward::QuasiStatic
-            } else {
-                Feedforward::Exosystem
-            },
+            mode: g.lqt_feedforward,
             tolerance: g.lqt_resolve_tolerance,
             oracle: g.lqt_true_human.then(|| crate::world::human::HumanModel {
                 spec: scene.human.clone(),

@@ -22,6 +22,15 @@
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
 use crate::control::care::solve_care;
+
+crate::choice! {
+    /// How the followers estimate χ_v (`gains.follower_observer`): the paper's finite-time
+    /// observer (39), or the synchronised relay ([`LeaderLog`]).
+    pub enum FollowerObserver {
+        FiniteTime = "finite_time",
+        Relay = "relay",
+    }
+}
 use crate::math::Vec6;
 
 /// Explicit-Euler substeps of the observer per tick.

@@ -12,6 +12,8 @@ use rerun::external::re_sdk_types::blueprint::archetypes::{PlotLegend, ScalarAxi
 use rerun::external::re_sdk_types::components::Range1D;
 use rerun::{Color, RecordingStream};
 
+use super::names::{self as n, per_robot as pr};
+
 /// One series of a plot: its entity (a `plots/…` signal), the name in the legend, its
 /// colour (a robot's colour in per-robot comparisons, else its axis's) and line width
 /// (estimates drawn wider than the truth they are compared with).
@@ -139,7 +141,7 @@ fn xyz(base: &str, what: &str) -> Vec<Series> {
 fn per_robot(n: usize, leader: usize, signal: &str) -> Vec<Series> {
     (0..n)
         .map(|i| Series {
-            entity: format!("plots/robot_{}/{signal}", i + 1),
+            entity: n::robot(i + 1, signal),
             name: robot_label(i, leader),
             color: Some(robot_color(i, leader)),
             width: Some(1.5),
@@ -165,8 +167,8 @@ pub fn layout(
     leader: usize,
     pi_true_range: Option<[(f64, f64); 3]>,
 ) -> Layout {
-    let has = |e: &str| scalar_names.iter().any(|n| n == e);
-    let lr = format!("plots/robot_{}", leader + 1);
+    let has = |e: &str| scalar_names.iter().any(|x| x == e);
+    let lr = leader + 1;
     let lead = robot_label(leader, leader);
     let every_robot = |title: &str, unit, signal| plot(title, unit, per_robot(n, leader, signal));
     let mut groups = vec![
@@ -174,30 +176,19 @@ pub fn layout(
             plot(
                 "object position",
                 "m",
-                xyz("plots/object/position", "p_o")
+                xyz(n::OBJECT_POSITION, "p_o")
                     .into_iter()
-                    .chain([s(
-                        "plots/object/displacement_m".into(),
-                        "distance from start",
-                    )])
+                    .chain([s(n::OBJECT_DISPLACEMENT.into(), "distance from start")])
                     .collect(),
             ),
-            plot(
-                "object velocity",
-                "m/s",
-                xyz("plots/object/velocity", "v_o"),
-            ),
+            plot("object velocity", "m/s", xyz(n::OBJECT_VELOCITY, "v_o")),
             plot(
                 "object angular velocity",
                 "rad/s",
-                xyz("plots/object/angular_velocity", "w_o"),
+                xyz(n::OBJECT_ANGULAR_VELOCITY, "w_o"),
             ),
-            plot("human force", "N", xyz("plots/human/force", "f_h")),
-            plot(
-                "human hand position",
-                "m",
-                xyz("plots/human/position", "p_h"),
-            ),
+            plot("human force", "N", xyz(n::HUMAN_FORCE, "f_h")),
+            plot("human hand position", "m", xyz(n::HUMAN_POSITION, "p_h")),
         ],
         vec![
             Plot {
@@ -205,19 +196,24 @@ pub fn layout(
                 ..every_robot(
                     "human wrench estimate error, every robot (Fig. 9; axis 0-10 N, the start-up peak clipped)",
                     "N",
-                    "human_wrench_est_error_N",
+                    pr::HUMAN_WRENCH_EST_ERROR,
                 )
             },
-            every_robot("internal wrench, every robot", "N", "internal_wrench_N"),
+            every_robot("internal wrench, every robot", "N", pr::INTERNAL_WRENCH),
             plot(
                 &format!("{lead}: grasp force and human force estimate"),
                 "N",
                 pairs(
                     ["fx", "fy", "fz"],
-                    |c| (format!("{lr}/grasp_wrench/{c}"), format!("grasp {c}")),
                     |c| {
                         (
-                            format!("{lr}/human_wrench_est/{c}"),
+                            n::axis(&n::robot(lr, pr::GRASP_WRENCH), c),
+                            format!("grasp {c}"),
+                        )
+                    },
+                    |c| {
+                        (
+                            n::axis(&n::robot(lr, pr::HUMAN_WRENCH_EST), c),
                             format!("h_h estimate {c}"),
                         )
                     },
@@ -231,39 +227,39 @@ pub fn layout(
                     .enumerate()
                     .map(|(k, c)| {
                         axis_series(
-                            format!("{lr}/grasp_wrench/{c}"),
+                            n::axis(&n::robot(lr, pr::GRASP_WRENCH), c),
                             format!("grasp {c}"),
                             k,
                             1.5,
                         )
                     })
-                    .chain([s(format!("{lr}/torque_norm"), "|tau|")])
+                    .chain([s(n::robot(lr, pr::TORQUE_NORM), "|tau|")])
                     .collect(),
             ),
         ],
         vec![
-            every_robot("grasp separation, every robot", "m", "grasp_separation_m"),
-            every_robot("grasp rotation, every robot", "rad", "grasp_rotation_rad"),
+            every_robot("grasp separation, every robot", "m", pr::GRASP_SEPARATION),
+            every_robot("grasp rotation, every robot", "rad", pr::GRASP_ROTATION),
             plot(
                 "Newton–Euler residual on the object, force",
                 "N",
-                vec![s("plots/newton/residual_force_N".into(), "force")],
+                vec![s(n::NEWTON_FORCE.into(), "force")],
             ),
             plot(
                 "Newton–Euler residual on the object, moment",
                 "N·m",
-                vec![s("plots/newton/residual_moment_Nm".into(), "moment")],
+                vec![s(n::NEWTON_MOMENT.into(), "moment")],
             ),
         ],
     ];
-    if has("plots/leader/x_v/x") {
+    if has(&n::axis(n::LEADER_X_V, "x")) {
         groups.push(vec![plot(
             "x_v and x_r,d (Fig. 8)",
             "m",
             pairs(
                 ["x", "y", "z"],
-                |a| (format!("plots/leader/x_v/{a}"), format!("x_v {a}")),
-                |a| (format!("plots/leader/x_rd/{a}"), format!("x_r,d {a}")),
+                |a| (n::axis(n::LEADER_X_V, a), format!("x_v {a}")),
+                |a| (n::axis(n::LEADER_X_RD, a), format!("x_r,d {a}")),
             ),
         )]);
         const GROUPS: [(&str, &str, &str); 3] = [
@@ -279,13 +275,13 @@ pub fn layout(
                     ["x", "y", "z"],
                     |a| {
                         (
-                            format!("plots/leader/pi_hat/{key}_{a}"),
+                            n::axis(n::LEADER_PI_HAT, &format!("{key}_{a}")),
                             format!("{key}_{a} estimate"),
                         )
                     },
                     |a| {
                         (
-                            format!("plots/leader/pi_true/{key}_{a}"),
+                            n::axis(n::LEADER_PI_TRUE, &format!("{key}_{a}")),
                             format!("{key}_{a} true"),
                         )
                     },

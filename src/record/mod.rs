@@ -2,6 +2,7 @@
 //! per tick, the same scalar series as `plots/…` in the `.rrd`) and `summary.json`.
 
 pub mod blueprint;
+pub mod names;
 pub mod report;
 pub mod rrd;
 pub mod signals;

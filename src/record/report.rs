@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use plotters::prelude::*;
 
+use super::names::{self, per_robot};
+
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
@@ -193,7 +195,7 @@ fn norm3(t: &Table, base: &str) -> Option<Vec<f64>> {
 fn robot_lines<'a>(table: &'a Table, t: &'a [f64], what: &str) -> Vec<Line<'a>> {
     (1..=robots(table))
         .filter_map(|r| {
-            table.get(&format!("plots/robot_{r}/{what}")).map(|v| Line {
+            table.get(&names::robot(r, what)).map(|v| Line {
                 label: format!("robot {r}"),
                 t,
                 v: v.to_vec(),
@@ -206,18 +208,18 @@ fn robot_lines<'a>(table: &'a Table, t: &'a [f64], what: &str) -> Vec<Line<'a>> 
 
 fn robots(t: &Table) -> usize {
     (1..)
-        .take_while(|r| t.get(&format!("plots/robot_{r}/torque_norm")).is_some())
+        .take_while(|r| t.get(&names::robot(*r, per_robot::TORQUE_NORM)).is_some())
         .count()
 }
 
 /// Figures of one run directory; returns the files written.
 pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let table = Table::read(&run.join("metrics.csv"))?;
-    let summary: serde_json::Value = std::fs::read_to_string(run.join("summary.json"))
+    // A run without its summary (or one written by another version) is drawn without t_c.
+    let summary: Option<crate::run::Summary> = std::fs::read_to_string(run.join("summary.json"))
         .ok()
-        .and_then(|s| serde_json::from_str(&s).ok())
-        .unwrap_or_default();
-    let t_c = summary.get("t_confidence_s").and_then(|v| v.as_f64());
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let t_c = summary.and_then(|s| s.t_confidence_s);
     let t = table.get("time_s").context("metrics.csv has no time_s")?;
     let span = (
         t.first().copied().unwrap_or(0.0),
@@ -241,7 +243,10 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let axes = ["x", "y", "z"];
 
     // Fig. 7: the human parameters and their estimates, with t_c.
-    if table.get("plots/leader/pi_hat/k_x").is_some() {
+    if table
+        .get(&names::axis(names::LEADER_PI_HAT, "k_x"))
+        .is_some()
+    {
         figure("fig07_human_parameters.png", 3, &|a| {
             for (row, (what, unit)) in [
                 ("d", "d_h [N·s/m]"),
@@ -253,8 +258,10 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
             {
                 let mut lines = vec![];
                 for (k, ax) in axes.iter().enumerate() {
-                    for (est, dashed) in [("pi_true", false), ("pi_hat", true)] {
-                        if let Some(v) = col(&format!("plots/leader/{est}/{what}_{ax}")) {
+                    for (est, dashed) in
+                        [(names::LEADER_PI_TRUE, false), (names::LEADER_PI_HAT, true)]
+                    {
+                        if let Some(v) = col(&names::axis(est, &format!("{what}_{ax}"))) {
                             lines.push(Line {
                                 label: format!(
                                     "{what}_{ax} {}",
@@ -285,9 +292,9 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         for (k, ax) in axes.iter().enumerate() {
             let mut lines = vec![];
             for (name, label, c, dashed) in [
-                ("plots/human/position", "object (Σ_h)", 0, false),
-                ("plots/leader/x_v", "x_v", 1, false),
-                ("plots/leader/x_rd", "x_r,d", 4, true),
+                (names::HUMAN_POSITION, "object (Σ_h)", 0, false),
+                (names::LEADER_X_V, "x_v", 1, false),
+                (names::LEADER_X_RD, "x_r,d", 4, true),
             ] {
                 if let Some(v) = col(&format!("{name}/{ax}")) {
                     lines.push(Line {
@@ -326,8 +333,7 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         Ok(())
     })?;
     // Fig. 10: tracking error ‖p_v − p_o‖ and followers' estimate error.
-    if norm3(&table, "plots/leader/x_v").is_some()
-        && norm3(&table, "plots/human/position").is_some()
+    if norm3(&table, names::LEADER_X_V).is_some() && norm3(&table, names::HUMAN_POSITION).is_some()
     {
         figure("fig10_tracking.png", 2, &|a| {
             let e: Vec<f64> = (0..t.len())
@@ -335,10 +341,10 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
                     axes.iter()
                         .map(|ax| {
                             let d = table
-                                .get(&format!("plots/leader/x_v/{ax}"))
+                                .get(&names::axis(names::LEADER_X_V, ax))
                                 .map_or(0.0, |c| c[k])
                                 - table
-                                    .get(&format!("plots/human/position/{ax}"))
+                                    .get(&names::axis(names::HUMAN_POSITION, ax))
                                     .map_or(0.0, |c| c[k]);
                             d * d
                         })
@@ -414,28 +420,37 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         );
         return Ok(written);
     }
+    let (x_rd_x, x_rd_y) = (
+        names::axis(names::LEADER_X_RD, "x"),
+        names::axis(names::LEADER_X_RD, "y"),
+    );
     for (name, title, unit, reference, f) in [
         (
             "sweep_object_x.png",
             "object x (dashed: the robots' x_r,d)",
             "[m]",
-            Some("plots/leader/x_rd/x"),
-            Box::new(|t: &Table| t.get("plots/human/position/x").map(<[f64]>::to_vec))
-                as Box<dyn Fn(&Table) -> Option<Vec<f64>>>,
+            Some(x_rd_x.as_str()),
+            Box::new(|t: &Table| {
+                t.get(&names::axis(names::HUMAN_POSITION, "x"))
+                    .map(<[f64]>::to_vec)
+            }) as Box<dyn Fn(&Table) -> Option<Vec<f64>>>,
         ),
         (
             "sweep_object_y.png",
             "object y (dashed: the robots' x_r,d)",
             "[m]",
-            Some("plots/leader/x_rd/y"),
-            Box::new(|t: &Table| t.get("plots/human/position/y").map(<[f64]>::to_vec)),
+            Some(x_rd_y.as_str()),
+            Box::new(|t: &Table| {
+                t.get(&names::axis(names::HUMAN_POSITION, "y"))
+                    .map(<[f64]>::to_vec)
+            }),
         ),
         (
             "sweep_human_force.png",
             "‖f_h‖ (Fig. 12)",
             "[N]",
             None,
-            Box::new(|t: &Table| norm3(t, "plots/human/force")),
+            Box::new(|t: &Table| norm3(t, names::HUMAN_FORCE)),
         ),
         (
             "sweep_control_norm.png",
@@ -446,7 +461,7 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 let n = robots(t);
                 let len = t.get("time_s")?.len();
                 let cols: Vec<&[f64]> = (1..=n)
-                    .filter_map(|r| t.get(&format!("plots/robot_{r}/torque_norm")))
+                    .filter_map(|r| t.get(&names::robot(r, per_robot::TORQUE_NORM)))
                     .collect();
                 Some(
                     (0..len)

@@ -1,6 +1,7 @@
 //! The scalar signals recorded every tick. One function, [`Row::fill`], both names the
 //! signals (first tick) and writes their values, so names and columns cannot drift apart.
 
+use super::names::{self as n, per_robot as pr};
 use crate::math::{Vec3, Vec6};
 use crate::world::World;
 
@@ -111,53 +112,52 @@ impl Row {
         let x = world.object_pose();
         let (v, w) = world.object_velocity();
         let p = x.translation.vector;
-        self.put3("plots/object/position", &p);
+        self.put3(n::OBJECT_POSITION, &p);
         self.put(
-            || "plots/object/displacement_m".into(),
+            || n::OBJECT_DISPLACEMENT.into(),
             (p - initial_position).norm(),
         );
-        self.put3("plots/object/velocity", &v);
-        self.put3("plots/object/angular_velocity", &w);
+        self.put3(n::OBJECT_VELOCITY, &v);
+        self.put3(n::OBJECT_ANGULAR_VELOCITY, &w);
         let (ph, _) = world.human_point();
-        self.put3("plots/human/position", &ph);
+        self.put3(n::HUMAN_POSITION, &ph);
         let hh = world.truth.human_wrench;
-        self.put3("plots/human/force", &Vec3::new(hh[0], hh[1], hh[2]));
+        self.put3(n::HUMAN_FORCE, &Vec3::new(hh[0], hh[1], hh[2]));
         for (i, h) in world.truth.grasp_wrenches.iter().enumerate() {
             let r = i + 1;
-            self.put6(&format!("plots/robot_{r}/grasp_wrench"), h);
+            self.put6(&n::robot(r, pr::GRASP_WRENCH), h);
             let (d, a) = world.truth.separations[i];
-            self.put(|| format!("plots/robot_{r}/grasp_separation_m"), d);
-            self.put(|| format!("plots/robot_{r}/grasp_rotation_rad"), a);
+            self.put(|| n::robot(r, pr::GRASP_SEPARATION), d);
+            self.put(|| n::robot(r, pr::GRASP_ROTATION), a);
             let tn = extras.torque_norms.get(i).copied().unwrap_or(0.0);
-            self.put(|| format!("plots/robot_{r}/torque_norm"), tn);
+            self.put(|| n::robot(r, pr::TORQUE_NORM), tn);
             let he = extras.human_est.get(i).copied().unwrap_or_default();
+            let est = n::robot(r, pr::HUMAN_WRENCH_EST);
             for (k, c) in ["fx", "fy", "fz"].iter().enumerate() {
-                self.put(|| format!("plots/robot_{r}/human_wrench_est/{c}"), he[k]);
+                self.put(|| n::axis(&est, c), he[k]);
             }
             let at = |v: &Vec<f64>| v.get(i).copied().unwrap_or(0.0);
             self.put(
-                || format!("plots/robot_{r}/human_wrench_est_error_N"),
+                || n::robot(r, pr::HUMAN_WRENCH_EST_ERROR),
                 at(&extras.human_est_error),
             );
             self.put(
-                || format!("plots/robot_{r}/internal_wrench_est_error_N"),
+                || n::robot(r, pr::INTERNAL_WRENCH_EST_ERROR),
                 at(&extras.internal_est_error),
             );
             self.put(
-                || format!("plots/robot_{r}/trajectory_est_error"),
+                || n::robot(r, pr::TRAJECTORY_EST_ERROR),
                 at(&extras.chi_est_error),
             );
             let hi = extras.internal_true.get(i).copied().unwrap_or_default();
-            self.put(|| format!("plots/robot_{r}/internal_wrench_N"), hi.norm());
+            self.put(|| n::robot(r, pr::INTERNAL_WRENCH), hi.norm());
             if let Some(Some(l)) = extras.law.get(i) {
                 let parts = extras.chi_est_parts.get(i).copied().unwrap_or_default();
+                let chi = n::robot(r, pr::TRAJECTORY_EST_ERROR);
                 for (k, what) in ["pose", "velocity", "acceleration"].iter().enumerate() {
-                    self.put(
-                        || format!("plots/robot_{r}/trajectory_est_error/{what}"),
-                        parts[k],
-                    );
+                    self.put(|| n::axis(&chi, what), parts[k]);
                 }
-                let base = format!("plots/robot_{r}/law");
+                let base = n::robot(r, pr::LAW);
                 self.put6(&format!("{base}/s"), &l.s);
                 self.put6(&format!("{base}/feedback"), &l.feedback);
                 self.put6(&format!("{base}/du_f"), &l.du_f);
@@ -166,29 +166,26 @@ impl Row {
             }
         }
         if let Some((l, truth, x_v)) = &extras.leader {
-            const NAMES: [&str; 9] = [
-                "d_x", "d_y", "d_z", "k_x", "k_y", "k_z", "kp_x", "kp_y", "kp_z",
-            ];
-            for k in 0..9 {
-                self.put(|| format!("plots/leader/pi_hat/{}", NAMES[k]), l.pi_hat[k]);
-                self.put(|| format!("plots/leader/pi_true/{}", NAMES[k]), truth[k]);
+            for (k, entry) in n::PI_ENTRIES.iter().enumerate() {
+                self.put(|| n::axis(n::LEADER_PI_HAT, entry), l.pi_hat[k]);
+                self.put(|| n::axis(n::LEADER_PI_TRUE, entry), truth[k]);
             }
             self.put(
-                || "plots/leader/confidence".into(),
+                || n::LEADER_CONFIDENCE.into(),
                 if l.confident { 1.0 } else { 0.0 },
             );
-            self.put(|| "plots/leader/rls_error_N".into(), l.rls_error.min(1e9));
-            self.put(|| "plots/leader/excitation".into(), l.excitation);
-            self.put(|| "plots/leader/u_v_norm".into(), l.u_v.norm());
-            self.put3("plots/leader/x_v", &x_v.fixed_rows::<3>(0).into_owned());
-            self.put3("plots/leader/x_rd", &l.x_rd.fixed_rows::<3>(0).into_owned());
+            self.put(|| n::LEADER_RLS_ERROR.into(), l.rls_error.min(1e9));
+            self.put(|| n::LEADER_EXCITATION.into(), l.excitation);
+            self.put(|| n::LEADER_U_V_NORM.into(), l.u_v.norm());
+            self.put3(n::LEADER_X_V, &x_v.fixed_rows::<3>(0).into_owned());
+            self.put3(n::LEADER_X_RD, &l.x_rd.fixed_rows::<3>(0).into_owned());
             for (j, axis) in ["x", "y", "z"].iter().enumerate() {
                 self.put(
-                    || format!("plots/leader/lqt_gain/pos_{axis}"),
+                    || n::axis(n::LEADER_LQT_GAIN, &format!("pos_{axis}")),
                     l.gains[j][0],
                 );
                 self.put(
-                    || format!("plots/leader/lqt_gain/vel_{axis}"),
+                    || n::axis(n::LEADER_LQT_GAIN, &format!("vel_{axis}")),
                     l.gains[j][1],
                 );
             }
@@ -196,20 +193,14 @@ impl Row {
         if let Some(c) = &extras.compare {
             for (i, (f, m)) in c.force_error.iter().zip(&c.moment_error).enumerate() {
                 let r = i + 1;
-                self.put(|| format!("plots/compare/robot_{r}/force_error_N"), *f);
-                self.put(|| format!("plots/compare/robot_{r}/moment_error_Nm"), *m);
+                self.put(|| n::compare_robot(r, "force_error_N"), *f);
+                self.put(|| n::compare_robot(r, "moment_error_Nm"), *m);
             }
-            self.put(|| "plots/compare/internal_error_N".into(), c.internal_error);
+            self.put(|| n::COMPARE_INTERNAL.into(), c.internal_error);
         }
         let res = world.truth.newton_residual;
-        self.put(
-            || "plots/newton/residual_force_N".into(),
-            res.fixed_rows::<3>(0).norm(),
-        );
-        self.put(
-            || "plots/newton/residual_moment_Nm".into(),
-            res.fixed_rows::<3>(3).norm(),
-        );
+        self.put(|| n::NEWTON_FORCE.into(), res.fixed_rows::<3>(0).norm());
+        self.put(|| n::NEWTON_MOMENT.into(), res.fixed_rows::<3>(3).norm());
     }
 }
 

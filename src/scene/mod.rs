@@ -12,7 +12,30 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::control::adaptive::ExternalShare;
+pub use crate::control::graph::Topology;
+pub use crate::control::lqt::Feedforward;
+pub use crate::control::reference::TrajectoryKind;
+pub use crate::control::robot_agent::{LeaderLayer, LowLevelLaw};
+pub use crate::control::trajectory_observer::FollowerObserver;
 pub use schedule::Schedule;
+
+crate::choice! {
+    /// The physics engine (`physics.engine`): rapier, or the analytic Udwadia–Kalaba closed
+    /// chain integrated semi-implicitly with Baumgarte-stabilised grasps.
+    pub enum Engine {
+        Rapier = "rapier",
+        Analytic = "analytic",
+    }
+}
+
+crate::choice! {
+    /// Where the robots stand (`team.formation.kind`): only `ring`, each robot facing the
+    /// object's centre from outside its grasp point.
+    pub enum FormationKind {
+        Ring = "ring",
+    }
+}
 
 /// A bad scene: which file, which key, what was expected.
 #[derive(Debug, thiserror::Error)]
@@ -105,10 +128,10 @@ pub struct Team {
     pub ik_seed: Vec<f64>,
     /// What the leader publishes as χ_v: `shared_control` (the virtual object of eqs. 8–25)
     /// or `reference` (x_v = x_r,d).
-    pub leader_layer: String,
+    pub leader_layer: LeaderLayer,
     /// Low-level law until the adaptive controller exists: `hold` (stay at the initial
     /// configuration) or `track` (joint-space tracking of `trajectory` through differential IK).
-    pub low_level: String,
+    pub low_level: LowLevelLaw,
     /// Relative error of each robot's object model (mass and inertia, uniform ±, seeded;
     /// Section 5: 3 %). The world keeps the true model.
     pub object_model_error: f64,
@@ -125,8 +148,8 @@ impl Default for Team {
             grasps_m: vec![],
             ik_seed: vec![0.0, 0.0, 0.0, 0.6, -1.6, 0.0, -0.6, 0.0],
             object_model_error: 0.03,
-            low_level: "hold".into(),
-            leader_layer: "shared_control".into(),
+            low_level: LowLevelLaw::Hold,
+            leader_layer: LeaderLayer::SharedControl,
         }
     }
 }
@@ -136,7 +159,7 @@ impl Default for Team {
 #[serde(deny_unknown_fields, default)]
 pub struct Formation {
     /// Only `ring` for now: each robot faces the object centre from outside its grasp point.
-    pub kind: String,
+    pub kind: FormationKind,
     /// Horizontal distance from a grasp point to the robot's root (on the floor) [m].
     pub standoff_m: f64,
     /// Angle of the first rim grasp about the object's z axis [deg].
@@ -146,7 +169,7 @@ pub struct Formation {
 impl Default for Formation {
     fn default() -> Self {
         Formation {
-            kind: "ring".into(),
+            kind: FormationKind::Ring,
             standoff_m: 1.2,
             phase_deg: 0.0,
         }
@@ -239,7 +262,7 @@ impl AxisSchedules {
 #[serde(deny_unknown_fields, default)]
 pub struct GraphSpec {
     /// `line`, `ring`, `star` (centre: the leader), `complete` or `edges`.
-    pub topology: String,
+    pub topology: Topology,
     /// Undirected edges between robots (1-based), for `topology = "edges"`.
     pub edges: Vec<[usize; 2]>,
     /// Extra message delay in ticks: a message sent at tick k is read at tick k + 1 + delay.
@@ -251,7 +274,7 @@ pub struct GraphSpec {
 impl Default for GraphSpec {
     fn default() -> Self {
         GraphSpec {
-            topology: "line".into(),
+            topology: Topology::Line,
             edges: vec![],
             delay_ticks: 0,
             loss_probability: 0.0,
@@ -314,7 +337,7 @@ pub struct Gains {
     /// The followers' estimate of χ_v: `finite_time` (the paper's observer (39)) or `relay`
     /// (the freshest neighbour estimate carried forward by its age; not the paper's, see
     /// `control::trajectory_observer::relay`).
-    pub follower_observer: String,
+    pub follower_observer: FollowerObserver,
     /// Internal-wrench integral gain k_f (eq. 41).
     pub k_f: f64,
     /// Synchronisation gain k_c (eq. 42).
@@ -325,7 +348,7 @@ pub struct Gains {
     pub k_s: f64,
     /// How v of (24) is computed: `exosystem` (exact, for the circle or a constant target) or
     /// `quasi_static`.
-    pub lqt_feedforward: String,
+    pub lqt_feedforward: Feedforward,
     /// The leader ignores its human-wrench estimate for this long after the start [s]: the
     /// finite time T_h of Lemma 2 in which the observer converges (measured ≈ 30 ms).
     pub observer_settle_s: f64,
@@ -359,7 +382,7 @@ pub struct Gains {
     pub external_share_filter_s: f64,
     /// Term c of (46): `measured` ((h_i + θ_i − ^iĥ_h)/N, the paper's) or `model` ((1/N)·the
     /// object's wrench for ẍ̂_v from its model).
-    pub external_share: String,
+    pub external_share: ExternalShare,
     /// With `external_share = "model"`: subtract (1/N)·^iĥ_h from term c through a low-pass of
     /// this time constant [s] (0: not at all; at 0.05 s and below the loop diverged: measured).
     pub human_share_filter_s: f64,
@@ -393,12 +416,12 @@ impl Default for Gains {
             mu1: 30.0,
             mu2: 25.0,
             observer_bandwidth: 5.0,
-            follower_observer: "finite_time".into(),
+            follower_observer: FollowerObserver::FiniteTime,
             k_f: 0.5,
             k_c: 1.0,
             k_p: 1.0,
             k_s: 1.0,
-            lqt_feedforward: "exosystem".into(),
+            lqt_feedforward: Feedforward::Exosystem,
             lqt_resolve_tolerance: 1e-3,
             virtual_accel_limit_mps2: 0.0,
             q_rp: None,
@@ -416,7 +439,7 @@ impl Default for Gains {
             robot_model_error: 0.05,
             k_f_velocity: 0.0,
             external_share_filter_s: 0.02,
-            external_share: "measured".into(),
+            external_share: ExternalShare::Measured,
             human_share_filter_s: 0.0,
             leader_true_human_force: false,
             hold: HoldGains::default(),
@@ -450,7 +473,7 @@ pub struct Physics {
     /// `rapier`, or `analytic`: the Udwadia–Kalaba closed chain integrated semi-implicitly with
     /// Baumgarte-stabilised grasps (the paper's own method; `substeps` and `pgs_iterations`
     /// are then unused).
-    pub engine: String,
+    pub engine: Engine,
     /// Tick = control period = physics step [s].
     pub dt_s: f64,
     /// Rapier substeps per step (`num_solver_iterations`).
@@ -464,7 +487,7 @@ pub struct Physics {
 impl Default for Physics {
     fn default() -> Self {
         Physics {
-            engine: "rapier".into(),
+            engine: Engine::Rapier,
             dt_s: 0.001,
             substeps: 1,
             pgs_iterations: 16,
@@ -480,7 +503,7 @@ impl Default for Physics {
 pub struct TrajectorySpec {
     /// `hold` (stay at the initial pose) or `circle` (world xy plane, constant orientation,
     /// starting at +x of the centre).
-    pub kind: String,
+    pub kind: TrajectoryKind,
     pub centre_m: [f64; 3],
     pub radius_m: f64,
     pub period_s: f64,
@@ -491,7 +514,7 @@ pub struct TrajectorySpec {
 impl Default for TrajectorySpec {
     fn default() -> Self {
         TrajectorySpec {
-            kind: "hold".into(),
+            kind: TrajectoryKind::Hold,
             centre_m: [0.0, 0.0, 0.94],
             radius_m: 1.5,
             period_s: 3.8,

@@ -1,7 +1,7 @@
 //! The checks a scene must pass before a run starts. Each failure names the key and what
 //! was expected. (Reachability of the grasps is checked when the world is built, by IK.)
 
-use super::{Scene, SceneError};
+use super::{ExternalShare, Feedforward, LeaderLayer, Scene, SceneError, TrajectoryKind};
 use crate::control::graph::Graph;
 
 /// The largest team a scene may ask for (rapier's solver already fails for N ≥ 8 with the
@@ -90,12 +90,6 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 "expected a robot between 1 and {} (1-based), found {}",
                 s.team.n, s.team.leader
             ),
-        );
-    }
-    if s.team.formation.kind != "ring" {
-        return err(
-            "team.formation.kind",
-            format!("expected \"ring\", found {:?}", s.team.formation.kind),
         );
     }
     positive("team.formation.standoff_m", s.team.formation.standoff_m)?;
@@ -229,15 +223,6 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
-    if !matches!(s.physics.engine.as_str(), "rapier" | "analytic") {
-        return err(
-            "physics.engine",
-            format!(
-                "expected \"rapier\" or \"analytic\", found {:?}",
-                s.physics.engine
-            ),
-        );
-    }
     if !(1..=MAX_SUBSTEPS).contains(&s.physics.substeps) {
         return err(
             "physics.substeps",
@@ -273,50 +258,17 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             return err(key, "expected finite gains ≥ 0".into());
         }
     }
-    let one_of = |key: &str, v: &str, allowed: &[&str]| -> Result<(), SceneError> {
-        if allowed.contains(&v) {
-            Ok(())
-        } else {
-            err(key, format!("expected one of {allowed:?}, found {v:?}"))
-        }
-    };
-    one_of(
-        "team.low_level",
-        &s.team.low_level,
-        &["hold", "track", "adaptive"],
-    )?;
-    one_of(
-        "team.leader_layer",
-        &s.team.leader_layer,
-        &["shared_control", "reference"],
-    )?;
-    one_of("trajectory.kind", &s.trajectory.kind, &["hold", "circle"])?;
-    one_of(
-        "gains.lqt_feedforward",
-        &s.gains.lqt_feedforward,
-        &["exosystem", "quasi_static"],
-    )?;
-    one_of(
-        "gains.follower_observer",
-        &s.gains.follower_observer,
-        &["finite_time", "relay"],
-    )?;
-    one_of(
-        "gains.external_share",
-        &s.gains.external_share,
-        &["measured", "model"],
-    )?;
-    if s.gains.human_share_filter_s > 0.0 && s.gains.external_share != "model" {
+    if s.gains.human_share_filter_s > 0.0 && s.gains.external_share != ExternalShare::Model {
         return err(
             "gains.human_share_filter_s",
             format!(
                 "applies to gains.external_share = \"model\" only (the measured share already \
-                 holds ^iĥ_h), found external_share = {:?}",
+                 holds ^iĥ_h), found external_share = \"{}\"",
                 s.gains.external_share
             ),
         );
     }
-    if s.trajectory.kind == "circle" {
+    if s.trajectory.kind == TrajectoryKind::Circle {
         positive("trajectory.radius_m", s.trajectory.radius_m)?;
         positive("trajectory.period_s", s.trajectory.period_s)?;
     }
@@ -326,9 +278,9 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             format!("expected a finite time ≥ 0, found {}", s.trajectory.ramp_s),
         );
     }
-    if s.team.leader_layer == "shared_control"
-        && s.gains.lqt_feedforward == "exosystem"
-        && s.trajectory.kind == "circle"
+    if s.team.leader_layer == LeaderLayer::SharedControl
+        && s.gains.lqt_feedforward == Feedforward::Exosystem
+        && s.trajectory.kind == TrajectoryKind::Circle
         && s.trajectory.ramp_s > 0.0
     {
         return err(

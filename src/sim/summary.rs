@@ -3,15 +3,27 @@
 
 use std::time::Duration;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{EstimateErrors, Simulation, TickReport};
 use crate::math::Vec3;
 use crate::scene::Scene;
 use crate::world::World;
 
+crate::choice! {
+    /// How a run ended.
+    pub enum RunStatus {
+        /// Every tick of the scene's duration.
+        Completed = "completed",
+        /// Stopped from outside (Ctrl-C, SIGTERM, SIGHUP); the files are closed and readable.
+        Interrupted = "interrupted",
+        /// Numerically wrong, or a file could not be written: `error` says where and when.
+        Failed = "failed",
+    }
+}
+
 /// Mean wall time per tick of each phase [µs].
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct PhaseTimes {
     pub sense_us: f64,
     /// The agents' own steps (controllers and estimators).
@@ -30,7 +42,7 @@ pub struct PhaseTimes {
 }
 
 /// Tick-time statistics of a `--realtime` run.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RealtimeStats {
     pub missed_deadlines: u64,
     pub tick_time_p50_us: f64,
@@ -39,14 +51,13 @@ pub struct RealtimeStats {
 }
 
 /// `summary.json`. Keys carry their unit (`_m`, `_s`, `_N`, `_Nm`), hence the casing.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[allow(non_snake_case)]
 pub struct Summary {
     pub scene: String,
     pub seed: u64,
     pub robots: usize,
-    /// `completed`, `interrupted` or `failed`.
-    pub status: String,
+    pub status: RunStatus,
     pub error: Option<String>,
     pub controller: String,
     pub ticks: u64,
@@ -203,23 +214,28 @@ impl TrackingStats {
 
 /// What the agents run, in words (for the summary).
 fn controller_description(scene: &Scene) -> String {
-    let leader = if scene.team.leader_layer == "shared_control" {
-        "leader: human RLS (13)-(17) + admittance (18) / LQT (20)-(25) on the virtual object (8)"
-    } else {
-        "leader: publishes x_v = x_r,d"
-    };
-    let low = match scene.team.low_level.as_str() {
-        "adaptive" => {
-            if scene.gains.adaptation {
-                "adaptive (41)-(47), parameter update on"
-            } else {
-                "adaptive (41)-(47), parameter update off"
-            }
+    use crate::scene::{FollowerObserver, LeaderLayer, LowLevelLaw};
+    let leader = match scene.team.leader_layer {
+        LeaderLayer::SharedControl => {
+            "leader: human RLS (13)-(17) + admittance (18) / LQT (20)-(25) on the virtual object (8)"
         }
-        "track" => "joint-space tracking of x_v (differential IK + computed torque)",
-        _ => "hold (joint PD + gravity compensation + 1/N of the object's weight)",
+        LeaderLayer::Reference => "leader: publishes x_v = x_r,d",
     };
-    format!("wrench observer (28)-(38); {leader}; followers: observer (39); low level: {low}")
+    let followers = match scene.gains.follower_observer {
+        FollowerObserver::FiniteTime => "observer (39)",
+        FollowerObserver::Relay => "synchronised relay of x_v",
+    };
+    let low = match (scene.team.low_level, scene.gains.adaptation) {
+        (LowLevelLaw::Adaptive, true) => "adaptive (41)-(47), parameter update on",
+        (LowLevelLaw::Adaptive, false) => "adaptive (41)-(47), parameter update off",
+        (LowLevelLaw::Track, _) => {
+            "joint-space tracking of x_v (differential IK + computed torque)"
+        }
+        (LowLevelLaw::Hold, _) => {
+            "hold (joint PD + gravity compensation + 1/N of the object's weight)"
+        }
+    };
+    format!("wrench observer (28)-(38); {leader}; followers: {followers}; low level: {low}")
 }
 
 /// Accumulates the shared-motion means of the summary (Figs. 11–16).
@@ -311,7 +327,7 @@ impl LastSecondMean {
 
 /// How a run ended, for [`SummaryBuilder::finish`].
 pub struct Ending {
-    pub status: &'static str,
+    pub status: RunStatus,
     pub error: Option<String>,
     /// Ticks completed.
     pub ticks: u64,
@@ -506,7 +522,7 @@ impl SummaryBuilder {
             scene: scene.name.clone(),
             seed: scene.seed,
             robots: sim.world.robots.len(),
-            status: end.status.into(),
+            status: end.status,
             error: end.error,
             controller: controller_description(scene),
             ticks: done,
@@ -560,7 +576,8 @@ impl SummaryBuilder {
             virtual_acceleration_mean_mps2: mean(motion.a_sum, motion.a_ticks),
             virtual_input_norm_mean: mean(motion.u_sum, motion.u_ticks),
             virtual_input_norm_max: (motion.u_ticks > 0).then_some(motion.u_max),
-            adaptation: (scene.team.low_level == "adaptive").then_some(scene.gains.adaptation),
+            adaptation: (scene.team.low_level == crate::scene::LowLevelLaw::Adaptive)
+                .then_some(scene.gains.adaptation),
             human_params_rel_error_final: self.params.mean(),
             human_params_rel_error_xy_final: self.params_xy.mean(),
         }

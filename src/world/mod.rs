@@ -341,7 +341,7 @@ impl World {
             ..Truth::default()
         };
         world.applied_torques = vec![DVector::zeros(n); world.robots.len()];
-        if scene.physics.engine == "analytic" {
+        if scene.physics.engine == crate::scene::Engine::Analytic {
             use crate::analytic::{ChainModel, ChainState, integrator::AnalyticSim};
             world.analytic = Some(Box::new(AnalyticSim::new(
                 ChainModel::from_world(&world),
