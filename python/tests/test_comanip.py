@@ -163,6 +163,10 @@ def test_two_threads_run_in_parallel_and_agree():
 
 def test_ctrl_c_interrupts_a_run_and_leaves_readable_files(tmp_path):
     out = tmp_path / "interrupted"
+    # Python turns SIGINT into KeyboardInterrupt unless it started with SIGINT ignored (a job
+    # put in the background by a non-interactive shell, as a CI runner may be): install the
+    # interactive behaviour for this test.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     main = threading.get_ident()
     timer = threading.Timer(0.5, lambda: signal.pthread_kill(main, signal.SIGINT))
     timer.start()
@@ -171,6 +175,7 @@ def test_ctrl_c_interrupts_a_run_and_leaves_readable_files(tmp_path):
         comanip.run(PAPER, out=out, duration=60.0)
     took = time.time() - t
     timer.cancel()
+    signal.signal(signal.SIGINT, previous)
     summary = json.loads((out / "summary.json").read_text())
     print(f"interrupted after {took:.2f} s at t = {summary['sim_time_s']:.3f} s simulated")
     assert summary["status"] == "interrupted" and summary["ticks"] < 60_000

@@ -36,6 +36,8 @@ pub struct CompareStats {
 #[derive(Clone, Debug, Serialize, serde::Deserialize)]
 #[allow(non_snake_case)]
 pub struct CompareSummary {
+    /// rapier against Udwadia–Kalaba, worst grasp, relative to its RMS wrench: force RMS and
+    /// max, moment RMS and max; the internal wrench's RMS difference [N].
     pub compare_force_rms_rel: f64,
     pub compare_force_max_rel: f64,
     pub compare_moment_rms_rel: f64,

@@ -129,8 +129,9 @@ pub struct Team {
     /// What the leader publishes as χ_v: `shared_control` (the virtual object of eqs. 8–25)
     /// or `reference` (x_v = x_r,d).
     pub leader_layer: LeaderLayer,
-    /// Low-level law until the adaptive controller exists: `hold` (stay at the initial
-    /// configuration) or `track` (joint-space tracking of `trajectory` through differential IK).
+    /// Every robot's low-level law: `hold` (joint PD + gravity compensation at the initial
+    /// configuration), `track` (joint-space tracking of x_v through differential IK) or
+    /// `adaptive` (the paper's distributed adaptive law (41)–(47)).
     pub low_level: LowLevelLaw,
     /// Relative error of each robot's object model (mass and inertia, uniform ±, seeded;
     /// Section 5: 3 %). The world keeps the true model.
@@ -180,7 +181,9 @@ impl Default for Formation {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Object {
+    /// Mass [kg] (Section 5: 5 kg).
     pub mass_kg: f64,
+    /// Radius and height of the cylinder [m]; its inertia follows from them and the mass.
     pub radius_m: f64,
     pub height_m: f64,
     /// Initial position of the object's centre, world [m].
@@ -366,13 +369,15 @@ pub struct Gains {
     pub confidence_latch: bool,
     /// Use the true human parameters in the LQT (the paper's p_v*, for comparison).
     pub lqt_true_human: bool,
-    /// The adaptive law (41)–(47): adaptation on/off, K_π⁻¹ (`k_pi_inv` times each
-    /// parameter's squared scale, see `control::adaptive::adaptation_gains`), the robust gain κ
-    /// of (46) (held constant at its bound; not in Table 2, see the README for 300 vs 800)
-    /// [N·s/m], and each robot's initial model error (uniform ±, seeded; Section 5: 5 %).
+    /// The adaptive law's parameter update (47) on or off.
     pub adaptation: bool,
+    /// K_π⁻¹ of (47): `k_pi_inv` times each parameter's squared scale (see
+    /// `control::adaptive::adaptation_gains`).
     pub k_pi_inv: f64,
+    /// The robust gain κ of (46) [N·s/m], held constant at its bound (not in Table 2; the
+    /// study's 800 against 300: docs/study.md).
     pub kappa: f64,
+    /// Each robot's initial model error, uniform ±, seeded (Section 5: 5 %).
     pub robot_model_error: f64,
     /// Weight of Δ̂u_f in the velocity reference ρ of (43) [m/(N·s)] (0: only in Δu).
     pub k_f_velocity: f64,

@@ -25,6 +25,7 @@ crate::choice! {
 /// Mean wall time per tick of each phase [µs].
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct PhaseTimes {
+    /// Reading every robot's own sensors.
     pub sense_us: f64,
     /// The agents' own steps (controllers and estimators).
     pub agents_us: f64,
@@ -32,19 +33,26 @@ pub struct PhaseTimes {
     pub bus_us: f64,
     /// Comparing their estimates with the truth (plots and summary only).
     pub truth_us: f64,
+    /// Saturating and applying the torques.
     pub actuate_us: f64,
+    /// The scripted human's force.
     pub human_us: f64,
+    /// The engine's step (rapier or analytic).
     pub physics_us: f64,
+    /// The signals to metrics.csv and the `.rrd`, and the summary's accumulators.
     pub record_us: f64,
     /// The analytic reference of `comanip compare` (0 otherwise).
     pub compare_us: f64,
+    /// The sum of the phases.
     pub total_us: f64,
 }
 
 /// Tick-time statistics of a `--realtime` run.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RealtimeStats {
+    /// Ticks that ended after their wall-clock deadline.
     pub missed_deadlines: u64,
+    /// The tick's wall time [µs]: median, 99th percentile, maximum.
     pub tick_time_p50_us: f64,
     pub tick_time_p99_us: f64,
     pub tick_time_max_us: f64,
@@ -54,16 +62,27 @@ pub struct RealtimeStats {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[allow(non_snake_case)]
 pub struct Summary {
+    /// The scene's `name`.
     pub scene: String,
+    /// The scene's `seed`.
     pub seed: u64,
+    /// Number of robots N.
     pub robots: usize,
+    /// How the run ended: `completed`, `interrupted` or `failed`.
     pub status: RunStatus,
+    /// Why it failed, naming the tick, the robot and the quantity (null otherwise).
     pub error: Option<String>,
+    /// What the agents run, in words.
     pub controller: String,
+    /// Ticks completed, and the simulated time they span [s].
     pub ticks: u64,
     pub sim_time_s: f64,
+    /// Wall time of the tick loop [s], and simulated over wall time.
     pub wall_time_s: f64,
     pub real_time_factor: f64,
+    /// The largest grasp separation [m] and rotation [rad] of any fixed grasp joint, the largest
+    /// distance of the object from its start [m], and the largest Newton–Euler residual on the
+    /// object (force [N], moment [N·m]) over the run.
     pub max_grasp_separation_m: f64,
     pub max_grasp_rotation_rad: f64,
     pub max_object_displacement_m: f64,
@@ -74,12 +93,14 @@ pub struct Summary {
     /// Ticks at which the robot's joint reference velocity was scaled down to the URDF speed
     /// limits (adaptive law only), per robot.
     pub velocity_limit_ticks: Vec<u64>,
+    /// Messages the bus delivered along the graph, and lost (`graph.loss_probability`).
     pub messages_delivered: u64,
     pub messages_lost: u64,
     /// Worst robot, mean of ‖^iĥ_h − h_h‖ over the last simulated second [N].
     pub human_wrench_est_error_final_N: Option<f64>,
     /// First time after which every robot's ‖^iĥ_h − h_h‖ stays within the band (null: never).
     pub human_wrench_est_settle_s: Option<f64>,
+    /// The band of `human_wrench_est_settle_s` (`record.estimate_band_N`) [N].
     pub human_wrench_est_band_N: f64,
     /// Worst robot, mean of ‖ĥ_int,i − h_int,i‖ over the last second [N, N·m mixed norm].
     pub internal_wrench_est_error_final_N: Option<f64>,
@@ -135,9 +156,12 @@ pub struct Summary {
     pub trajectory_est_error_final: Option<f64>,
     /// Same for the pose entries only, ‖^ix̂_v − x_v‖ [m, rad].
     pub trajectory_est_pose_error_final: Option<f64>,
+    /// The channel: `graph.delay_ticks` and `graph.loss_probability`.
     pub message_delay_ticks: usize,
     pub message_loss_probability: f64,
+    /// Mean wall time per tick of each phase of the tick.
     pub phase_us_per_tick: PhaseTimes,
+    /// Tick-time statistics of a `--realtime` run.
     pub realtime: Option<RealtimeStats>,
     /// rapier vs analytic grasp wrenches (`comanip compare` only).
     #[serde(flatten)]
