@@ -22,15 +22,36 @@ pub const MIN_GRASP_SPACING_M: f64 = 0.05;
 /// Upper bound on `gains.observer_bandwidth` [rad/s] (its Riccati weights grow as ω⁶).
 pub const MAX_OBSERVER_BANDWIDTH: f64 = 1e3;
 
-pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
-    let err = |key: &str, msg: String| Err(SceneError::new(&s.source, key, msg));
-    let positive = |key: &str, v: f64| -> Result<(), SceneError> {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            err(key, format!("expected a finite number > 0, found {v}"))
-        }
-    };
+type Check = Result<(), SceneError>;
+
+fn err(s: &Scene, key: &str, msg: String) -> Check {
+    Err(SceneError::new(&s.source, key, msg))
+}
+
+fn positive(s: &Scene, key: &str, v: f64) -> Check {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        err(s, key, format!("expected a finite number > 0, found {v}"))
+    }
+}
+
+/// Every check, in this order (the first failure is the one reported).
+pub(super) fn validate(s: &Scene) -> Check {
+    check_name_and_duration(s)?;
+    check_team(s)?;
+    check_grasps(s)?;
+    check_human_schedules(s)?;
+    check_graph(s)?;
+    check_physics_and_record(s)?;
+    check_modes(s)?;
+    check_gains(s)?;
+    check_gain_vectors(s)?;
+    Ok(())
+}
+
+/// The run's name (its default output folder), duration and step, within the bounds that keep its memory and time bounded.
+fn check_name_and_duration(s: &Scene) -> Check {
     // The name is the default output folder under runs/: a plain folder name only.
     if s.name.is_empty()
         || s.name == "."
@@ -40,6 +61,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             .any(|c| c == '/' || c == '\\' || c.is_control())
     {
         return err(
+            s,
             "name",
             format!(
                 "expected a plain folder name (no '/', '\\', control characters, '.' or '..'), \
@@ -48,11 +70,12 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
-    positive("duration_s", s.duration_s)?;
-    positive("physics.dt_s", s.physics.dt_s)?;
+    positive(s, "duration_s", s.duration_s)?;
+    positive(s, "physics.dt_s", s.physics.dt_s)?;
     // Bounds that keep a run's memory and time bounded (each named in the message).
     if !(MIN_DT_S..=MAX_DT_S).contains(&s.physics.dt_s) {
         return err(
+            s,
             "physics.dt_s",
             format!(
                 "expected a step in [{MIN_DT_S}, {MAX_DT_S}] s, found {:?}",
@@ -63,6 +86,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     let ticks = s.duration_s / s.physics.dt_s;
     if !(1.0..=MAX_TICKS).contains(&ticks.round()) {
         return err(
+            s,
             "duration_s",
             format!(
                 "expected between one step (physics.dt_s = {:?} s) and {MAX_TICKS:e} steps, found \
@@ -71,20 +95,28 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
+    Ok(())
+}
+
+/// The team: its size, the leader, the formation and the grasp points (each robot's and the human's, inside the object and apart).
+fn check_team(s: &Scene) -> Check {
     if s.team.n > MAX_TEAM {
         return err(
+            s,
             "team.n",
             format!("expected at most {MAX_TEAM} robots, found {}", s.team.n),
         );
     }
     if s.team.n < 2 {
         return err(
+            s,
             "team.n",
             format!("expected at least 2 robots, found {}", s.team.n),
         );
     }
     if s.team.leader < 1 || s.team.leader > s.team.n {
         return err(
+            s,
             "team.leader",
             format!(
                 "expected a robot between 1 and {} (1-based), found {}",
@@ -92,9 +124,10 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
-    positive("team.formation.standoff_m", s.team.formation.standoff_m)?;
+    positive(s, "team.formation.standoff_m", s.team.formation.standoff_m)?;
     if !s.team.formation.phase_deg.is_finite() {
         return err(
+            s,
             "team.formation.phase_deg",
             format!(
                 "expected a finite angle, found {}",
@@ -102,11 +135,17 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
-    positive("object.mass_kg", s.object.mass_kg)?;
-    positive("object.radius_m", s.object.radius_m)?;
-    positive("object.height_m", s.object.height_m)?;
+    positive(s, "object.mass_kg", s.object.mass_kg)?;
+    positive(s, "object.radius_m", s.object.radius_m)?;
+    positive(s, "object.height_m", s.object.height_m)?;
+    Ok(())
+}
+
+/// The grasp points: one per robot, each inside the object and apart, and the human's.
+fn check_grasps(s: &Scene) -> Check {
     if !s.team.grasps_m.is_empty() && s.team.grasps_m.len() != s.team.n {
         return err(
+            s,
             "team.grasps_m",
             format!(
                 "expected {} grasp points (team.n), found {}",
@@ -123,6 +162,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     for (k, g) in s.team.grasps_m.iter().enumerate() {
         if !inside(g) {
             return err(
+                s,
                 &format!("team.grasps_m[{k}]"),
                 format!(
                     "grasp point {g:?} is outside the object (a cylinder of radius {} m and height {} m centred on its frame)",
@@ -139,6 +179,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 .sqrt();
             if d.is_nan() || d < MIN_GRASP_SPACING_M {
                 return err(
+                    s,
                     "team.grasps_m",
                     format!(
                         "robots {} and {} grasp {d:.3} m apart (at least {MIN_GRASP_SPACING_M} m)",
@@ -151,10 +192,16 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     if !inside(&s.human.grasp_point_m) {
         return err(
+            s,
             "human.grasp_point_m",
             format!("{:?} is outside the object", s.human.grasp_point_m),
         );
     }
+    Ok(())
+}
+
+/// The human's stiffness and damping schedules.
+fn check_human_schedules(s: &Scene) -> Check {
     for (key, sch) in [
         ("human.stiffness.x", &s.human.stiffness.x),
         ("human.stiffness.y", &s.human.stiffness.y),
@@ -164,11 +211,17 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("human.damping.z", &s.human.damping.z),
     ] {
         if let Some(p) = sch.problem() {
-            return err(key, p);
+            return err(s, key, p);
         }
     }
+    Ok(())
+}
+
+/// The graph and the channel, and the followers' observer (39) on it: stable under explicit integration and not too slow.
+fn check_graph(s: &Scene) -> Check {
     if s.graph.delay_ticks > MAX_DELAY_TICKS {
         return err(
+            s,
             "graph.delay_ticks",
             format!(
                 "expected at most {MAX_DELAY_TICKS} ticks, found {}",
@@ -178,9 +231,10 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     let graph = Graph::from_spec(&s.graph, s.team.n, s.team.leader - 1)
         .map_err(|(key, msg)| SceneError::new(&s.source, key, msg))?;
-    positive("gains.observer_bandwidth", s.gains.observer_bandwidth)?;
+    positive(s, "gains.observer_bandwidth", s.gains.observer_bandwidth)?;
     if s.gains.observer_bandwidth > MAX_OBSERVER_BANDWIDTH {
         return err(
+            s,
             "gains.observer_bandwidth",
             format!(
                 "expected at most {MAX_OBSERVER_BANDWIDTH} rad/s, found {}",
@@ -198,6 +252,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     let fastest = s.gains.mu1 * lmax * k3 * h;
     if fastest > 1.5 {
         return err(
+            s,
             "gains.observer_bandwidth",
             format!(
                 "the followers' observer would be unstable at its substep {h} s: μ₁·λ_max(H)·k₃·h = {fastest:.2} > 1.5 \
@@ -207,6 +262,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     if s.gains.mu1 * lmin < 0.5 {
         return err(
+            s,
             "gains.mu1",
             format!(
                 "μ₁·λ_min(H) = {:.3} < 0.5: the followers' observer (39) is not guaranteed to converge",
@@ -216,6 +272,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     if !(0.0..1.0).contains(&s.graph.loss_probability) {
         return err(
+            s,
             "graph.loss_probability",
             format!(
                 "expected a probability in [0, 1), found {}",
@@ -223,14 +280,21 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
+    Ok(())
+}
+
+/// The solver's settings and the recording's rate.
+fn check_physics_and_record(s: &Scene) -> Check {
     if !(1..=MAX_SUBSTEPS).contains(&s.physics.substeps) {
         return err(
+            s,
             "physics.substeps",
             format!("expected 1 to {MAX_SUBSTEPS}, found {}", s.physics.substeps),
         );
     }
     if !(1..=MAX_PGS_ITERATIONS).contains(&s.physics.pgs_iterations) {
         return err(
+            s,
             "physics.pgs_iterations",
             format!(
                 "expected 1 to {MAX_PGS_ITERATIONS}, found {}",
@@ -239,10 +303,11 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         );
     }
     if s.physics.joint_friction.is_nan() || s.physics.joint_friction < 0.0 {
-        return err("physics.joint_friction", "expected a number ≥ 0".into());
+        return err(s, "physics.joint_friction", "expected a number ≥ 0".into());
     }
     if !(s.record.rate_3d_hz > 0.0 && s.record.rate_3d_hz <= 1.0 / s.physics.dt_s + 1e-9) {
         return err(
+            s,
             "record.rate_3d_hz",
             format!(
                 "expected a rate in (0, {}] Hz (one frame per tick at most)",
@@ -255,11 +320,17 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("gains.hold.kd", &s.gains.hold.kd),
     ] {
         if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
-            return err(key, "expected finite gains ≥ 0".into());
+            return err(s, key, "expected finite gains ≥ 0".into());
         }
     }
+    Ok(())
+}
+
+/// Settings that only make sense together (a filter of one mode, the exosystem feedforward on a pure circle).
+fn check_modes(s: &Scene) -> Check {
     if s.gains.human_share_filter_s > 0.0 && s.gains.external_share != ExternalShare::Model {
         return err(
+            s,
             "gains.human_share_filter_s",
             format!(
                 "applies to gains.external_share = \"model\" only (the measured share already \
@@ -269,11 +340,12 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         );
     }
     if s.trajectory.kind == TrajectoryKind::Circle {
-        positive("trajectory.radius_m", s.trajectory.radius_m)?;
-        positive("trajectory.period_s", s.trajectory.period_s)?;
+        positive(s, "trajectory.radius_m", s.trajectory.radius_m)?;
+        positive(s, "trajectory.period_s", s.trajectory.period_s)?;
     }
     if !s.trajectory.ramp_s.is_finite() || s.trajectory.ramp_s < 0.0 {
         return err(
+            s,
             "trajectory.ramp_s",
             format!("expected a finite time ≥ 0, found {}", s.trajectory.ramp_s),
         );
@@ -284,16 +356,23 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         && s.trajectory.ramp_s > 0.0
     {
         return err(
+                s,
             "gains.lqt_feedforward",
             "the exosystem feedforward needs a pure circle: set trajectory.ramp_s = 0 or use \"quasi_static\"".into(),
         );
     }
+    Ok(())
+}
+
+/// The gains: each in its range, finite, the shorthands under their own key first.
+fn check_gains(s: &Scene) -> Check {
     for (key, v) in [
         ("team.object_model_error", s.team.object_model_error),
         ("gains.robot_model_error", s.gains.robot_model_error),
     ] {
         if !(0.0..0.5).contains(&v) {
             return err(
+                s,
                 key,
                 format!("expected a relative error in [0, 0.5), found {v}"),
             );
@@ -313,7 +392,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("gains.lqt_resolve_tolerance", s.gains.lqt_resolve_tolerance),
         ("record.estimate_band_N", s.record.estimate_band_N),
     ] {
-        positive(key, v)?;
+        positive(s, key, v)?;
     }
     for (key, v) in [
         ("gains.k_f", s.gains.k_f),
@@ -345,11 +424,12 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ),
     ] {
         if !v.is_finite() || v < 0.0 {
-            return err(key, format!("expected a finite number ≥ 0, found {v}"));
+            return err(s, key, format!("expected a finite number ≥ 0, found {v}"));
         }
     }
     if s.gains.k_theta * s.physics.dt_s >= 1.0 {
         return err(
+            s,
             "gains.k_theta",
             format!(
                 "K_θ·dt = {} ≥ 1 makes the explicit momentum filter oscillate; keep K_θ < {} 1/s",
@@ -360,6 +440,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     if !(s.gains.lambda > 0.0 && s.gains.lambda <= 1.0) {
         return err(
+            s,
             "gains.lambda",
             format!(
                 "expected a forgetting factor in (0, 1], found {}",
@@ -367,6 +448,11 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ),
         );
     }
+    Ok(())
+}
+
+/// The vector gains and the Section 5 shorthands: every entry finite and in its range.
+fn check_gain_vectors(s: &Scene) -> Check {
     // The Section 5 shorthands (already written into m_v and q_rd) under their own key first.
     for (key, v) in [
         ("gains.q_rp", s.gains.q_rp),
@@ -375,7 +461,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("gains.m_vo", s.gains.m_vo),
     ] {
         if let Some(v) = v {
-            positive(key, v)?;
+            positive(s, key, v)?;
         }
     }
     // Vectors of gains: every entry finite and ≥ 0; positions: finite.
@@ -384,7 +470,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("gains.q_rd", &s.gains.q_rd[..]),
     ] {
         if let Some(v) = values.iter().find(|v| !v.is_finite() || **v < 0.0) {
-            return err(key, format!("expected finite entries ≥ 0, found {v}"));
+            return err(s, key, format!("expected finite entries ≥ 0, found {v}"));
         }
     }
     for (key, values) in [
@@ -396,15 +482,16 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ("team.ik_seed", &s.team.ik_seed[..]),
     ] {
         if let Some(v) = values.iter().find(|v| !v.is_finite()) {
-            return err(key, format!("expected finite numbers, found {v}"));
+            return err(s, key, format!("expected finite numbers, found {v}"));
         }
     }
     for (k, m) in s.gains.m_v.iter().enumerate() {
-        positive(&format!("gains.m_v[{k}]"), *m)?;
+        positive(s, &format!("gains.m_v[{k}]"), *m)?;
     }
     for (k, q) in s.gains.q_rd.iter().enumerate() {
         if q.is_nan() || *q < 0.0 {
             return err(
+                s,
                 &format!("gains.q_rd[{k}]"),
                 format!("expected a weight ≥ 0, found {q}"),
             );
