@@ -6,6 +6,7 @@
 
 pub mod grasp;
 pub mod human;
+pub mod placement;
 pub mod robot;
 
 use nalgebra::DVector;
@@ -14,8 +15,8 @@ use rapier3d_f64::prelude::*;
 use crate::control::agent::{LocalSensors, ObjectModel, RobotSetup};
 use crate::control::graph::{Graph, RobotId};
 use crate::math::glam::{pose_from_na, pose_to_na, vec_from_na, vec_to_na};
-use crate::math::{Iso3, Mat3, Quat, Vec3, Vec6, pose_xyz_rpy, stack};
-use crate::model::{JointKind, Model, ik};
+use crate::math::{Iso3, Mat3, Vec3, Vec6, pose_xyz_rpy, stack};
+use crate::model::Model;
 use crate::scene::{BUILTIN_URDF, BUILTIN_URDF_NAME, Scene, SceneError};
 use grasp::{JointWrench, separation, wrench_from_impulses};
 use human::HumanModel;
@@ -110,92 +111,118 @@ pub fn cylinder_inertia(m: f64, r: f64, h: f64) -> Mat3 {
     Mat3::from_diagonal(&Vec3::new(ixx, ixx, 0.5 * m * r * r))
 }
 
+/// The robot's tool: the body that carries the grasp frame, and the grasp frame in it.
+fn tool_frame(scene: &Scene, model: &Model) -> Result<(usize, Iso3), SceneError> {
+    let file = &scene.source;
+    let tool = model.frame_id(&scene.team.tool_frame).ok_or_else(|| {
+        SceneError::new(
+            file,
+            "team.tool_frame",
+            format!(
+                "the URDF has no link named {:?}; links: {:?}",
+                scene.team.tool_frame,
+                model
+                    .frames
+                    .iter()
+                    .map(|f| f.name.as_str())
+                    .collect::<Vec<_>>()
+            ),
+        )
+    })?;
+    let Some(ee_body) = model.frames[tool].body else {
+        return Err(SceneError::new(
+            file,
+            "team.tool_frame",
+            "the tool frame does not move with any joint",
+        ));
+    };
+    Ok((ee_body, model.frames[tool].x_bf))
+}
+
+/// The per-joint vectors of the scene have one value per joint of the URDF.
+fn check_joint_vectors(scene: &Scene, model: &Model) -> Result<(), SceneError> {
+    let n = model.ndof();
+    for (key, v) in [
+        ("team.ik_seed", scene.team.ik_seed.len()),
+        ("gains.hold.kp", scene.gains.hold.kp.len()),
+        ("gains.hold.kd", scene.gains.hold.kd.len()),
+    ] {
+        if v != n {
+            return Err(SceneError::new(
+                &scene.source,
+                key,
+                format!(
+                    "expected {n} values (one per joint of the URDF: {:?}), found {v}",
+                    model
+                        .joints
+                        .iter()
+                        .map(|j| j.name.as_str())
+                        .collect::<Vec<_>>()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Measured (docs/limits.md): rapier's PGS diverges within 0.5 s for the 5 kg object with
+/// N = 8…12 robots of 410 kg; 5·N/3 kg is stable. A warning, not an error.
+fn warn_light_object(scene: &Scene) {
+    let (n, m) = (scene.team.n, scene.object.mass_kg);
+    if n >= 8 && m / (n as f64) < 1.6 {
+        tracing::warn!(
+            "{}: {n} robots on a {m} kg object: rapier's joint solver is known to diverge below \
+             about 1.6 kg of object per grasp with this many robots (try object.mass_kg = {:.0})",
+            scene.source,
+            5.0 * n as f64 / 3.0
+        );
+    }
+}
+
 impl World {
     /// Builds the world of a scene and what each robot knows of it. Fails (naming the scene
     /// key) when a robot cannot reach its grasp from where it stands.
     pub fn build(scene: &Scene) -> Result<(World, Vec<RobotSetup>), SceneError> {
         let model = load_model(scene)?;
-        let file = &scene.source;
-        let n = model.ndof();
-        let tool = model.frame_id(&scene.team.tool_frame).ok_or_else(|| {
-            SceneError::new(
-                file,
-                "team.tool_frame",
-                format!(
-                    "the URDF has no link named {:?}; links: {:?}",
-                    scene.team.tool_frame,
-                    model
-                        .frames
-                        .iter()
-                        .map(|f| f.name.as_str())
-                        .collect::<Vec<_>>()
-                ),
-            )
-        })?;
-        let Some(ee_body) = model.frames[tool].body else {
-            return Err(SceneError::new(
-                file,
-                "team.tool_frame",
-                "the tool frame does not move with any joint",
-            ));
-        };
-        let x_eg = model.frames[tool].x_bf;
-        for (key, v) in [
-            ("team.ik_seed", scene.team.ik_seed.len()),
-            ("gains.hold.kp", scene.gains.hold.kp.len()),
-            ("gains.hold.kd", scene.gains.hold.kd.len()),
-        ] {
-            if v != n {
-                return Err(SceneError::new(
-                    file,
-                    key,
-                    format!(
-                        "expected {n} values (one per joint of the URDF: {:?}), found {v}",
-                        model
-                            .joints
-                            .iter()
-                            .map(|j| j.name.as_str())
-                            .collect::<Vec<_>>()
-                    ),
-                ));
-            }
-        }
-
+        let (ee_body, x_eg) = tool_frame(scene, &model)?;
+        check_joint_vectors(scene, &model)?;
+        warn_light_object(scene);
         let o = &scene.object;
-        if scene.team.n >= 8 && o.mass_kg / (scene.team.n as f64) < 1.6 {
-            // Measured (README, "Known limits"): rapier's PGS diverges within 0.5 s for the
-            // 5 kg object with N = 8…12 robots of 410 kg; 5·N/3 kg is stable.
-            tracing::warn!(
-                "{}: {} robots on a {} kg object: rapier's joint solver is known to diverge below                  about 1.6 kg of object per grasp with this many robots (try object.mass_kg = {:.0})",
-                scene.source,
-                scene.team.n,
-                o.mass_kg,
-                5.0 * scene.team.n as f64 / 3.0
-            );
-        }
         let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
-        let graph = Graph::from_spec(&scene.graph, scene.team.n, scene.team.leader - 1)
-            .map_err(|(k, m)| SceneError::new(file, k, m))?;
-        let farthest = graph
-            .hops_from(scene.team.leader - 1)
-            .into_iter()
-            .filter(|&h| h != usize::MAX)
-            .max()
-            .unwrap_or(0);
-        let reference_horizon_ticks = (farthest * (scene.graph.delay_ticks + 1)) as u64;
-        let object_spec = ObjectSpec {
-            mass_kg: o.mass_kg,
-            inertia: cylinder_inertia(o.mass_kg, o.radius_m, o.height_m),
-            human_point: Vec3::from(scene.human.grasp_point_m),
+        let placements = placement::place_robots(scene, &model, ee_body, &x_eg, &x_wo)?;
+        let mut world = World::empty(scene, model, ee_body);
+        world.insert_object(&x_wo);
+        for p in &placements {
+            world.insert_grasped_robot(p, &x_eg);
+        }
+        world.truth = Truth {
+            grasp_wrenches: vec![Vec6::zeros(); world.robots.len()],
+            separations: vec![(0.0, 0.0); world.robots.len()],
+            ..Truth::default()
         };
+        world.applied_torques = vec![DVector::zeros(world.model.ndof()); world.robots.len()];
+        if scene.physics.engine == crate::scene::Engine::Analytic {
+            use crate::analytic::{ChainModel, ChainState, integrator::AnalyticSim};
+            world.analytic = Some(Box::new(AnalyticSim::new(
+                ChainModel::from_world(&world),
+                ChainState::from_world(&world),
+                world.dt,
+            )));
+        }
+        let setups = world.robot_setups(scene, &placements)?;
+        Ok((world, setups))
+    }
 
+    /// A world without bodies: the solver's settings, the true models, no robots yet.
+    fn empty(scene: &Scene, model: Model, ee_body: usize) -> World {
+        let o = &scene.object;
         let params = IntegrationParameters {
             dt: scene.physics.dt_s,
             num_solver_iterations: scene.physics.substeps,
             num_internal_pgs_iterations: scene.physics.pgs_iterations,
             ..IntegrationParameters::default()
         };
-        let mut world = World {
+        World {
             bodies: RigidBodySet::new(),
             colliders: ColliderSet::new(),
             impulse_joints: ImpulseJointSet::new(),
@@ -208,11 +235,15 @@ impl World {
             pipeline: PhysicsPipeline::new(),
             params,
             gravity: model.gravity,
-            model: model.clone(),
+            model,
             robots: vec![],
             grasps: vec![],
             object: RigidBodyHandle::invalid(),
-            object_spec: object_spec.clone(),
+            object_spec: ObjectSpec {
+                mass_kg: o.mass_kg,
+                inertia: cylinder_inertia(o.mass_kg, o.radius_m, o.height_m),
+                human_point: Vec3::from(scene.human.grasp_point_m),
+            },
             human: HumanModel {
                 spec: scene.human.clone(),
             },
@@ -226,130 +257,98 @@ impl World {
             substeps: scene.physics.substeps,
             analytic: None,
             applied_torques: vec![],
-        };
+        }
+    }
 
-        let i_o = &object_spec.inertia;
+    /// The object: a free body with the cylinder's mass properties, at `x_wo`.
+    fn insert_object(&mut self, x_wo: &Iso3) {
+        let i_o = &self.object_spec.inertia;
         let obj_mp = MassProperties::new(
             rapier3d_f64::math::Vector::ZERO,
-            o.mass_kg,
+            self.object_spec.mass_kg,
             rapier3d_f64::math::Vector::new(i_o[(0, 0)], i_o[(1, 1)], i_o[(2, 2)]),
         );
-        world.object = world.bodies.insert(
+        self.object = self.bodies.insert(
             RigidBodyBuilder::dynamic()
-                .pose(pose_from_na(&x_wo))
+                .pose(pose_from_na(x_wo))
                 .additional_mass_properties(obj_mp)
                 .can_sleep(false)
                 .build(),
         );
-        world.bodies[world.object].recompute_mass_properties_from_colliders(&world.colliders);
+        self.bodies[self.object].recompute_mass_properties_from_colliders(&self.colliders);
+    }
 
-        let x_oh = Iso3::translation(
-            object_spec.human_point.x,
-            object_spec.human_point.y,
-            object_spec.human_point.z,
+    /// A robot at its placement, its tool frame welded to the object where it is now.
+    fn insert_grasped_robot(&mut self, p: &placement::Placement, x_eg: &Iso3) {
+        let rb = robot::insert_robot(
+            &self.model,
+            &p.x_wr,
+            &p.q0,
+            self.joint_friction,
+            &mut self.bodies,
+            &self.colliders,
+            &mut self.multibody_joints,
         );
-        let active: Vec<bool> = model
-            .joints
+        let joint = FixedJointBuilder::new()
+            .local_frame1(pose_from_na(x_eg))
+            .local_frame2(pose_from_na(&p.x_og))
+            .build();
+        let ee = rb.links[self.ee_body];
+        let jh = self.impulse_joints.insert(ee, self.object, joint, true);
+        self.grasps.push(jh);
+        self.grasp_frames.push((*x_eg, p.x_og));
+        self.robots.push(rb);
+        self.placements.push(p.x_wr);
+    }
+
+    /// What each robot is given before the run: its id, its neighbours, its own model and the
+    /// object's, its placement and initial configuration.
+    fn robot_setups(
+        &self,
+        scene: &Scene,
+        placements: &[placement::Placement],
+    ) -> Result<Vec<RobotSetup>, SceneError> {
+        let leader = scene.team.leader - 1;
+        let graph = Graph::from_spec(&scene.graph, scene.team.n, leader)
+            .map_err(|(k, m)| SceneError::new(&scene.source, k, m))?;
+        // The relay's horizon: the farthest robot's hops times each hop's ticks.
+        let farthest = graph
+            .hops_from(leader)
+            .into_iter()
+            .filter(|&h| h != usize::MAX)
+            .max()
+            .unwrap_or(0);
+        let reference_horizon_ticks = (farthest * (scene.graph.delay_ticks + 1)) as u64;
+        let spec = &self.object_spec;
+        let x_oh = Iso3::translation(spec.human_point.x, spec.human_point.y, spec.human_point.z);
+        Ok(placements
             .iter()
-            .map(|j| j.kind == JointKind::Revolute)
-            .collect();
-        let mut setups = vec![];
-        for (k, g) in scene.grasp_points().iter().enumerate() {
-            let g_o = Vec3::from(*g);
-            let p_wg = x_wo * nalgebra::Point3::from(g_o);
-            let theta = g_o.y.atan2(g_o.x);
-            // Tool x points into the object (towards its axis), tool z along the object's z.
-            let r_wg = x_wo.rotation
-                * Quat::from_axis_angle(&Vec3::z_axis(), theta + std::f64::consts::PI);
-            let target = Iso3::from_parts(p_wg.coords.into(), r_wg);
-            let mut outward = r_wg * -Vec3::x();
-            outward.z = 0.0;
-            let outward = if outward.norm() > 1e-9 {
-                outward.normalize()
-            } else {
-                Vec3::x()
-            };
-            let root_p = p_wg.coords + outward * scene.team.formation.standoff_m;
-            let yaw = outward.y.atan2(outward.x) + std::f64::consts::PI;
-            let x_wr = Iso3::from_parts(
-                Vec3::new(root_p.x, root_p.y, 0.0).into(),
-                Quat::from_axis_angle(&Vec3::z_axis(), yaw),
-            );
-            let q0 = ik::solve_frame(&model, &x_wr, &scene.team.ik_seed, ee_body, &x_eg, &target, &active)
-                .map_err(|f| {
-                    SceneError::new(
-                        file,
-                        "team.formation.standoff_m",
-                        format!(
-                            "robot {} cannot reach its grasp at {:.3?} m (world) from its root at {:.3?} m: \
-                             IK stops {:.3e} m / {:.3e} rad away{}; move the robots (standoff) or the object",
-                            k + 1,
-                            p_wg.coords.as_slice(),
-                            x_wr.translation.vector.as_slice(),
-                            f.position_error,
-                            f.orientation_error,
-                            if f.at_limit { " with a joint at its limit" } else { "" }
-                        ),
-                    )
-                })?;
-            let rb = robot::insert_robot(
-                &model,
-                &x_wr,
-                &q0,
-                scene.physics.joint_friction,
-                &mut world.bodies,
-                &world.colliders,
-                &mut world.multibody_joints,
-            );
-            // The grasp: the tool frame welded to the object where it is now.
-            let x_og = x_wo.inverse() * target;
-            let joint = FixedJointBuilder::new()
-                .local_frame1(pose_from_na(&x_eg))
-                .local_frame2(pose_from_na(&x_og))
-                .build();
-            let ee = rb.links[ee_body];
-            let jh = world.impulse_joints.insert(ee, world.object, joint, true);
-            world.grasps.push(jh);
-            world.grasp_frames.push((x_eg, x_og));
-            world.robots.push(rb);
-            world.placements.push(x_wr);
-            setups.push(RobotSetup {
-                id: RobotId(k),
-                team_size: scene.team.n,
-                is_leader: k == scene.team.leader - 1,
-                leader: RobotId(scene.team.leader - 1),
-                neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
-                reference_horizon_ticks,
-                model: model.clone(),
-                x_wr,
-                ee_body,
-                x_eh: x_eg * x_og.inverse() * x_oh,
-                joint_friction: scene.physics.joint_friction,
-                q_initial: q0,
-                object: ObjectModel {
-                    mass_kg: object_spec.mass_kg,
-                    inertia: object_spec.inertia,
-                    com_in_h: -object_spec.human_point,
-                },
-                gravity: model.gravity,
-                dt_s: scene.physics.dt_s,
-            });
-        }
-        world.truth = Truth {
-            grasp_wrenches: vec![Vec6::zeros(); world.robots.len()],
-            separations: vec![(0.0, 0.0); world.robots.len()],
-            ..Truth::default()
-        };
-        world.applied_torques = vec![DVector::zeros(n); world.robots.len()];
-        if scene.physics.engine == crate::scene::Engine::Analytic {
-            use crate::analytic::{ChainModel, ChainState, integrator::AnalyticSim};
-            world.analytic = Some(Box::new(AnalyticSim::new(
-                ChainModel::from_world(&world),
-                ChainState::from_world(&world),
-                world.dt,
-            )));
-        }
-        Ok((world, setups))
+            .enumerate()
+            .map(|(k, p)| {
+                let (x_eg, x_og) = self.grasp_frames[k];
+                RobotSetup {
+                    id: RobotId(k),
+                    team_size: scene.team.n,
+                    is_leader: k == leader,
+                    leader: RobotId(leader),
+                    neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
+                    reference_horizon_ticks,
+                    model: self.model.clone(),
+                    x_wr: p.x_wr,
+                    ee_body: self.ee_body,
+                    x_eh: x_eg * x_og.inverse() * x_oh,
+                    joint_friction: self.joint_friction,
+                    q_initial: p.q0.clone(),
+                    object: ObjectModel {
+                        mass_kg: spec.mass_kg,
+                        inertia: spec.inertia,
+                        com_in_h: -spec.human_point,
+                    },
+                    gravity: self.model.gravity,
+                    dt_s: self.dt,
+                }
+            })
+            .collect())
     }
 
     pub fn time_s(&self) -> f64 {
