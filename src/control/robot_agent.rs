@@ -163,10 +163,11 @@ impl RobotAgent {
     }
 }
 
-impl Agent for RobotAgent {
-    fn step(&mut self, s: &LocalSensors, inbox: &[Message]) -> AgentOutput {
-        let dt = self.setup.dt_s;
-        let mut leader_chi = None;
+impl RobotAgent {
+    /// Reads the inbox: the neighbours' ^jĥ_h paired with this robot's own estimate of the
+    /// same tick (for the consensus), their χ (valid at its tick, into the relay's log), and
+    /// their states carried forward by their age.
+    fn read_inbox(&mut self, s: &LocalSensors, inbox: &[Message]) -> Vec<(Vec6, Vec6)> {
         let mut pairs: Vec<(Vec6, Vec6)> = Vec::with_capacity(inbox.len());
         for m in inbox {
             let Some(k) = self.setup.neighbours.iter().position(|&j| j == m.from) else {
@@ -197,16 +198,18 @@ impl Agent for RobotAgent {
                 xd: m.twist,
             });
         }
-        let frame = self
-            .setup
-            .operational_frame(s.q.as_slice(), s.qd.as_slice());
-        let est = self
-            .wrench
-            .step(dt, &frame.pose, &frame.twist, &s.grasp_wrench, pairs);
-        if self.own_history.len() == OWN_HISTORY {
-            self.own_history.pop_front();
-        }
-        self.own_history.push_back((s.tick, est.human));
+        pairs
+    }
+
+    /// χ_v as this robot has it: the leader's own (its layer, or x_r,d), a follower's
+    /// estimate by the observer (39) or from the relay's log.
+    fn virtual_object(
+        &mut self,
+        s: &LocalSensors,
+        frame: &crate::model::kinematics::FrameState,
+        human: &Vec6,
+    ) -> Chi {
+        let dt = self.setup.dt_s;
         let leader = self
             .setup
             .neighbours
@@ -216,7 +219,7 @@ impl Agent for RobotAgent {
         let now = s.tick;
         let aged =
             |h: &Option<(u64, Chi)>| h.map(|(t, c)| predict(&c, now.saturating_sub(t) as f64 * dt));
-        let chi = match &mut self.role {
+        match &mut self.role {
             Role::Leader { reference, shared } => match shared {
                 Some(sc) => {
                     let p_h = frame.pose.translation.vector;
@@ -227,7 +230,7 @@ impl Agent for RobotAgent {
                             &human.force(s.time_s, &p_h, &v_h),
                             &crate::math::Vec3::zeros(),
                         ),
-                        None => est.human,
+                        None => *human,
                     };
                     sc.step(s.time_s, dt, &p_h, &v_h, &h)
                 }
@@ -238,9 +241,7 @@ impl Agent for RobotAgent {
             } => {
                 // Publish the estimate valid now, then integrate it to the next tick.
                 let valid_now = observer.chi;
-                if let Some(k) = leader {
-                    leader_chi = aged(&self.heard_chi[k]);
-                }
+                let leader_chi = leader.and_then(|k| aged(&self.heard_chi[k]));
                 let followers: Vec<Chi> = self
                     .heard_chi
                     .iter()
@@ -257,43 +258,45 @@ impl Agent for RobotAgent {
                 .log
                 .as_ref()
                 .map_or([Vec6::zeros(); 3], |l| l.reference(now, dt)),
-        };
-        // The team's common reference (relay), else this robot's own χ_v or ^iχ̂_v.
-        if self.setup.is_leader
-            && let Some(log) = self.log.as_mut()
-        {
-            log.record(now, chi);
         }
-        let chi_tracked = self.log.as_ref().map_or(chi, |l| l.reference(now, dt));
-        let torques: DVector<f64> = match &mut self.low_level {
-            LowLevel::Hold(h) => h.torques(&self.setup, s, &frame),
-            LowLevel::Track(law) => {
-                // With x_v = x_r,d every robot knows its target exactly (the task is common
-                // knowledge); otherwise it tracks its own χ_v (the leader's, or its estimate).
-                let target = match (&self.role, self.track_reference.as_ref()) {
-                    (_, Some(r)) => r.chi(s.time_s),
-                    _ => chi_tracked,
-                };
-                law.torques(&self.setup, s, &frame, &target)
-            }
+    }
+
+    /// The low-level law's torques tracking `chi_tracked` (or x_r,d when every robot knows
+    /// it).
+    fn low_level_torques(
+        &mut self,
+        s: &LocalSensors,
+        frame: &crate::model::kinematics::FrameState,
+        est: &super::wrench_observer::WrenchEstimates,
+        chi_tracked: Chi,
+    ) -> DVector<f64> {
+        // With x_v = x_r,d every robot knows its target exactly (the task is common
+        // knowledge); otherwise it tracks its own χ_v (the leader's, or its estimate).
+        let target = match self.track_reference.as_ref() {
+            Some(r) => r.chi(s.time_s),
+            None => chi_tracked,
+        };
+        match &mut self.low_level {
+            LowLevel::Hold(h) => h.torques(&self.setup, s, frame),
+            LowLevel::Track(law) => law.torques(&self.setup, s, frame, &target),
             LowLevel::Adaptive(law) => {
-                let target = match self.track_reference.as_ref() {
-                    Some(r) => r.chi(s.time_s),
-                    None => chi_tracked,
-                };
                 let neighbours: Vec<NeighbourState> =
                     self.heard_state.iter().flatten().copied().collect();
                 law.torques(
                     &self.setup,
                     s,
-                    &frame,
+                    frame,
                     &target,
                     &neighbours,
-                    &est,
+                    est,
                     &crate::math::Vec6::zeros(),
                 )
             }
-        };
+        }
+    }
+
+    /// What this tick's estimates were, for plots and tests.
+    fn update_telemetry(&mut self, est: &super::wrench_observer::WrenchEstimates, chi: Chi) {
         let (leader, t_confidence) = match &self.role {
             Role::Leader {
                 shared: Some(sc), ..
@@ -312,6 +315,39 @@ impl Agent for RobotAgent {
                 _ => None,
             },
         };
+    }
+}
+
+impl Agent for RobotAgent {
+    fn step(&mut self, s: &LocalSensors, inbox: &[Message]) -> AgentOutput {
+        let pairs = self.read_inbox(s, inbox);
+        let frame = self
+            .setup
+            .operational_frame(s.q.as_slice(), s.qd.as_slice());
+        let est = self.wrench.step(
+            self.setup.dt_s,
+            &frame.pose,
+            &frame.twist,
+            &s.grasp_wrench,
+            pairs,
+        );
+        if self.own_history.len() == OWN_HISTORY {
+            self.own_history.pop_front();
+        }
+        self.own_history.push_back((s.tick, est.human));
+        let chi = self.virtual_object(s, &frame, &est.human);
+        // The team's common reference (relay), else this robot's own χ_v or ^iχ̂_v.
+        if self.setup.is_leader
+            && let Some(log) = self.log.as_mut()
+        {
+            log.record(s.tick, chi);
+        }
+        let chi_tracked = self
+            .log
+            .as_ref()
+            .map_or(chi, |l| l.reference(s.tick, self.setup.dt_s));
+        let torques = self.low_level_torques(s, &frame, &est, chi_tracked);
+        self.update_telemetry(&est, chi);
         let mut message = self.setup.pose_message(s.tick, &frame);
         message.human_wrench = Some(est.human);
         // What this robot publishes: the leader its χ_v; a relaying follower the freshest
