@@ -193,6 +193,59 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
     run_with_sinks(scene, outputs, opts, vec![])
 }
 
+/// A run's recording: the signals' inputs and row, and the sinks they go to.
+struct Recorder {
+    extras: TickExtras,
+    row: Row,
+    names: Vec<String>,
+    initial: crate::math::Vec3,
+    sinks: Vec<Box<dyn Sink>>,
+}
+
+impl Recorder {
+    fn new(
+        scene: &Scene,
+        sim: &Simulation,
+        outputs: &Outputs,
+        extra: Vec<Box<dyn Sink>>,
+    ) -> Result<Recorder, RunError> {
+        let initial = sim.world.object_pose().translation.vector;
+        let extras = initial_extras(scene, sim);
+        let names = Row::signal_names(&sim.world, &extras, &initial);
+        let mut sinks = open_sinks(scene, sim, outputs, &names)?;
+        for mut s in extra {
+            s.start(&names);
+            sinks.push(s);
+        }
+        Ok(Recorder {
+            extras,
+            row: Row::new(),
+            names,
+            initial,
+            sinks,
+        })
+    }
+
+    /// This tick's signals to every sink (also the failing tick's, so the recording shows what
+    /// went wrong).
+    fn tick(&mut self, sim: &Simulation, report: &TickReport) -> Result<(), String> {
+        self.extras.observe(report);
+        self.row.fill(&sim.world, &self.extras, &self.initial);
+        record(&mut self.sinks, sim, report, &self.row, &self.names)
+    }
+
+    /// Closes the files: a failure here is the run's error unless it already had one.
+    fn close(self, end: &mut Outcome) {
+        for s in self.sinks {
+            if let Err(e) = s.finish()
+                && end.error.is_none()
+            {
+                end.fail(e);
+            }
+        }
+    }
+}
+
 /// [`run`], also recording every tick into `extra` sinks (after the files'; each is told the
 /// signal names first).
 pub fn run_with_sinks(
@@ -202,14 +255,7 @@ pub fn run_with_sinks(
     extra: Vec<Box<dyn Sink>>,
 ) -> Result<Summary, RunError> {
     let mut sim = Simulation::new(scene, opts.compare)?;
-    let initial = sim.world.object_pose().translation.vector;
-    let mut extras = initial_extras(scene, &sim);
-    let names = Row::signal_names(&sim.world, &extras, &initial);
-    let mut sinks = open_sinks(scene, &sim, outputs, &names)?;
-    for mut s in extra {
-        s.start(&names);
-        sinks.push(s);
-    }
+    let mut recorder = Recorder::new(scene, &sim, outputs, extra)?;
     let mut summary = SummaryBuilder::new(scene, &sim.world);
     let ticks = scene.ticks();
     let bar = progress_bar(opts.progress, ticks);
@@ -219,7 +265,6 @@ pub fn run_with_sinks(
         tick_times_us: vec![],
         missed: 0,
     });
-    let mut row = Row::new();
     let mut end = Outcome {
         status: RunStatus::Completed,
         error: None,
@@ -245,10 +290,7 @@ pub fn run_with_sinks(
         };
         summary.observe(&report);
         let t_record = Instant::now();
-        extras.observe(&report);
-        // Also the failing tick is recorded, so the recording shows what went wrong.
-        row.fill(&sim.world, &extras, &initial);
-        if let Err(e) = record(&mut sinks, &sim, &report, &row, &names) {
+        if let Err(e) = recorder.tick(&sim, &report) {
             end.fail(e);
             break;
         }
@@ -269,14 +311,7 @@ pub fn run_with_sinks(
     }
     bar.finish_and_clear();
     let wall_time_s = wall0.elapsed().as_secs_f64();
-    // Closing the files: a failure here is the run's error unless it already had one.
-    for s in sinks {
-        if let Err(e) = s.finish()
-            && end.error.is_none()
-        {
-            end.fail(e);
-        }
-    }
+    recorder.close(&mut end);
     let ending = Ending {
         status: end.status,
         error: end.error,
