@@ -123,84 +123,105 @@ impl Row {
         self.put3(n::HUMAN_POSITION, &ph);
         let hh = world.truth.human_wrench;
         self.put3(n::HUMAN_FORCE, &Vec3::new(hh[0], hh[1], hh[2]));
-        for (i, h) in world.truth.grasp_wrenches.iter().enumerate() {
-            let r = i + 1;
-            self.put6(&n::robot(r, pr::GRASP_WRENCH), h);
-            let (d, a) = world.truth.separations[i];
-            self.put(|| n::robot(r, pr::GRASP_SEPARATION), d);
-            self.put(|| n::robot(r, pr::GRASP_ROTATION), a);
-            let tn = extras.torque_norms.get(i).copied().unwrap_or(0.0);
-            self.put(|| n::robot(r, pr::TORQUE_NORM), tn);
-            let he = extras.human_est.get(i).copied().unwrap_or_default();
-            let est = n::robot(r, pr::HUMAN_WRENCH_EST);
-            for (k, c) in ["fx", "fy", "fz"].iter().enumerate() {
-                self.put(|| n::axis(&est, c), he[k]);
-            }
-            let at = |v: &Vec<f64>| v.get(i).copied().unwrap_or(0.0);
-            self.put(
-                || n::robot(r, pr::HUMAN_WRENCH_EST_ERROR),
-                at(&extras.human_est_error),
-            );
-            self.put(
-                || n::robot(r, pr::INTERNAL_WRENCH_EST_ERROR),
-                at(&extras.internal_est_error),
-            );
-            self.put(
-                || n::robot(r, pr::TRAJECTORY_EST_ERROR),
-                at(&extras.chi_est_error),
-            );
-            let hi = extras.internal_true.get(i).copied().unwrap_or_default();
-            self.put(|| n::robot(r, pr::INTERNAL_WRENCH), hi.norm());
-            if let Some(Some(l)) = extras.law.get(i) {
-                let parts = extras.chi_est_parts.get(i).copied().unwrap_or_default();
-                let chi = n::robot(r, pr::TRAJECTORY_EST_ERROR);
-                for (k, what) in ["pose", "velocity", "acceleration"].iter().enumerate() {
-                    self.put(|| n::axis(&chi, what), parts[k]);
-                }
-                let base = n::robot(r, pr::LAW);
-                self.put6(&format!("{base}/s"), &l.s);
-                self.put6(&format!("{base}/feedback"), &l.feedback);
-                self.put6(&format!("{base}/du_f"), &l.du_f);
-                self.put6(&format!("{base}/share"), &l.share);
-                self.put(|| format!("{base}/kappa"), l.kappa);
-            }
+        for i in 0..world.truth.grasp_wrenches.len() {
+            self.fill_robot(world, extras, i);
         }
         if let Some((l, truth, x_v)) = &extras.leader {
-            for (k, entry) in n::PI_ENTRIES.iter().enumerate() {
-                self.put(|| n::axis(n::LEADER_PI_HAT, entry), l.pi_hat[k]);
-                self.put(|| n::axis(n::LEADER_PI_TRUE, entry), truth[k]);
-            }
-            self.put(
-                || n::LEADER_CONFIDENCE.into(),
-                if l.confident { 1.0 } else { 0.0 },
-            );
-            self.put(|| n::LEADER_RLS_ERROR.into(), l.rls_error.min(1e9));
-            self.put(|| n::LEADER_EXCITATION.into(), l.excitation);
-            self.put(|| n::LEADER_U_V_NORM.into(), l.u_v.norm());
-            self.put3(n::LEADER_X_V, &x_v.fixed_rows::<3>(0).into_owned());
-            self.put3(n::LEADER_X_RD, &l.x_rd.fixed_rows::<3>(0).into_owned());
-            for (j, axis) in ["x", "y", "z"].iter().enumerate() {
-                self.put(
-                    || n::axis(n::LEADER_LQT_GAIN, &format!("pos_{axis}")),
-                    l.gains[j][0],
-                );
-                self.put(
-                    || n::axis(n::LEADER_LQT_GAIN, &format!("vel_{axis}")),
-                    l.gains[j][1],
-                );
-            }
+            self.fill_leader(l, truth, x_v);
         }
         if let Some(c) = &extras.compare {
-            for (i, (f, m)) in c.force_error.iter().zip(&c.moment_error).enumerate() {
-                let r = i + 1;
-                self.put(|| n::compare_robot(r, "force_error_N"), *f);
-                self.put(|| n::compare_robot(r, "moment_error_Nm"), *m);
-            }
-            self.put(|| n::COMPARE_INTERNAL.into(), c.internal_error);
+            self.fill_compare(c);
         }
         let res = world.truth.newton_residual;
         self.put(|| n::NEWTON_FORCE.into(), res.fixed_rows::<3>(0).norm());
         self.put(|| n::NEWTON_MOMENT.into(), res.fixed_rows::<3>(3).norm());
+    }
+
+    /// Robot `i`'s signals (0-based; named 1-based).
+    fn fill_robot(&mut self, world: &World, extras: &TickExtras, i: usize) {
+        let h = &world.truth.grasp_wrenches[i];
+        let r = i + 1;
+        self.put6(&n::robot(r, pr::GRASP_WRENCH), h);
+        let (d, a) = world.truth.separations[i];
+        self.put(|| n::robot(r, pr::GRASP_SEPARATION), d);
+        self.put(|| n::robot(r, pr::GRASP_ROTATION), a);
+        let tn = extras.torque_norms.get(i).copied().unwrap_or(0.0);
+        self.put(|| n::robot(r, pr::TORQUE_NORM), tn);
+        let he = extras.human_est.get(i).copied().unwrap_or_default();
+        let est = n::robot(r, pr::HUMAN_WRENCH_EST);
+        for (k, c) in ["fx", "fy", "fz"].iter().enumerate() {
+            self.put(|| n::axis(&est, c), he[k]);
+        }
+        let at = |v: &Vec<f64>| v.get(i).copied().unwrap_or(0.0);
+        self.put(
+            || n::robot(r, pr::HUMAN_WRENCH_EST_ERROR),
+            at(&extras.human_est_error),
+        );
+        self.put(
+            || n::robot(r, pr::INTERNAL_WRENCH_EST_ERROR),
+            at(&extras.internal_est_error),
+        );
+        self.put(
+            || n::robot(r, pr::TRAJECTORY_EST_ERROR),
+            at(&extras.chi_est_error),
+        );
+        let hi = extras.internal_true.get(i).copied().unwrap_or_default();
+        self.put(|| n::robot(r, pr::INTERNAL_WRENCH), hi.norm());
+        if let Some(Some(l)) = extras.law.get(i) {
+            let parts = extras.chi_est_parts.get(i).copied().unwrap_or_default();
+            let chi = n::robot(r, pr::TRAJECTORY_EST_ERROR);
+            for (k, what) in ["pose", "velocity", "acceleration"].iter().enumerate() {
+                self.put(|| n::axis(&chi, what), parts[k]);
+            }
+            let base = n::robot(r, pr::LAW);
+            self.put6(&format!("{base}/s"), &l.s);
+            self.put6(&format!("{base}/feedback"), &l.feedback);
+            self.put6(&format!("{base}/du_f"), &l.du_f);
+            self.put6(&format!("{base}/share"), &l.share);
+            self.put(|| format!("{base}/kappa"), l.kappa);
+        }
+    }
+
+    /// The leader's layer: π̂_h against π_h, I_c, the RLS, x_v and x_r,d, the LQT gains.
+    fn fill_leader(
+        &mut self,
+        l: &crate::control::shared_control::SharedControlTelemetry,
+        truth: &[f64; 9],
+        x_v: &Vec6,
+    ) {
+        for (k, entry) in n::PI_ENTRIES.iter().enumerate() {
+            self.put(|| n::axis(n::LEADER_PI_HAT, entry), l.pi_hat[k]);
+            self.put(|| n::axis(n::LEADER_PI_TRUE, entry), truth[k]);
+        }
+        self.put(
+            || n::LEADER_CONFIDENCE.into(),
+            if l.confident { 1.0 } else { 0.0 },
+        );
+        self.put(|| n::LEADER_RLS_ERROR.into(), l.rls_error.min(1e9));
+        self.put(|| n::LEADER_EXCITATION.into(), l.excitation);
+        self.put(|| n::LEADER_U_V_NORM.into(), l.u_v.norm());
+        self.put3(n::LEADER_X_V, &x_v.fixed_rows::<3>(0).into_owned());
+        self.put3(n::LEADER_X_RD, &l.x_rd.fixed_rows::<3>(0).into_owned());
+        for (j, axis) in ["x", "y", "z"].iter().enumerate() {
+            self.put(
+                || n::axis(n::LEADER_LQT_GAIN, &format!("pos_{axis}")),
+                l.gains[j][0],
+            );
+            self.put(
+                || n::axis(n::LEADER_LQT_GAIN, &format!("vel_{axis}")),
+                l.gains[j][1],
+            );
+        }
+    }
+
+    /// rapier against the analytic engine (`comanip compare`).
+    fn fill_compare(&mut self, c: &crate::analytic::compare::CompareTick) {
+        for (i, (f, m)) in c.force_error.iter().zip(&c.moment_error).enumerate() {
+            let r = i + 1;
+            self.put(|| n::compare_robot(r, "force_error_N"), *f);
+            self.put(|| n::compare_robot(r, "moment_error_Nm"), *m);
+        }
+        self.put(|| n::COMPARE_INTERNAL.into(), c.internal_error);
     }
 }
 
