@@ -159,6 +159,148 @@ pub fn padded_range(lo: f64, hi: f64) -> (f64, f64) {
     (lo - margin, hi + margin)
 }
 
+/// Motion: the object's position, velocity and angular velocity, the human's force and hand.
+fn motion_plots() -> Vec<Plot> {
+    vec![
+        plot(
+            "object position",
+            "m",
+            xyz(n::OBJECT_POSITION, "p_o")
+                .into_iter()
+                .chain([s(n::OBJECT_DISPLACEMENT.into(), "distance from start")])
+                .collect(),
+        ),
+        plot("object velocity", "m/s", xyz(n::OBJECT_VELOCITY, "v_o")),
+        plot(
+            "object angular velocity",
+            "rad/s",
+            xyz(n::OBJECT_ANGULAR_VELOCITY, "w_o"),
+        ),
+        plot("human force", "N", xyz(n::HUMAN_FORCE, "f_h")),
+        plot("human hand position", "m", xyz(n::HUMAN_POSITION, "p_h")),
+    ]
+}
+
+/// Forces: the human-wrench estimate's error (Fig. 9) and the internal wrench of every robot,
+/// the leader's grasp wrench beside its estimate.
+fn force_plots(n: usize, leader: usize) -> Vec<Plot> {
+    let lr = leader + 1;
+    let lead = robot_label(leader, leader);
+    let every_robot = |title: &str, unit, signal| plot(title, unit, per_robot(n, leader, signal));
+    vec![
+        Plot {
+            y_range: Some(FIG9_RANGE_N),
+            ..every_robot(
+                "human wrench estimate error, every robot (Fig. 9; axis 0-10 N, the start-up peak clipped)",
+                "N",
+                pr::HUMAN_WRENCH_EST_ERROR,
+            )
+        },
+        every_robot("internal wrench, every robot", "N", pr::INTERNAL_WRENCH),
+        plot(
+            &format!("{lead}: grasp force and human force estimate"),
+            "N",
+            pairs(
+                ["fx", "fy", "fz"],
+                |c| {
+                    (
+                        n::axis(&n::robot(lr, pr::GRASP_WRENCH), c),
+                        format!("grasp {c}"),
+                    )
+                },
+                |c| {
+                    (
+                        n::axis(&n::robot(lr, pr::HUMAN_WRENCH_EST), c),
+                        format!("h_h estimate {c}"),
+                    )
+                },
+            ),
+        ),
+        plot(
+            &format!("{lead}: grasp moment and torque norm"),
+            "N·m",
+            ["mx", "my", "mz"]
+                .iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    axis_series(
+                        n::axis(&n::robot(lr, pr::GRASP_WRENCH), c),
+                        format!("grasp {c}"),
+                        k,
+                        1.5,
+                    )
+                })
+                .chain([s(n::robot(lr, pr::TORQUE_NORM), "|tau|")])
+                .collect(),
+        ),
+    ]
+}
+
+/// The grasps' separation and rotation, every robot, and the object's Newton–Euler residual.
+fn grasp_plots(n: usize, leader: usize) -> Vec<Plot> {
+    let every_robot = |title: &str, unit, signal| plot(title, unit, per_robot(n, leader, signal));
+    vec![
+        every_robot("grasp separation, every robot", "m", pr::GRASP_SEPARATION),
+        every_robot("grasp rotation, every robot", "rad", pr::GRASP_ROTATION),
+        plot(
+            "Newton–Euler residual on the object, force",
+            "N",
+            vec![s(n::NEWTON_FORCE.into(), "force")],
+        ),
+        plot(
+            "Newton–Euler residual on the object, moment",
+            "N·m",
+            vec![s(n::NEWTON_MOMENT.into(), "moment")],
+        ),
+    ]
+}
+
+/// Fig. 8: x_v against x_r,d.
+fn fig8_plot() -> Plot {
+    plot(
+        "x_v and x_r,d (Fig. 8)",
+        "m",
+        pairs(
+            ["x", "y", "z"],
+            |a| (n::axis(n::LEADER_X_V, a), format!("x_v {a}")),
+            |a| (n::axis(n::LEADER_X_RD, a), format!("x_r,d {a}")),
+        ),
+    )
+}
+
+/// Fig. 7: π̂_h against π_h, one plot per unit, each with its y range from the truth.
+fn fig7_plots(pi_true_range: Option<[(f64, f64); 3]>) -> Vec<Plot> {
+    const GROUPS: [(&str, &str, &str); 3] = [
+        ("d", "damping d_h", "N·s/m"),
+        ("k", "stiffness k_h", "N/m"),
+        ("kp", "K_h p_h,d", "N"),
+    ];
+    GROUPS
+        .iter()
+        .enumerate()
+        .map(|(g, (key, what, unit))| {
+            let series = pairs(
+                ["x", "y", "z"],
+                |a| {
+                    (
+                        n::axis(n::LEADER_PI_HAT, &format!("{key}_{a}")),
+                        format!("{key}_{a} estimate"),
+                    )
+                },
+                |a| {
+                    (
+                        n::axis(n::LEADER_PI_TRUE, &format!("{key}_{a}")),
+                        format!("{key}_{a} true"),
+                    )
+                },
+            );
+            let mut p = plot(&format!("{what}: estimate and true (Fig. 7)"), unit, series);
+            p.y_range = pi_true_range.map(|r| padded_range(r[g].0, r[g].1));
+            p
+        })
+        .collect()
+}
+
 /// The layout for `n` robots (`leader` 0-based). `pi_true_range` gives, per group of π_h
 /// (d, k, K p_h,d), the true values' (min, max) over the run; `None` without a leader layer.
 pub fn layout(
@@ -168,130 +310,14 @@ pub fn layout(
     pi_true_range: Option<[(f64, f64); 3]>,
 ) -> Layout {
     let has = |e: &str| scalar_names.iter().any(|x| x == e);
-    let lr = leader + 1;
-    let lead = robot_label(leader, leader);
-    let every_robot = |title: &str, unit, signal| plot(title, unit, per_robot(n, leader, signal));
     let mut groups = vec![
-        vec![
-            plot(
-                "object position",
-                "m",
-                xyz(n::OBJECT_POSITION, "p_o")
-                    .into_iter()
-                    .chain([s(n::OBJECT_DISPLACEMENT.into(), "distance from start")])
-                    .collect(),
-            ),
-            plot("object velocity", "m/s", xyz(n::OBJECT_VELOCITY, "v_o")),
-            plot(
-                "object angular velocity",
-                "rad/s",
-                xyz(n::OBJECT_ANGULAR_VELOCITY, "w_o"),
-            ),
-            plot("human force", "N", xyz(n::HUMAN_FORCE, "f_h")),
-            plot("human hand position", "m", xyz(n::HUMAN_POSITION, "p_h")),
-        ],
-        vec![
-            Plot {
-                y_range: Some(FIG9_RANGE_N),
-                ..every_robot(
-                    "human wrench estimate error, every robot (Fig. 9; axis 0-10 N, the start-up peak clipped)",
-                    "N",
-                    pr::HUMAN_WRENCH_EST_ERROR,
-                )
-            },
-            every_robot("internal wrench, every robot", "N", pr::INTERNAL_WRENCH),
-            plot(
-                &format!("{lead}: grasp force and human force estimate"),
-                "N",
-                pairs(
-                    ["fx", "fy", "fz"],
-                    |c| {
-                        (
-                            n::axis(&n::robot(lr, pr::GRASP_WRENCH), c),
-                            format!("grasp {c}"),
-                        )
-                    },
-                    |c| {
-                        (
-                            n::axis(&n::robot(lr, pr::HUMAN_WRENCH_EST), c),
-                            format!("h_h estimate {c}"),
-                        )
-                    },
-                ),
-            ),
-            plot(
-                &format!("{lead}: grasp moment and torque norm"),
-                "N·m",
-                ["mx", "my", "mz"]
-                    .iter()
-                    .enumerate()
-                    .map(|(k, c)| {
-                        axis_series(
-                            n::axis(&n::robot(lr, pr::GRASP_WRENCH), c),
-                            format!("grasp {c}"),
-                            k,
-                            1.5,
-                        )
-                    })
-                    .chain([s(n::robot(lr, pr::TORQUE_NORM), "|tau|")])
-                    .collect(),
-            ),
-        ],
-        vec![
-            every_robot("grasp separation, every robot", "m", pr::GRASP_SEPARATION),
-            every_robot("grasp rotation, every robot", "rad", pr::GRASP_ROTATION),
-            plot(
-                "Newton–Euler residual on the object, force",
-                "N",
-                vec![s(n::NEWTON_FORCE.into(), "force")],
-            ),
-            plot(
-                "Newton–Euler residual on the object, moment",
-                "N·m",
-                vec![s(n::NEWTON_MOMENT.into(), "moment")],
-            ),
-        ],
+        motion_plots(),
+        force_plots(n, leader),
+        grasp_plots(n, leader),
     ];
     if has(&n::axis(n::LEADER_X_V, "x")) {
-        groups.push(vec![plot(
-            "x_v and x_r,d (Fig. 8)",
-            "m",
-            pairs(
-                ["x", "y", "z"],
-                |a| (n::axis(n::LEADER_X_V, a), format!("x_v {a}")),
-                |a| (n::axis(n::LEADER_X_RD, a), format!("x_r,d {a}")),
-            ),
-        )]);
-        const GROUPS: [(&str, &str, &str); 3] = [
-            ("d", "damping d_h", "N·s/m"),
-            ("k", "stiffness k_h", "N/m"),
-            ("kp", "K_h p_h,d", "N"),
-        ];
-        let fig7 = GROUPS
-            .iter()
-            .enumerate()
-            .map(|(g, (key, what, unit))| {
-                let series = pairs(
-                    ["x", "y", "z"],
-                    |a| {
-                        (
-                            n::axis(n::LEADER_PI_HAT, &format!("{key}_{a}")),
-                            format!("{key}_{a} estimate"),
-                        )
-                    },
-                    |a| {
-                        (
-                            n::axis(n::LEADER_PI_TRUE, &format!("{key}_{a}")),
-                            format!("{key}_{a} true"),
-                        )
-                    },
-                );
-                let mut p = plot(&format!("{what}: estimate and true (Fig. 7)"), unit, series);
-                p.y_range = pi_true_range.map(|r| padded_range(r[g].0, r[g].1));
-                p
-            })
-            .collect();
-        groups.push(fig7);
+        groups.push(vec![fig8_plot()]);
+        groups.push(fig7_plots(pi_true_range));
     }
     // Keep only what this run records (a scene without a human estimator, say).
     for g in &mut groups {
@@ -302,7 +328,7 @@ pub fn layout(
     }
     groups.retain(|g| !g.is_empty());
     Layout {
-        team_title: format!("team: {lead} in blue"),
+        team_title: format!("team: {} in blue", robot_label(leader, leader)),
         groups,
     }
 }
