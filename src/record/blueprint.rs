@@ -355,19 +355,19 @@ pub fn log_series_styles(
     Ok(())
 }
 
-/// Sends the layout as the recording's blueprint: the 3D view left, the tab groups right.
-///
-/// NOTE: rerun 0.36's Rust `TimeSeriesView` has no setter for its y axis or legend (the
-/// Python SDK has), so the blueprint is sent by hand: its messages are taken from a memory
-/// sink, and the views' `ScalarAxis`/`PlotLegend` properties are logged into the same
-/// blueprint store (same store id, `view/{id}/{property}`, as the SDK itself does for the
-/// properties it exposes) before the activation command.
-pub fn send(rec: &RecordingStream, layout: &Layout) -> Result<(), Box<dyn std::error::Error>> {
+/// The layout as a Rerun blueprint, and each plot's view path with its y range (the
+/// properties the Rust view API cannot set).
+#[allow(clippy::type_complexity)]
+fn blueprint(
+    layout: &Layout,
+) -> (
+    rerun::blueprint::Blueprint,
+    Vec<(String, Option<(f64, f64)>)>,
+) {
     use rerun::blueprint::{
-        Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel,
-        Spatial3DView, Tabs, TimePanel, TimeSeriesView, Vertical, components::PanelState,
+        Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial3DView, Tabs,
+        TimePanel, TimeSeriesView, Vertical, components::PanelState,
     };
-    use rerun::log::LogMsg;
     let mut properties: Vec<(String, Option<(f64, f64)>)> = vec![];
     let mut column = vec![];
     for g in &layout.groups {
@@ -402,6 +402,20 @@ pub fn send(rec: &RecordingStream, layout: &Layout) -> Result<(), Box<dyn std::e
     .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
     .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
     .with_time_panel(TimePanel::new().with_state(PanelState::Collapsed));
+    (blueprint, properties)
+}
+
+/// Sends the layout as the recording's blueprint: the 3D view left, the tab groups right.
+///
+/// NOTE: rerun 0.36's Rust `TimeSeriesView` has no setter for its y axis or legend (the
+/// Python SDK has), so the blueprint is sent by hand: its messages are taken from a memory
+/// sink, and the views' `ScalarAxis`/`PlotLegend` properties are logged into the same
+/// blueprint store (same store id, `view/{id}/{property}`, as the SDK itself does for the
+/// properties it exposes) before the activation command.
+pub fn send(rec: &RecordingStream, layout: &Layout) -> Result<(), Box<dyn std::error::Error>> {
+    use rerun::blueprint::BlueprintActivation;
+    use rerun::log::LogMsg;
+    let (blueprint, properties) = blueprint(layout);
     let (mem, storage) = rerun::RecordingStreamBuilder::new("comanip")
         .send_properties(false)
         .memory()?;
