@@ -240,8 +240,62 @@ impl AdaptiveLaw {
         h_int_desired: &Vec6,
     ) -> DVector<f64> {
         let dt = setup.dt_s;
-        let n = setup.model.ndof();
-        let nn = setup.team_size as f64;
+        let (rho, rho_d) = self.task_reference(dt, frame, chi, neighbours, est, h_int_desired);
+        let s = rho - frame.twist;
+        let Some((qd_r, qdd_r, pinv, null)) =
+            self.joint_reference(setup, sensors, frame, &rho, &rho_d)
+        else {
+            return DVector::zeros(setup.model.ndof());
+        };
+        let (q, qd) = (&sensors.q, &sensors.qd);
+        let s_q = &qd_r - qd;
+        // Y π̂ for the torques and Yᵀ s_q for the update (47), without forming Y.
+        let (y_pi, yt_s) = regressor_products(
+            &setup.model,
+            &setup.x_wr,
+            q.as_slice(),
+            qd.as_slice(),
+            qd_r.as_slice(),
+            qdd_r.as_slice(),
+            &self.pi_hat,
+            &s_q,
+        );
+        self.external_share(setup, sensors, frame, chi, est);
+        let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
+        self.terms = LawTerms {
+            s,
+            feedback: (self.k_s + self.kappa) * s,
+            du_f: self.du_f,
+            share: self.c_term,
+            kappa: self.kappa,
+        };
+        let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
+        // Null-space damping on s_q through the dynamically consistent projector
+        // N_dynᵀ = I − Jᵀ Λ J M̂⁻¹ (Λ = (J M̂⁻¹ Jᵀ)⁻¹, M̂ from the robot's own model estimate):
+        // its torques cause no task-space acceleration. The plain projector I − J⁺J does not
+        // decouple: damping the null-space velocity through it leaked into the grasp and, with
+        // an exact model and no adaptation on the paper's study, left 18.5 N of internal
+        // wrench against 7.3 N this way (the same as with no null-space damping at all).
+        let j = &frame.jacobian;
+        let tau = y_pi + j.transpose() * task + self.null_space_damping(setup, q, j, &s_q);
+        self.previous_inverse = Some((pinv, null));
+        if self.adapt {
+            self.pi_hat += yt_s.component_mul(&self.gain) * dt;
+        }
+        tau
+    }
+
+    /// The task-space reference (42)–(44): ρ and ρ̇ from χ_v, the neighbours'
+    /// synchronisation and the internal-wrench integral Δ̂u_f (updated here).
+    fn task_reference(
+        &mut self,
+        dt: f64,
+        frame: &FrameState,
+        chi: &Chi,
+        neighbours: &[NeighbourState],
+        est: &WrenchEstimates,
+        h_int_desired: &Vec6,
+    ) -> (Vec6, Vec6) {
         let x_i = crate::math::pose_vector(&frame.pose);
         let xd_i = frame.twist;
         let sync: Vec6 = neighbours
@@ -261,13 +315,27 @@ impl AdaptiveLaw {
             + self.k_c * sync_d
             + self.k_p * (chi[1] - xd_i + self.k_c * sync)
             + self.k_fv * self.k_f * e_int;
-        let s = rho - xd_i;
+        (rho, rho_d)
+    }
+
+    /// The joint reference q̇_r, q̈_r for ρ, ρ̇ (damped pseudo-inverse, posture in the null
+    /// space), within the URDF's speed limits; with the pseudo-inverse and the projector.
+    /// `None` when J Jᵀ is not positive definite.
+    #[allow(clippy::type_complexity)]
+    fn joint_reference(
+        &mut self,
+        setup: &RobotSetup,
+        sensors: &LocalSensors,
+        frame: &FrameState,
+        rho: &Vec6,
+        rho_d: &Vec6,
+    ) -> Option<(DVector<f64>, DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
+        let dt = setup.dt_s;
+        let n = setup.model.ndof();
         // Damped pseudo-inverse and null-space projector.
         let j = &frame.jacobian;
         let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-4;
-        let Some(chol) = jjt.cholesky() else {
-            return DVector::zeros(n);
-        };
+        let chol = jjt.cholesky()?;
         let pinv = j.transpose() * chol.inverse();
         let null = DMatrix::identity(n, n) - &pinv * j;
         let q = &sensors.q;
@@ -307,20 +375,20 @@ impl AdaptiveLaw {
             })
             .fold(1.0, f64::min);
         self.velocity_limited = scale < 1.0;
-        let (qd_r, qdd_r) = (qd_r * scale, qdd_r * scale);
-        let s_q = &qd_r - qd;
-        // Y π̂ for the torques and Yᵀ s_q for the update (47), without forming Y.
-        let (y_pi, yt_s) = regressor_products(
-            &setup.model,
-            &setup.x_wr,
-            q.as_slice(),
-            qd.as_slice(),
-            qd_r.as_slice(),
-            qdd_r.as_slice(),
-            &self.pi_hat,
-            &s_q,
-        );
-        // Term c of (46): the robot's share of the external wrench.
+        Some((qd_r * scale, qdd_r * scale, pinv, null))
+    }
+
+    /// Term c of (46), the robot's share of the external wrench, into `c_term`.
+    fn external_share(
+        &mut self,
+        setup: &RobotSetup,
+        sensors: &LocalSensors,
+        frame: &FrameState,
+        chi: &Chi,
+        est: &WrenchEstimates,
+    ) {
+        let dt = setup.dt_s;
+        let nn = setup.team_size as f64;
         if self.model_share {
             // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
             // measured wrenches; the human's share only with `human_share_filter_s` > 0 (at
@@ -340,26 +408,5 @@ impl AdaptiveLaw {
             let a = (dt / self.c_filter_s.max(dt)).min(1.0);
             self.c_term += a * (c_raw - self.c_term);
         }
-        let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
-        self.terms = LawTerms {
-            s,
-            feedback: (self.k_s + self.kappa) * s,
-            du_f: self.du_f,
-            share: self.c_term,
-            kappa: self.kappa,
-        };
-        let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
-        // Null-space damping on s_q through the dynamically consistent projector
-        // N_dynᵀ = I − Jᵀ Λ J M̂⁻¹ (Λ = (J M̂⁻¹ Jᵀ)⁻¹, M̂ from the robot's own model estimate):
-        // its torques cause no task-space acceleration. The plain projector I − J⁺J does not
-        // decouple: damping the null-space velocity through it leaked into the grasp and, with
-        // an exact model and no adaptation on the paper's study, left 18.5 N of internal
-        // wrench against 7.3 N this way (the same as with no null-space damping at all).
-        let tau = y_pi + j.transpose() * task + self.null_space_damping(setup, q, j, &s_q);
-        self.previous_inverse = Some((pinv, null));
-        if self.adapt {
-            self.pi_hat += yt_s.component_mul(&self.gain) * dt;
-        }
-        tau
     }
 }
