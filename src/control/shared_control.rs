@@ -114,21 +114,7 @@ impl SharedControl {
             self.telemetry.pi_hat = std::array::from_fn(|i| self.rls.pi[i]);
             return chi;
         }
-        // The layer reads ^lĥ_h through a first-order low-pass (`admittance_filter_s`):
-        // unfiltered, its fast errors (^iĥ_h moves by N·Δh_int,i whenever the team's internal
-        // wrenches change) drive the light virtual object, the team follows, the internal
-        // wrenches change again: measured to diverge within 10 ms. The RLS gets the hand's
-        // position and velocity through the same filter, which keeps f = Y(p, ṗ)π exact for
-        // constant π (the filter is linear and time-invariant).
-        let a = (dt / self.scene.gains.admittance_filter_s.max(dt)).min(1.0);
-        if self.filter_started {
-            self.h_filtered += a * (human_wrench - self.h_filtered);
-            self.p_filtered += a * (p_h - self.p_filtered);
-            self.v_filtered += a * (v_h - self.v_filtered);
-        } else {
-            (self.h_filtered, self.p_filtered, self.v_filtered) = (*human_wrench, *p_h, *v_h);
-            self.filter_started = true;
-        }
+        self.filter_inputs(dt, p_h, v_h, human_wrench);
         let (p_h, v_h) = (&self.p_filtered.clone(), &self.v_filtered.clone());
         let human_wrench = &self.h_filtered.clone();
         let f_h = human_wrench.fixed_rows::<3>(0).into_owned();
@@ -137,51 +123,15 @@ impl SharedControl {
             self.t_confidence = Some(t);
         }
         let u = if confident {
-            let pi = match &self.oracle {
-                Some(h) => Pi::from_column_slice(&h.parameters(t)),
-                None => self.rls.pi,
-            };
-            // Parameter projection: the weights use the estimate clipped to a plausible human
-            // arm (0 ≤ k ≤ 10⁴ N/m, 0 ≤ d ≤ 10³ N·s/m, |p_h,d − x_v| ≤ 10 m): raw RLS estimates of
-            // unexcited axes can be anything, and a huge weight would make the explicit
-            // virtual-object integration unstable.
-            let (k_h, d_h, p_hd) = split(&pi);
-            let here = self.virt.x.fixed_rows::<3>(0).into_owned();
-            let finite = |v: &Vec3| v.iter().all(|x| x.is_finite());
-            let k_h = if finite(&k_h) {
-                k_h.map(|k| k.clamp(0.0, 1e4))
-            } else {
-                Vec3::zeros()
-            };
-            let d_h = if finite(&d_h) {
-                d_h.map(|d| d.clamp(0.0, 1e3))
-            } else {
-                Vec3::zeros()
-            };
-            let p_hd = if finite(&p_hd) {
-                here + (p_hd - here).map(|e| e.clamp(-10.0, 10.0))
-            } else {
-                here
-            };
-            let w = LqtWeights::from_gains(g, k_h, d_h, p_hd);
-            let stale = self
-                .lqt
-                .as_ref()
-                .is_none_or(|(_, old)| w.change(old) > self.tolerance);
-            if stale {
-                let solves = self.lqt.as_ref().map_or(0, |(l, _)| l.solves);
-                match Lqt::solve(&w, &self.reference, self.mode) {
-                    Ok(mut l) => {
-                        l.solves += solves;
-                        self.lqt = Some((l, w));
-                    }
-                    Err(e) => tracing::warn!(
-                        "t = {t:.3} s: LQT not solved ({e}); keeping the previous gains"
-                    ),
-                }
-            }
+            self.refresh_lqt(t);
             match &self.lqt {
-                Some((l, _)) => l.input(t, &self.virt.x, &self.virt.xd, &self.reference, &g.q_rd),
+                Some((l, _)) => l.input(
+                    t,
+                    &self.virt.x,
+                    &self.virt.xd,
+                    &self.reference,
+                    &self.scene.gains.q_rd,
+                ),
                 None => self.admittance(human_wrench, t),
             }
         } else {
@@ -203,6 +153,72 @@ impl SharedControl {
             u_v: u,
         };
         chi
+    }
+
+    /// The layer reads ^lĥ_h through a first-order low-pass (`admittance_filter_s`):
+    /// unfiltered, its fast errors (^iĥ_h moves by N·Δh_int,i whenever the team's internal
+    /// wrenches change) drive the light virtual object, the team follows, the internal wrenches
+    /// change again: measured to diverge within 10 ms. The RLS gets the hand's position and
+    /// velocity through the same filter, which keeps f = Y(p, ṗ)π exact for constant π (the
+    /// filter is linear and time-invariant).
+    fn filter_inputs(&mut self, dt: f64, p_h: &Vec3, v_h: &Vec3, human_wrench: &Vec6) {
+        let a = (dt / self.scene.gains.admittance_filter_s.max(dt)).min(1.0);
+        if self.filter_started {
+            self.h_filtered += a * (human_wrench - self.h_filtered);
+            self.p_filtered += a * (p_h - self.p_filtered);
+            self.v_filtered += a * (v_h - self.v_filtered);
+        } else {
+            (self.h_filtered, self.p_filtered, self.v_filtered) = (*human_wrench, *p_h, *v_h);
+            self.filter_started = true;
+        }
+    }
+
+    /// The LQT's weights (9)–(10) from the current π̂_h, projected to a plausible human arm,
+    /// and a new Riccati solve when they changed by more than the tolerance.
+    fn refresh_lqt(&mut self, t: f64) {
+        let pi = match &self.oracle {
+            Some(h) => Pi::from_column_slice(&h.parameters(t)),
+            None => self.rls.pi,
+        };
+        // Parameter projection: the weights use the estimate clipped to a plausible human
+        // arm (0 ≤ k ≤ 10⁴ N/m, 0 ≤ d ≤ 10³ N·s/m, |p_h,d − x_v| ≤ 10 m): raw RLS estimates of
+        // unexcited axes can be anything, and a huge weight would make the explicit
+        // virtual-object integration unstable.
+        let (k_h, d_h, p_hd) = split(&pi);
+        let here = self.virt.x.fixed_rows::<3>(0).into_owned();
+        let finite = |v: &Vec3| v.iter().all(|x| x.is_finite());
+        let k_h = if finite(&k_h) {
+            k_h.map(|k| k.clamp(0.0, 1e4))
+        } else {
+            Vec3::zeros()
+        };
+        let d_h = if finite(&d_h) {
+            d_h.map(|d| d.clamp(0.0, 1e3))
+        } else {
+            Vec3::zeros()
+        };
+        let p_hd = if finite(&p_hd) {
+            here + (p_hd - here).map(|e| e.clamp(-10.0, 10.0))
+        } else {
+            here
+        };
+        let w = LqtWeights::from_gains(&self.scene.gains, k_h, d_h, p_hd);
+        let stale = self
+            .lqt
+            .as_ref()
+            .is_none_or(|(_, old)| w.change(old) > self.tolerance);
+        if stale {
+            let solves = self.lqt.as_ref().map_or(0, |(l, _)| l.solves);
+            match Lqt::solve(&w, &self.reference, self.mode) {
+                Ok(mut l) => {
+                    l.solves += solves;
+                    self.lqt = Some((l, w));
+                }
+                Err(e) => {
+                    tracing::warn!("t = {t:.3} s: LQT not solved ({e}); keeping the previous gains")
+                }
+            }
+        }
     }
 
     /// Scales the translational part of u_v down so that ‖p̈_v‖ ≤ `virtual_accel_limit_mps2`
