@@ -212,23 +212,25 @@ fn robots(t: &Table) -> usize {
         .count()
 }
 
-/// Figures of one run directory; returns the files written.
-pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let table = Table::read(&run.join("metrics.csv"))?;
-    // A run without its summary (or one written by another version) is drawn without t_c.
-    let summary: Option<crate::run::Summary> = std::fs::read_to_string(run.join("summary.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok());
-    let t_c = summary.and_then(|s| s.t_confidence_s);
-    let t = table.get("time_s").context("metrics.csv has no time_s")?;
-    let span = (
-        t.first().copied().unwrap_or(0.0),
-        t.last().copied().unwrap_or(1.0),
-    );
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut written = vec![];
-    let mut figure = |name: &str, rows: usize, draw: Draw| -> anyhow::Result<()> {
-        let path = out.join(name);
+/// What the figures of a run are drawn from.
+struct RunData<'a> {
+    table: &'a Table,
+    t: &'a [f64],
+    span: (f64, f64),
+    /// The leader's t_c, marked on the figures (from summary.json).
+    t_c: Option<f64>,
+}
+
+/// Where the figures go, and what was written.
+struct Sheet<'a> {
+    out: &'a Path,
+    written: Vec<PathBuf>,
+}
+
+impl Sheet<'_> {
+    /// A PNG of `rows` panels, 1100 px wide.
+    fn figure(&mut self, name: &str, rows: usize, draw: Draw) -> anyhow::Result<()> {
+        let path = self.out.join(name);
         {
             let root = BitMapBackend::new(&path, (1100, 330 * rows as u32)).into_drawing_area();
             root.fill(&WHITE)?;
@@ -236,18 +238,52 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
             draw(&areas)?;
             root.present()?;
         }
-        written.push(path);
+        self.written.push(path);
         Ok(())
+    }
+}
+
+/// Figures of one run directory; returns the files written.
+pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let table = Table::read(&run.join("metrics.csv"))?;
+    // A run without its summary (or one written by another version) is drawn without t_c.
+    let summary: Option<crate::run::Summary> = std::fs::read_to_string(run.join("summary.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let t = table.get("time_s").context("metrics.csv has no time_s")?;
+    let data = RunData {
+        table: &table,
+        t,
+        span: (
+            t.first().copied().unwrap_or(0.0),
+            t.last().copied().unwrap_or(1.0),
+        ),
+        t_c: summary.and_then(|s| s.t_confidence_s),
     };
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut sheet = Sheet {
+        out,
+        written: vec![],
+    };
+    fig07(&data, &mut sheet)?;
+    fig08(&data, &mut sheet)?;
+    fig09(&data, &mut sheet)?;
+    fig10(&data, &mut sheet)?;
+    control_norms(&data, &mut sheet)?;
+    Ok(sheet.written)
+}
+
+/// Fig. 7: the human parameters and their estimates, with t_c (with the leader's layer).
+fn fig07(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
+    let (table, t, span, t_c) = (c.table, c.t, c.span, c.t_c);
     let col = |name: &str| table.get(name).map(<[f64]>::to_vec);
     let axes = ["x", "y", "z"];
-
     // Fig. 7: the human parameters and their estimates, with t_c.
     if table
         .get(&names::axis(names::LEADER_PI_HAT, "k_x"))
         .is_some()
     {
-        figure("fig07_human_parameters.png", 3, &|a| {
+        sheet.figure("fig07_human_parameters.png", 3, &|a| {
             for (row, (what, unit)) in [
                 ("d", "d_h [N·s/m]"),
                 ("k", "k_h [N/m]"),
@@ -287,8 +323,16 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
             Ok(())
         })?;
     }
+    Ok(())
+}
+
+/// Fig. 8: the object's position against x_v and x_r,d.
+fn fig08(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
+    let (table, t, span, t_c) = (c.table, c.t, c.span, c.t_c);
+    let col = |name: &str| table.get(name).map(<[f64]>::to_vec);
+    let axes = ["x", "y", "z"];
     // Fig. 8: object position vs x_v, x_r,d.
-    figure("fig08_object_position.png", 3, &|a| {
+    sheet.figure("fig08_object_position.png", 3, &|a| {
         for (k, ax) in axes.iter().enumerate() {
             let mut lines = vec![];
             for (name, label, c, dashed) in [
@@ -310,8 +354,14 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         }
         Ok(())
     })?;
+    Ok(())
+}
+
+/// Fig. 9: the human-wrench estimation error and the internal wrench, whole and first 50 ms.
+fn fig09(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
+    let (table, t, span) = (c.table, c.t, c.span);
     // Fig. 9: human-wrench estimation error and internal wrench, full and first 50 ms.
-    figure("fig09_wrench_errors.png", 4, &|a| {
+    sheet.figure("fig09_wrench_errors.png", 4, &|a| {
         for (row, (what, title)) in [
             ("human_wrench_est_error_N", "‖ĥ_h − h_h‖ [N]"),
             ("internal_wrench_N", "‖h_int,i‖ [N]"),
@@ -319,7 +369,7 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         .iter()
         .enumerate()
         {
-            let lines = robot_lines(&table, t, what);
+            let lines = robot_lines(table, t, what);
             panel(&a[2 * row], title, "", &lines, span, None)?;
             panel(
                 &a[2 * row + 1],
@@ -332,10 +382,16 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         }
         Ok(())
     })?;
+    Ok(())
+}
+
+/// Fig. 10: the tracking error and the followers' estimate error (with the leader's layer).
+fn fig10(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
+    let (table, t, span, t_c) = (c.table, c.t, c.span, c.t_c);
+    let axes = ["x", "y", "z"];
     // Fig. 10: tracking error ‖p_v − p_o‖ and followers' estimate error.
-    if norm3(&table, names::LEADER_X_V).is_some() && norm3(&table, names::HUMAN_POSITION).is_some()
-    {
-        figure("fig10_tracking.png", 2, &|a| {
+    if norm3(table, names::LEADER_X_V).is_some() && norm3(table, names::HUMAN_POSITION).is_some() {
+        sheet.figure("fig10_tracking.png", 2, &|a| {
             let e: Vec<f64> = (0..t.len())
                 .map(|k| {
                     axes.iter()
@@ -366,16 +422,22 @@ pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 span,
                 t_c,
             )?;
-            let lines = robot_lines(&table, t, "trajectory_est_error");
+            let lines = robot_lines(table, t, "trajectory_est_error");
             panel(&a[1], "‖^iχ̂_v − χ_v‖ (followers)", "", &lines, span, None)
         })?;
     }
+    Ok(())
+}
+
+/// The robots' control effort ‖τ_i‖.
+fn control_norms(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
+    let (table, t, span) = (c.table, c.t, c.span);
     // Control effort.
-    figure("control_norms.png", 1, &|a| {
-        let lines = robot_lines(&table, t, "torque_norm");
+    sheet.figure("control_norms.png", 1, &|a| {
+        let lines = robot_lines(table, t, "torque_norm");
         panel(&a[0], "‖τ_i‖", "[N·m, N]", &lines, span, None)
     })?;
-    Ok(written)
+    Ok(())
 }
 
 /// Overlays of every point of a sweep directory (the Figs. 11–16 style).
