@@ -441,7 +441,10 @@ fn control_norms(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
 }
 
 /// Overlays of every point of a sweep directory (the Figs. 11–16 style).
-pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+/// The points of a sweep folder that have a metrics.csv, in the order of their swept values
+/// (folders are named `key=value,…`; a numeric value sorts numerically, so 500 comes before
+/// 2500).
+fn sweep_points(dir: &Path) -> anyhow::Result<Vec<(String, Table)>> {
     let mut points: Vec<(String, Table)> = vec![];
     let mut entries: Vec<_> = std::fs::read_dir(dir)?
         .flatten()
@@ -467,6 +470,63 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
             Table::read(&e.path().join("metrics.csv"))?,
         ));
     }
+    Ok(points)
+}
+
+/// One overlay of every point's `f` (and, dashed grey, the reference signal of the first).
+fn overlay(
+    path: &Path,
+    points: &[(String, Table)],
+    (title, unit): (&str, &str),
+    reference: Option<&str>,
+    f: &dyn Fn(&Table) -> Option<Vec<f64>>,
+) -> anyhow::Result<()> {
+    {
+        let root = BitMapBackend::new(&path, (1100, 420)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut lines: Vec<Line> = points
+            .iter()
+            .enumerate()
+            .filter_map(|(k, (label, t))| {
+                Some(Line {
+                    label: label.clone(),
+                    t: t.get("time_s")?,
+                    v: f(t)?,
+                    color: PALETTE[k % 6],
+                    dashed: k >= 6,
+                })
+            })
+            .collect();
+        // The reference (the same at every point that does not change it) from the first.
+        if let (Some(key), Some((_, t))) = (reference, points.first())
+            && let (Some(time), Some(v)) = (t.get("time_s"), t.get(key))
+        {
+            lines.push(Line {
+                label: "x_r,d".into(),
+                t: time,
+                v: v.to_vec(),
+                color: RGBColor(128, 128, 128),
+                dashed: true,
+            });
+        }
+        let t0 = lines
+            .iter()
+            .filter_map(|l| l.t.first())
+            .fold(f64::INFINITY, |a, b| a.min(*b));
+        let t1 = lines
+            .iter()
+            .filter_map(|l| l.t.last())
+            .fold(f64::NEG_INFINITY, |a, b| a.max(*b));
+        panel(&root, title, unit, &lines, (t0, t1), None)?;
+        root.present()?;
+    }
+    Ok(())
+}
+
+/// Figures of a sweep folder: the trends table and one overlay per signal; returns the files
+/// written.
+pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let points = sweep_points(dir)?;
     std::fs::create_dir_all(out)?;
     let mut written = sweep_trends(dir, out)?;
     if points.is_empty() {
@@ -534,45 +594,7 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         ),
     ] {
         let path = out.join(name);
-        {
-            let root = BitMapBackend::new(&path, (1100, 420)).into_drawing_area();
-            root.fill(&WHITE)?;
-            let mut lines: Vec<Line> = points
-                .iter()
-                .enumerate()
-                .filter_map(|(k, (label, t))| {
-                    Some(Line {
-                        label: label.clone(),
-                        t: t.get("time_s")?,
-                        v: f(t)?,
-                        color: PALETTE[k % 6],
-                        dashed: k >= 6,
-                    })
-                })
-                .collect();
-            // The reference (the same at every point that does not change it) from the first.
-            if let (Some(key), Some((_, t))) = (reference, points.first())
-                && let (Some(time), Some(v)) = (t.get("time_s"), t.get(key))
-            {
-                lines.push(Line {
-                    label: "x_r,d".into(),
-                    t: time,
-                    v: v.to_vec(),
-                    color: RGBColor(128, 128, 128),
-                    dashed: true,
-                });
-            }
-            let t0 = lines
-                .iter()
-                .filter_map(|l| l.t.first())
-                .fold(f64::INFINITY, |a, b| a.min(*b));
-            let t1 = lines
-                .iter()
-                .filter_map(|l| l.t.last())
-                .fold(f64::NEG_INFINITY, |a, b| a.max(*b));
-            panel(&root, title, unit, &lines, (t0, t1), None)?;
-            root.present()?;
-        }
+        overlay(&path, &points, (title, unit), reference, &*f)?;
         written.push(path);
     }
     Ok(written)
