@@ -172,15 +172,12 @@ fn check_joint(j: &urdf_rs::Joint) -> Result<(), String> {
     Ok(())
 }
 
-fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
-    for link in &robot.links {
-        check_inertial(link)?;
-    }
-    for j in &robot.joints {
-        check_joint(j)?;
-    }
-    let links: HashMap<&str, &urdf_rs::Link> =
-        robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+/// The joints by their parent link, and the one root link: the URDF must be a tree.
+#[allow(clippy::type_complexity)]
+fn tree<'a>(
+    robot: &'a urdf_rs::Robot,
+    links: &HashMap<&'a str, &'a urdf_rs::Link>,
+) -> Result<(HashMap<&'a str, Vec<&'a urdf_rs::Joint>>, &'a str), String> {
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     let mut has_parent: HashMap<&str, &str> = HashMap::new();
     for j in &robot.joints {
@@ -206,7 +203,91 @@ fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
     let [root] = roots[..] else {
         return Err(format!("expected exactly one root link, found {roots:?}"));
     };
+    Ok((children, root))
+}
 
+/// A movable joint of the URDF (`x_pj`: its frame in its parent body); `None` for a fixed
+/// one.
+fn movable_joint(
+    j: &urdf_rs::Joint,
+    parent: Option<usize>,
+    x_pj: Iso3,
+) -> Result<Option<Joint>, String> {
+    let kind = match j.joint_type {
+        urdf_rs::JointType::Fixed => return Ok(None),
+        urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+        urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+        ref other => {
+            return Err(format!(
+                "joint `{}` has type {other:?}; only revolute, continuous, prismatic and fixed are supported",
+                j.name
+            ));
+        }
+    };
+    let axis = Vec3::from(j.axis.xyz.0);
+    if axis.norm() < 1e-9 {
+        return Err(format!("joint `{}` has a zero axis", j.name));
+    }
+    let (lower, upper) = if matches!(j.joint_type, urdf_rs::JointType::Continuous) {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        (j.limit.lower, j.limit.upper)
+    };
+    if lower > upper {
+        return Err(format!(
+            "joint `{}`: lower limit {lower} > upper {upper}",
+            j.name
+        ));
+    }
+    // A limit of 0 in the URDF means "not given".
+    let given = |v: f64| if v > 0.0 { v } else { f64::INFINITY };
+    Ok(Some(Joint {
+        name: j.name.clone(),
+        kind,
+        parent,
+        x_pj,
+        axis: axis.normalize(),
+        lower,
+        upper,
+        effort: given(j.limit.effort),
+        velocity: given(j.limit.velocity),
+    }))
+}
+
+/// A link's visuals (boxes, cylinders, spheres; meshes and capsules are not drawn), posed in
+/// the body the link is welded to.
+fn link_visuals(link: &urdf_rs::Link, body: Option<usize>, x_bl: &Iso3) -> Vec<Visual> {
+    link.visual
+        .iter()
+        .filter_map(|v| {
+            let shape = match &v.geometry {
+                urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
+                urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder {
+                    radius: *radius,
+                    length: *length,
+                },
+                urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
+                _ => return None,
+            };
+            Some(Visual {
+                body,
+                x_bv: x_bl * iso(&v.origin),
+                shape,
+            })
+        })
+        .collect()
+}
+
+fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
+    for link in &robot.links {
+        check_inertial(link)?;
+    }
+    for j in &robot.joints {
+        check_joint(j)?;
+    }
+    let links: HashMap<&str, &urdf_rs::Link> =
+        robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+    let (children, root) = tree(robot, &links)?;
     let mut model = Model {
         name: robot.name.clone(),
         joints: vec![],
@@ -228,75 +309,15 @@ fn from_robot(robot: &urdf_rs::Robot) -> Result<Model, String> {
         if let Some(b) = body {
             masses[b].push(link_mass(link, &x_bl));
         }
-        for v in &link.visual {
-            let shape = match &v.geometry {
-                urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
-                urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder {
-                    radius: *radius,
-                    length: *length,
-                },
-                urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
-                _ => continue, // meshes and capsules are not drawn
-            };
-            model.visuals.push(Visual {
-                body,
-                x_bv: x_bl * iso(&v.origin),
-                shape,
-            });
-        }
+        model.visuals.extend(link_visuals(link, body, &x_bl));
         // Reverse so that the first child in the file is visited first.
         for j in children.get(name).into_iter().flatten().rev() {
             let x_pj = x_bl * iso(&j.origin);
-            let kind = match j.joint_type {
-                urdf_rs::JointType::Fixed => {
-                    stack.push((&j.child.link, body, x_pj));
-                    continue;
-                }
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    JointKind::Revolute
-                }
-                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
-                ref other => {
-                    return Err(format!(
-                        "joint `{}` has type {other:?}; only revolute, continuous, prismatic and fixed are supported",
-                        j.name
-                    ));
-                }
+            let Some(joint) = movable_joint(j, body, x_pj)? else {
+                stack.push((&j.child.link, body, x_pj));
+                continue;
             };
-            let axis = Vec3::from(j.axis.xyz.0);
-            if axis.norm() < 1e-9 {
-                return Err(format!("joint `{}` has a zero axis", j.name));
-            }
-            let (lower, upper) = if matches!(j.joint_type, urdf_rs::JointType::Continuous) {
-                (f64::NEG_INFINITY, f64::INFINITY)
-            } else {
-                (j.limit.lower, j.limit.upper)
-            };
-            if lower > upper {
-                return Err(format!(
-                    "joint `{}`: lower limit {lower} > upper {upper}",
-                    j.name
-                ));
-            }
-            model.joints.push(Joint {
-                name: j.name.clone(),
-                kind,
-                parent: body,
-                x_pj,
-                axis: axis.normalize(),
-                lower,
-                upper,
-                effort: if j.limit.effort > 0.0 {
-                    j.limit.effort
-                } else {
-                    f64::INFINITY
-                },
-                velocity: if j.limit.velocity > 0.0 {
-                    j.limit.velocity
-                } else {
-                    f64::INFINITY
-                },
-            });
+            model.joints.push(joint);
             model.bodies.push(Body {
                 name: j.child.link.clone(),
                 mass: 0.0,
