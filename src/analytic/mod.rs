@@ -151,6 +151,98 @@ fn grasp_poses(cm: &ChainModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3,
     (k.x_wb[cm.ee_body] * x_eg, x_wo * x_og)
 }
 
+/// The constrained system M q̈ = Q + Aᵀλ, A q̈ = b of the whole chain (robots' joints, then
+/// the object's acceleration at its COM), and the grasps' largest separation and rotation.
+struct System {
+    m: DMatrix<f64>,
+    q: DVector<f64>,
+    a: DMatrix<f64>,
+    b: DVector<f64>,
+    max_sep: (f64, f64),
+}
+
+/// Robot `i`'s block: its mass matrix and forces, and grasp i's six constraint rows (with
+/// Baumgarte's terms when `stab`).
+fn robot_block(
+    cm: &ChainModel,
+    state: &ChainState,
+    tau: &[DVector<f64>],
+    stab: Option<Baumgarte>,
+    i: usize,
+    sys: &mut System,
+) {
+    let n = cm.model.ndof();
+    let nr = cm.robots();
+    let c = state.x_wo.translation.vector;
+    let w = state.w_o;
+    let zero = vec![0.0; n];
+    let qi = state.q[i].as_slice();
+    let qdi = state.qd[i].as_slice();
+    let k = Kinematics::new(&cm.model, &cm.placements[i], qi, qdi, &zero);
+    let off = i * n;
+    sys.m
+        .view_mut((off, off), (n, n))
+        .copy_from(&crba_from(&cm.model, &k));
+    let bias = rnea_from(&cm.model, &k);
+    let qi_force = &tau[i] - bias - &state.qd[i] * cm.joint_friction;
+    sys.q.rows_mut(off, n).copy_from(&qi_force);
+    // Constraint rows of grasp i.
+    let (x_r, x_o) = grasp_poses(cm, &k, &state.x_wo, i);
+    let p = x_r.translation.vector;
+    let jac = k.point_jacobian(&cm.model, Some(cm.ee_body), &p);
+    let jdqd = k.point_acceleration(Some(cm.ee_body), &p);
+    let r = x_o.translation.vector - c;
+    let row = 6 * i;
+    sys.a.view_mut((row, off), (6, n)).copy_from(&jac);
+    let obj = nr * n;
+    sys.a
+        .view_mut((row, obj), (3, 3))
+        .copy_from(&(-Mat3::identity()));
+    sys.a.view_mut((row, obj + 3), (3, 3)).copy_from(&skew(&r));
+    sys.a
+        .view_mut((row + 3, obj + 3), (3, 3))
+        .copy_from(&(-Mat3::identity()));
+    let mut bi = -jdqd + stack(&w.cross(&w.cross(&r)), &Vec3::zeros());
+    if let Some(st) = stab {
+        // e = robot frame − object frame; ė = robot twist − object point twist.
+        let e = stack(
+            &(p - x_o.translation.vector),
+            &orientation_error(&x_r.rotation, &x_o.rotation),
+        );
+        let twist_r = jac * &state.qd[i];
+        let twist_o = stack(&(state.v_o + w.cross(&r)), &w);
+        let ed = Vec6::from_column_slice(twist_r.as_slice()) - twist_o;
+        bi -= 2.0 * st.zeta * st.omega * ed + st.omega * st.omega * e;
+    }
+    sys.b.rows_mut(row, 6).copy_from(&bi);
+    let sep = (p - x_o.translation.vector).norm();
+    let ang = x_r.rotation.angle_to(&x_o.rotation);
+    sys.max_sep = (sys.max_sep.0.max(sep), sys.max_sep.1.max(ang));
+}
+
+/// The object's block at its COM: its mass and world inertia, gravity, the human force and
+/// the gyroscopic term.
+fn object_block(cm: &ChainModel, state: &ChainState, f_h: &Vec3, sys: &mut System) {
+    let c = state.x_wo.translation.vector;
+    let w = state.w_o;
+    let o = &cm.object;
+    let rm = state.x_wo.rotation.to_rotation_matrix().into_inner();
+    let i_w = rm * o.inertia * rm.transpose();
+    let obj = cm.robots() * cm.model.ndof();
+    sys.m
+        .view_mut((obj, obj), (3, 3))
+        .copy_from(&(o.mass_kg * Mat3::identity()));
+    sys.m.view_mut((obj + 3, obj + 3), (3, 3)).copy_from(&i_w);
+    let p_h = state.x_wo * nalgebra::Point3::from(o.human_point);
+    let human_com = transport_wrench(&stack(f_h, &Vec3::zeros()), &p_h.coords, &c);
+    sys.q
+        .rows_mut(obj, 3)
+        .copy_from(&(o.mass_kg * cm.gravity + human_com.fixed_rows::<3>(0)));
+    sys.q
+        .rows_mut(obj + 3, 3)
+        .copy_from(&(human_com.fixed_rows::<3>(3) - w.cross(&(i_w * w))));
+}
+
 /// Solves the Udwadia–Kalaba equation at `state` with joint torques `tau` (per robot) and the
 /// human force `f_h` at the human grasp point.
 pub fn solve(
@@ -164,73 +256,25 @@ pub fn solve(
     let n = cm.model.ndof();
     let dim = nr * n + 6;
     let rows = 6 * nr;
-    let mut m = DMatrix::zeros(dim, dim);
-    let mut q = DVector::zeros(dim);
-    let mut a_mat = DMatrix::zeros(rows, dim);
-    let mut b = DVector::zeros(rows);
-    let c = state.x_wo.translation.vector;
-    let w = state.w_o;
-    let mut max_sep: (f64, f64) = (0.0, 0.0);
-    let zero = vec![0.0; n];
-    // NOTE: robots index parallel arrays (state, torques, grasps, rows of A).
-    #[allow(clippy::needless_range_loop)]
+    let mut sys = System {
+        m: DMatrix::zeros(dim, dim),
+        q: DVector::zeros(dim),
+        a: DMatrix::zeros(rows, dim),
+        b: DVector::zeros(rows),
+        max_sep: (0.0, 0.0),
+    };
     for i in 0..nr {
-        let qi = state.q[i].as_slice();
-        let qdi = state.qd[i].as_slice();
-        let k = Kinematics::new(&cm.model, &cm.placements[i], qi, qdi, &zero);
-        let off = i * n;
-        m.view_mut((off, off), (n, n))
-            .copy_from(&crba_from(&cm.model, &k));
-        let bias = rnea_from(&cm.model, &k);
-        let qi_force = &tau[i] - bias - &state.qd[i] * cm.joint_friction;
-        q.rows_mut(off, n).copy_from(&qi_force);
-        // Constraint rows of grasp i.
-        let (x_r, x_o) = grasp_poses(cm, &k, &state.x_wo, i);
-        let p = x_r.translation.vector;
-        let jac = k.point_jacobian(&cm.model, Some(cm.ee_body), &p);
-        let jdqd = k.point_acceleration(Some(cm.ee_body), &p);
-        let r = x_o.translation.vector - c;
-        let row = 6 * i;
-        a_mat.view_mut((row, off), (6, n)).copy_from(&jac);
-        let obj = nr * n;
-        a_mat
-            .view_mut((row, obj), (3, 3))
-            .copy_from(&(-Mat3::identity()));
-        a_mat.view_mut((row, obj + 3), (3, 3)).copy_from(&skew(&r));
-        a_mat
-            .view_mut((row + 3, obj + 3), (3, 3))
-            .copy_from(&(-Mat3::identity()));
-        let mut bi = -jdqd + stack(&w.cross(&w.cross(&r)), &Vec3::zeros());
-        if let Some(st) = stab {
-            // e = robot frame − object frame; ė = robot twist − object point twist.
-            let e = stack(
-                &(p - x_o.translation.vector),
-                &orientation_error(&x_r.rotation, &x_o.rotation),
-            );
-            let twist_r = jac * &state.qd[i];
-            let twist_o = stack(&(state.v_o + w.cross(&r)), &w);
-            let ed = Vec6::from_column_slice(twist_r.as_slice()) - twist_o;
-            bi -= 2.0 * st.zeta * st.omega * ed + st.omega * st.omega * e;
-        }
-        b.rows_mut(row, 6).copy_from(&bi);
-        let sep = (p - x_o.translation.vector).norm();
-        let ang = x_r.rotation.angle_to(&x_o.rotation);
-        max_sep = (max_sep.0.max(sep), max_sep.1.max(ang));
+        robot_block(cm, state, tau, stab, i, &mut sys);
     }
-    // Object block at its COM.
-    let o = &cm.object;
-    let rm = state.x_wo.rotation.to_rotation_matrix().into_inner();
-    let i_w = rm * o.inertia * rm.transpose();
+    object_block(cm, state, f_h, &mut sys);
+    let System {
+        m,
+        q,
+        a: a_mat,
+        b,
+        max_sep,
+    } = sys;
     let obj = nr * n;
-    m.view_mut((obj, obj), (3, 3))
-        .copy_from(&(o.mass_kg * Mat3::identity()));
-    m.view_mut((obj + 3, obj + 3), (3, 3)).copy_from(&i_w);
-    let p_h = state.x_wo * nalgebra::Point3::from(o.human_point);
-    let human_com = transport_wrench(&stack(f_h, &Vec3::zeros()), &p_h.coords, &c);
-    q.rows_mut(obj, 3)
-        .copy_from(&(o.mass_kg * cm.gravity + human_com.fixed_rows::<3>(0)));
-    q.rows_mut(obj + 3, 3)
-        .copy_from(&(human_com.fixed_rows::<3>(3) - w.cross(&(i_w * w))));
 
     // A mass matrix that is not positive definite (a state gone non-finite, an unphysical
     // model) has no solution: the result is then non-finite, and the engine's finite check
