@@ -73,6 +73,54 @@ pub fn spectral_abscissa(m: &DMatrix<f64>) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
+/// The matrix sign function of the Hamiltonian `z` by the scaled Newton iteration
+/// Z ← (Z/c + c Z⁻¹)/2 (c = |det Z|^(1/2n) balances the eigenvalue magnitudes).
+fn matrix_sign(mut z: DMatrix<f64>, n: usize) -> Result<DMatrix<f64>, CareError> {
+    for _ in 0..100 {
+        let lu = z.clone().lu();
+        let det = lu.determinant();
+        let Some(z_inv) = lu.try_inverse() else {
+            return Err(CareError::NoStabilisingSolution);
+        };
+        let c = if det.is_finite() && det != 0.0 {
+            det.abs().powf(1.0 / (2 * n) as f64)
+        } else {
+            1.0
+        };
+        let z_next = (&z / c + &z_inv * c) * 0.5;
+        let change = (&z_next - &z).norm() / z_next.norm();
+        z = z_next;
+        if !z.iter().all(|v| v.is_finite()) {
+            return Err(CareError::NoStabilisingSolution);
+        }
+        if change < 1e-13 {
+            return Ok(z);
+        }
+    }
+    Err(CareError::NoStabilisingSolution)
+}
+
+/// X from the sign W of the Hamiltonian: (W + I)[I; X] = 0, i.e. [W12; W22 + I] X =
+/// −[W11 + I; W21], by least squares; symmetrised.
+fn stable_subspace(w: &DMatrix<f64>, n: usize) -> Result<DMatrix<f64>, CareError> {
+    let mut lhs = DMatrix::zeros(2 * n, n);
+    let mut rhs = DMatrix::zeros(2 * n, n);
+    let eye = DMatrix::<f64>::identity(n, n);
+    lhs.view_mut((0, 0), (n, n))
+        .copy_from(&w.view((0, n), (n, n)));
+    lhs.view_mut((n, 0), (n, n))
+        .copy_from(&(w.view((n, n), (n, n)) + &eye));
+    rhs.view_mut((0, 0), (n, n))
+        .copy_from(&(-(w.view((0, 0), (n, n)) + &eye)));
+    rhs.view_mut((n, 0), (n, n))
+        .copy_from(&(-w.view((n, 0), (n, n))));
+    let svd = lhs.svd(true, true);
+    let x = svd
+        .solve(&rhs, 1e-13)
+        .map_err(|_| CareError::NoStabilisingSolution)?;
+    Ok((&x + x.transpose()) * 0.5)
+}
+
 /// The stabilising solution of the CARE for (A, B, Q, R).
 pub fn solve_care(
     a: &DMatrix<f64>,
@@ -103,50 +151,8 @@ pub fn solve_care(
     z.view_mut((0, n), (n, n)).copy_from(&(-&g));
     z.view_mut((n, 0), (n, n)).copy_from(&(-q));
     z.view_mut((n, n), (n, n)).copy_from(&(-a.transpose()));
-    let mut converged = false;
-    for _ in 0..100 {
-        let lu = z.clone().lu();
-        let det = lu.determinant();
-        let Some(z_inv) = lu.try_inverse() else {
-            return Err(CareError::NoStabilisingSolution);
-        };
-        // Determinant scaling: c = |det Z|^(1/2n) balances the eigenvalue magnitudes.
-        let c = if det.is_finite() && det != 0.0 {
-            det.abs().powf(1.0 / (2 * n) as f64)
-        } else {
-            1.0
-        };
-        let z_next = (&z / c + &z_inv * c) * 0.5;
-        let change = (&z_next - &z).norm() / z_next.norm();
-        z = z_next;
-        if !z.iter().all(|v| v.is_finite()) {
-            return Err(CareError::NoStabilisingSolution);
-        }
-        if change < 1e-13 {
-            converged = true;
-            break;
-        }
-    }
-    if !converged {
-        return Err(CareError::NoStabilisingSolution);
-    }
-    // (W + I)[I; X] = 0: [W12; W22 + I] X = −[W11 + I; W21], least squares.
-    let mut lhs = DMatrix::zeros(2 * n, n);
-    let mut rhs = DMatrix::zeros(2 * n, n);
-    let eye = DMatrix::<f64>::identity(n, n);
-    lhs.view_mut((0, 0), (n, n))
-        .copy_from(&z.view((0, n), (n, n)));
-    lhs.view_mut((n, 0), (n, n))
-        .copy_from(&(z.view((n, n), (n, n)) + &eye));
-    rhs.view_mut((0, 0), (n, n))
-        .copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
-    rhs.view_mut((n, 0), (n, n))
-        .copy_from(&(-z.view((n, 0), (n, n))));
-    let svd = lhs.svd(true, true);
-    let mut x = svd
-        .solve(&rhs, 1e-13)
-        .map_err(|_| CareError::NoStabilisingSolution)?;
-    x = (&x + x.transpose()) * 0.5;
+    let w = matrix_sign(z, n)?;
+    let mut x = stable_subspace(&w, n)?;
     // Newton–Kleinman refinement: each step solves a Lyapunov equation on the closed loop.
     let scale = |x: &DMatrix<f64>| 1f64.max(q.norm()).max(x.norm());
     let mut res = care_residual(a, b, q, &r_inv, &x).norm() / scale(&x);
