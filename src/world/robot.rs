@@ -30,6 +30,54 @@ fn x_to(axis: &Vec3) -> Quat {
         .unwrap_or_else(|| Quat::from_axis_angle(&Vec3::z_axis(), std::f64::consts::PI))
 }
 
+/// One link as a dynamic body at its pose, with the URDF's mass properties.
+fn insert_link(
+    body: &crate::model::Body,
+    x_wb: &Iso3,
+    bodies: &mut RigidBodySet,
+    colliders: &ColliderSet,
+) -> RigidBodyHandle {
+    let i_b = &body.inertia;
+    let inertia = rapier3d_f64::math::Matrix::from_cols_array(&[
+        i_b[(0, 0)],
+        i_b[(1, 0)],
+        i_b[(2, 0)],
+        i_b[(0, 1)],
+        i_b[(1, 1)],
+        i_b[(2, 1)],
+        i_b[(0, 2)],
+        i_b[(1, 2)],
+        i_b[(2, 2)],
+    ]);
+    let mp = MassProperties::with_inertia_matrix(vec_from_na(&body.com), body.mass, inertia);
+    let h = bodies.insert(
+        RigidBodyBuilder::dynamic()
+            .pose(pose_from_na(x_wb))
+            .additional_mass_properties(mp)
+            .can_sleep(false)
+            .build(),
+    );
+    // NOTE: additional mass properties are folded in at the next step only; do it now so
+    // the multibody's mass matrix and Jacobians are right at t = 0.
+    bodies[h].recompute_mass_properties_from_colliders(colliders);
+    h
+}
+
+/// A URDF joint as a rapier multibody joint: its axis along the joint frames' x.
+fn joint_data(joint: &crate::model::Joint) -> GenericJoint {
+    let align = x_to(&joint.axis);
+    let frame1 = joint.x_pj * Iso3::from_parts(Default::default(), align);
+    let frame2 = Iso3::from_parts(Default::default(), align);
+    let locked = match joint.kind {
+        JointKind::Revolute => JointAxesMask::LOCKED_REVOLUTE_AXES,
+        JointKind::Prismatic => JointAxesMask::LOCKED_PRISMATIC_AXES,
+    };
+    GenericJointBuilder::new(locked)
+        .local_frame1(pose_from_na(&frame1))
+        .local_frame2(pose_from_na(&frame2))
+        .build()
+}
+
 pub fn insert_robot(
     model: &Model,
     x_wr: &Iso3,
@@ -43,43 +91,10 @@ pub fn insert_robot(
     let x0 = crate::model::kinematics::body_poses(model, x_wr, &vec![0.0; model.ndof()]);
     let mut links = Vec::with_capacity(model.ndof());
     for (i, (joint, body)) in model.joints.iter().zip(&model.bodies).enumerate() {
-        let i_b = &body.inertia;
-        let inertia = rapier3d_f64::math::Matrix::from_cols_array(&[
-            i_b[(0, 0)],
-            i_b[(1, 0)],
-            i_b[(2, 0)],
-            i_b[(0, 1)],
-            i_b[(1, 1)],
-            i_b[(2, 1)],
-            i_b[(0, 2)],
-            i_b[(1, 2)],
-            i_b[(2, 2)],
-        ]);
-        let mp = MassProperties::with_inertia_matrix(vec_from_na(&body.com), body.mass, inertia);
-        let h = bodies.insert(
-            RigidBodyBuilder::dynamic()
-                .pose(pose_from_na(&x0[i]))
-                .additional_mass_properties(mp)
-                .can_sleep(false)
-                .build(),
-        );
-        // NOTE: additional mass properties are folded in at the next step only; do it now so
-        // the multibody's mass matrix and Jacobians are right at t = 0.
-        bodies[h].recompute_mass_properties_from_colliders(colliders);
+        let h = insert_link(body, &x0[i], bodies, colliders);
         let parent = joint.parent.map_or(root, |p| links[p]);
-        let align = x_to(&joint.axis);
-        let frame1 = joint.x_pj * Iso3::from_parts(Default::default(), align);
-        let frame2 = Iso3::from_parts(Default::default(), align);
-        let locked = match joint.kind {
-            JointKind::Revolute => JointAxesMask::LOCKED_REVOLUTE_AXES,
-            JointKind::Prismatic => JointAxesMask::LOCKED_PRISMATIC_AXES,
-        };
-        let data = GenericJointBuilder::new(locked)
-            .local_frame1(pose_from_na(&frame1))
-            .local_frame2(pose_from_na(&frame2))
-            .build();
         multibody_joints
-            .insert(parent, h, data, true)
+            .insert(parent, h, joint_data(joint), true)
             .expect("a chain of fresh bodies is always a valid multibody");
         links.push(h);
     }
