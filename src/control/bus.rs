@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::agent::Message;
-use super::graph::Graph;
+use super::graph::{Graph, RobotId};
 
 pub struct Bus {
     graph: Graph,
@@ -42,22 +42,25 @@ impl Bus {
         }
     }
 
-    /// Messages robot `i` reads this tick.
-    pub fn inbox(&self, i: usize) -> &[Message] {
-        &self.inboxes[i]
+    /// Messages `robot` reads this tick.
+    pub fn inbox(&self, robot: impl Into<RobotId>) -> &[Message] {
+        &self.inboxes[robot.into().0]
     }
 
-    /// Sends every robot's message of this tick and moves the clock on by one tick.
+    /// Sends every robot's message of this tick (`outgoing[j]` is robot j's) and moves the clock
+    /// on by one tick. The bus stamps each message with its sender: what an agent writes in
+    /// `from` is not trusted.
     pub fn exchange(&mut self, outgoing: &[Message]) {
         let mut per_receiver: Vec<Vec<Message>> = vec![vec![]; self.graph.n];
-        for msg in outgoing {
-            let j = msg.from.0;
+        for (j, msg) in outgoing.iter().enumerate() {
             for &i in &self.graph.neighbours[j] {
                 if self.loss > 0.0 && self.rng.random::<f64>() < self.loss {
                     self.lost += 1;
                     continue;
                 }
-                per_receiver[i].push(msg.clone());
+                let mut m = msg.clone();
+                m.from = RobotId(j);
+                per_receiver[i].push(m);
             }
         }
         self.in_flight.push_back(per_receiver);
@@ -73,7 +76,6 @@ impl Bus {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::graph::RobotId;
     use crate::math::{Iso3, Vec6};
 
     fn msg(from: usize, tick: u64) -> Message {
@@ -115,6 +117,21 @@ mod tests {
                 bus.exchange(&out);
             }
         }
+    }
+
+    /// A message that claims another sender reaches the real sender's neighbours, stamped
+    /// with the real sender.
+    #[test]
+    fn the_bus_stamps_the_sender() {
+        let g = Graph::new(3, &[(0, 1), (1, 2)]);
+        let mut bus = Bus::new(g, 0, 0.0, 1);
+        // Robot 0 claims to be robot 2; robot 2 claims to be robot 0.
+        let out = vec![msg(2, 0), msg(1, 0), msg(0, 0)];
+        bus.exchange(&out);
+        let from = |i: usize| -> Vec<usize> { bus.inbox(i).iter().map(|m| m.from.0).collect() };
+        assert_eq!(from(0), vec![1]);
+        assert_eq!(from(1), vec![0, 2]);
+        assert_eq!(from(2), vec![1]);
     }
 
     #[test]

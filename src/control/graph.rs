@@ -17,9 +17,16 @@ crate::choice! {
     }
 }
 
-/// Index of a robot in the team (0-based).
+/// Index of a robot in the team (0-based; the paper's robot `id.0 + 1`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct RobotId(pub usize);
+
+/// A plain index is a robot's id (tests and loops over `0..n`).
+impl From<usize> for RobotId {
+    fn from(i: usize) -> RobotId {
+        RobotId(i)
+    }
+}
 
 #[derive(Clone, Debug)]
 pub struct Graph {

@@ -27,7 +27,7 @@ use nalgebra::DVector;
 use crate::analytic::compare::{CompareTick, Comparison};
 use crate::control::agent::{Agent, LawTerms, Message, RobotSetup, Telemetry};
 use crate::control::bus::Bus;
-use crate::control::graph::Graph;
+use crate::control::graph::{Graph, RobotId};
 use crate::control::robot_agent::RobotAgent;
 use crate::control::trajectory_observer::chi_error;
 use crate::math::{Vec3, Vec6};
@@ -183,7 +183,7 @@ impl Simulation {
         let mut clock = PhaseClock::start();
         let index = self.world.tick;
         let sensors: Vec<_> = (0..self.agents.len())
-            .map(|i| self.world.sense(i))
+            .map(|i| self.world.sense(RobotId(i)))
             .collect();
         clock.lap(0);
         let mut torques = self.step_agents(&sensors);
@@ -228,7 +228,7 @@ impl Simulation {
         self.outgoing.clear();
         let mut torques = Vec::with_capacity(self.agents.len());
         for (i, agent) in self.agents.iter_mut().enumerate() {
-            let out = agent.step(&sensors[i], self.bus.inbox(i));
+            let out = agent.step(&sensors[i], self.bus.inbox(RobotId(i)));
             torques.push(out.torques);
             self.outgoing.push(out.message);
         }
@@ -243,7 +243,7 @@ impl Simulation {
             .iter_mut()
             .enumerate()
             .map(|(i, tau)| {
-                let saturated = self.world.actuate(i, tau) > 0;
+                let saturated = self.world.actuate(RobotId(i), tau) > 0;
                 (tau.norm(), saturated)
             })
             .unzip()

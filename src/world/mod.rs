@@ -356,7 +356,8 @@ impl World {
     }
 
     /// Robot `i`'s own sensors at the current tick.
-    pub fn sense(&self, i: usize) -> LocalSensors {
+    pub fn sense(&self, robot: impl Into<RobotId>) -> LocalSensors {
+        let i = robot.into().0;
         let (q, qd) = self.robots[i].joint_state(&self.multibody_joints);
         LocalSensors {
             tick: self.tick,
@@ -376,7 +377,8 @@ impl World {
     }
 
     /// Saturates `tau` at the URDF effort limits, applies it, returns how many joints saturated.
-    pub fn actuate(&mut self, i: usize, tau: &mut DVector<f64>) -> usize {
+    pub fn actuate(&mut self, robot: impl Into<RobotId>, tau: &mut DVector<f64>) -> usize {
+        let i = robot.into().0;
         let mut saturated = 0;
         for (t, j) in tau.iter_mut().zip(&self.model.joints) {
             if t.abs() > j.effort {
@@ -594,24 +596,31 @@ impl World {
     }
 
     /// World poses of robot `i`'s links (model order).
-    pub fn link_poses(&self, i: usize) -> Vec<Iso3> {
+    pub fn link_poses(&self, robot: impl Into<RobotId>) -> Vec<Iso3> {
+        let i = robot.into().0;
         self.robots[i].link_poses(&self.bodies)
     }
 
     /// Joint state of robot `i` (q, q̇), for recording and tests.
-    pub fn joint_state(&self, i: usize) -> (DVector<f64>, DVector<f64>) {
+    pub fn joint_state(&self, robot: impl Into<RobotId>) -> (DVector<f64>, DVector<f64>) {
+        let i = robot.into().0;
         self.robots[i].joint_state(&self.multibody_joints)
     }
 
     /// Rapier's multibody of robot `i` (tests compare the model with it).
-    pub fn multibody(&self, i: usize) -> &Multibody {
+    pub fn multibody(&self, robot: impl Into<RobotId>) -> &Multibody {
+        let i = robot.into().0;
         self.multibody_joints
             .get_multibody(self.robots[i].multibody)
             .expect("robot multibody")
     }
 
     /// Mutable access for tests that query rapier (e.g. `dof_inverse_inertia`).
-    pub fn multibody_mut_and_bodies(&mut self, i: usize) -> (&mut Multibody, &RigidBodySet) {
+    pub fn multibody_mut_and_bodies(
+        &mut self,
+        robot: impl Into<RobotId>,
+    ) -> (&mut Multibody, &RigidBodySet) {
+        let i = robot.into().0;
         (
             self.multibody_joints
                 .get_multibody_mut(self.robots[i].multibody)
