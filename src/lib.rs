@@ -18,6 +18,7 @@ pub mod model;
 pub mod record;
 pub mod run;
 pub mod scene;
+pub mod seeds;
 pub mod sim;
 pub mod sweep;
 pub mod world;

@@ -25,7 +25,7 @@
 //! object model's (`"model"`). The study's values and their measurements: README.
 
 use nalgebra::{DMatrix, DVector};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 
 use super::agent::{LawTerms, LocalSensors, RobotSetup};
 use super::trajectory_observer::Chi;
@@ -181,8 +181,7 @@ impl AdaptiveLaw {
     pub fn new(scene: &Scene, setup: &RobotSetup) -> Self {
         let g = &scene.gains;
         // Initial estimate: the robot's own model with the seeded error of Section 5.
-        let mut rng =
-            rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x00AD_A97E + setup.id.0 as u64));
+        let mut rng = crate::seeds::Stream::RobotModel(setup.id.0).rng(scene.seed);
         let estimate = perturbed_model(&setup.model, g.robot_model_error, &mut rng);
         let pi_hat = parameters(&estimate, setup.joint_friction);
         let gain = adaptation_gains(&estimate, g.k_pi_inv);

@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::agent::Message;
@@ -33,8 +33,7 @@ impl Bus {
             graph,
             delay: delay_ticks,
             loss: loss_probability,
-            // A stream of its own, so that adding a random draw elsewhere does not change it.
-            rng: ChaCha8Rng::seed_from_u64(seed ^ 0xB05_B05),
+            rng: crate::seeds::Stream::MessageLoss.rng(seed),
             in_flight: VecDeque::new(),
             inboxes: vec![vec![]; n],
             lost: 0,

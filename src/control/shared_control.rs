@@ -2,7 +2,6 @@
 //! confidence index, and the virtual object driven by the admittance (I_c = 0) or the LQT
 //! (I_c = 1). Its output is χ_v, which the leader publishes.
 
-use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
 use super::human_rls::{HumanRls, Pi, split};
@@ -60,7 +59,7 @@ impl SharedControl {
             spec: scene.human.clone(),
         }
         .parameters(0.0);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ 0x5EED_0F1C);
+        let mut rng = crate::seeds::Stream::HumanPrior.rng(scene.seed);
         let pi0 = Pi::from_fn(|i, _| {
             let sd = scene.human.initial_estimate_error * truth[i].abs();
             truth[i]

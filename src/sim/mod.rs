@@ -114,13 +114,12 @@ pub struct Simulation {
 /// Builds the agents of a scene. Each robot's object model carries the scene's seeded error
 /// (uniform ±`team.object_model_error` on the mass and each principal inertia).
 pub fn build_agents(scene: &Scene, setups: Vec<RobotSetup>) -> Vec<Box<dyn Agent>> {
-    use rand::{Rng, SeedableRng};
+    use rand::Rng;
     let e = scene.team.object_model_error;
     setups
         .into_iter()
         .map(|mut s| {
-            let mut rng =
-                rand_chacha::ChaCha8Rng::seed_from_u64(scene.seed ^ (0x000B_1EC7 + s.id.0 as u64));
+            let mut rng = crate::seeds::Stream::ObjectModel(s.id.0).rng(scene.seed);
             let mut factor = || {
                 if e > 0.0 {
                     1.0 + rng.random_range(-e..e)
