@@ -34,10 +34,10 @@ pub fn run_bench(
         let mut s = set.to_vec();
         s.push(format!("team.n={n}"));
         // NOTE: the 5 kg object is scaled to 5·N/3 kg for N > 3 (the probe's setting): with a
-        // light object and many grasps rapier's PGS diverges (README, "Known limits").
+        // light object and many grasps rapier's PGS diverges (docs/limits.md).
         // NOTE: and the graph is complete: the study's gains (tuned on the paper's line of 3)
         // diverge within 0.7 s on a line of 6 or 12 robots, where the consensus and the relay
-        // take 5–11 hops (measured; README, "Known limits"), and a bench must run to its end.
+        // take 5–11 hops (measured; docs/limits.md), and a bench must run to its end.
         if n > 3 {
             s.push(format!("object.mass_kg={}", 5.0 * n as f64 / 3.0));
             s.push("graph.topology=\"complete\"".into());

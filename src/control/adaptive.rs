@@ -22,7 +22,7 @@
 //! (`gains.k_f_velocity`, m/(N·s)) instead of the paper's 1 (a force integral in N·s added to a
 //! velocity: the study diverges at 0.86 s with 1; it runs with 0.01); term c is the measured
 //! one (`external_share = "measured"`) through a low-pass (`external_share_filter_s`) or the
-//! object model's (`"model"`). The study's values and their measurements: README.
+//! object model's (`"model"`). The study's values and their measurements: docs/study.md.
 
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;

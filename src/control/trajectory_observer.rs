@@ -111,7 +111,7 @@ impl TrajectoryObserver {
 /// Why not (39): on the sampled network every message is at least a tick old, and there
 /// (39)'s sign term cannot slide (its chattering band is set by that delay, whatever the
 /// substeps); it leaves millimetres and centimetres per second of disagreement with the leader,
-/// which the low-level gains turn into internal wrench (README, the followers' estimate).
+/// which the low-level gains turn into internal wrench (docs/method.md, the followers' estimate).
 #[derive(Clone, Debug)]
 pub struct LeaderLog {
     /// The leader's χ_v by its tick, oldest first (bounded to `H + KEEP` entries).

@@ -5,7 +5,7 @@ use super::{ExternalShare, Feedforward, LeaderLayer, Scene, SceneError, Trajecto
 use crate::control::graph::Graph;
 
 /// The largest team a scene may ask for (rapier's solver already fails for N ≥ 8 with the
-/// paper's object: README, Known limits).
+/// paper's object: docs/limits.md).
 pub const MAX_TEAM: usize = 64;
 /// The physics step's range [s].
 pub const MIN_DT_S: f64 = 1e-5;
