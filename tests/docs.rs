@@ -1,5 +1,5 @@
 //! The scene and outputs references (`docs/scene.md`, `docs/outputs.md`) are generated from
-//! the doc comments of the schema (`src/scene/mod.rs`), the summary (`src/sim/summary.rs`,
+//! the doc comments of the schema (`src/scene/mod.rs`, `src/model/human.rs`), the summary (`src/sim/summary.rs`,
 //! `src/analytic/compare.rs`) and the signal names (`src/record/names.rs`), with the defaults
 //! from `Scene::default()`: this test regenerates them and fails when the committed files
 //! differ, so they cannot drift. `COMANIP_BLESS=1 cargo test --release --test docs` rewrites
@@ -94,8 +94,12 @@ fn cell(text: &str) -> String {
 
 /// The scene reference, from the schema's doc comments and the defaults.
 fn scene_reference() -> (String, usize) {
-    let source = std::fs::read_to_string(common::repo().join("src/scene/mod.rs")).unwrap();
-    let all = structs(&source);
+    // The schema: `src/scene/mod.rs`, and the human's table, which lives with its model.
+    let mut all = BTreeMap::new();
+    for file in ["src/scene/mod.rs", "src/model/human.rs"] {
+        let source = std::fs::read_to_string(common::repo().join(file)).unwrap();
+        all.extend(structs(&source));
+    }
     let defaults = toml::Value::try_from(Scene::default()).unwrap();
     let tables: [(&str, &str); 11] = [
         ("", "Scene"),
@@ -113,9 +117,10 @@ fn scene_reference() -> (String, usize) {
     let table_types: Vec<&str> = tables.iter().map(|t| t.1).collect();
     let mut md = String::from(
         "# Scene reference\n\n\
-         Generated from the doc comments of `src/scene/mod.rs` and the defaults of\n\
-         `Scene::default()` by `tests/docs.rs` (`COMANIP_BLESS=1 cargo test --release --test docs`\n\
-         rewrites it; the test fails when it drifts). Every key has a default: the paper's\n\
+         Generated from the doc comments of `src/scene/mod.rs` (and `src/model/human.rs` for\n\
+         `[human]`) and the defaults of `Scene::default()` by `tests/docs.rs`\n\
+         (`COMANIP_BLESS=1 cargo test --release --test docs` rewrites it; the test fails when\n\
+         it drifts). Every key has a default: the paper's\n\
          Table 2 and Section 5, with the `hold` law, so an empty file is the paper's setup held\n\
          still. Unknown keys, wrong types and inconsistent values are refused before anything\n\
          runs, naming the file, the key and what was expected. `--set key=value` overrides any\n\

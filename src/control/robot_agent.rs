@@ -86,7 +86,7 @@ pub struct RobotAgent {
     /// `leader_layer = "reference"`: x_v = x_r,d, known to every robot.
     track_reference: Option<Reference>,
     /// `gains.leader_true_human_force` (a diagnostic): the leader reads the scripted human.
-    oracle_human: Option<crate::world::human::HumanModel>,
+    oracle_human: Option<crate::model::human::HumanModel>,
     /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
     own_history: std::collections::VecDeque<(u64, Vec6)>,
     telemetry: Telemetry,
@@ -151,7 +151,7 @@ impl RobotAgent {
             heard_chi: vec![None; k],
             heard_state: vec![None; k],
             oracle_human: scene.gains.leader_true_human_force.then(|| {
-                crate::world::human::HumanModel {
+                crate::model::human::HumanModel {
                     spec: scene.human.clone(),
                 }
             }),

@@ -38,7 +38,7 @@ pub struct SharedControl {
     mode: Feedforward,
     tolerance: f64,
     /// Use the true human parameters (from the scene) in the LQT: the paper's p_v*.
-    oracle: Option<crate::world::human::HumanModel>,
+    oracle: Option<crate::model::human::HumanModel>,
     scene: Scene,
     /// First time I_c became 1 [s].
     pub t_confidence: Option<f64>,
@@ -55,7 +55,7 @@ impl SharedControl {
     pub fn new(scene: &Scene, reference: Reference, initial: Vec6) -> Self {
         let g = &scene.gains;
         // Initial estimate: the true π_h(0) perturbed by N(0, σ·|π_h,i|), seeded (Section 5).
-        let truth = crate::world::human::HumanModel {
+        let truth = crate::model::human::HumanModel {
             spec: scene.human.clone(),
         }
         .parameters(0.0);
@@ -85,7 +85,7 @@ impl SharedControl {
             lqt: None,
             mode: g.lqt_feedforward,
             tolerance: g.lqt_resolve_tolerance,
-            oracle: g.lqt_true_human.then(|| crate::world::human::HumanModel {
+            oracle: g.lqt_true_human.then(|| crate::model::human::HumanModel {
                 spec: scene.human.clone(),
             }),
             scene: scene.clone(),

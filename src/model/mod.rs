@@ -8,9 +8,11 @@
 //! mobile Smart SiX is `base_x, base_y, j1 … j6` (DESIGN.md §2).
 
 pub mod dynamics;
+pub mod human;
 pub mod ik;
 pub mod kinematics;
 pub mod regressor;
+pub mod schedule;
 mod urdf;
 
 use crate::math::{Iso3, Mat3, Vec3};

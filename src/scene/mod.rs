@@ -5,7 +5,6 @@
 //! `--set key=value` overrides are applied to the TOML tree before it is typed, so an
 //! override is checked exactly like the file.
 
-mod schedule;
 mod validate;
 
 use std::path::{Path, PathBuf};
@@ -18,7 +17,8 @@ pub use crate::control::lqt::Feedforward;
 pub use crate::control::reference::TrajectoryKind;
 pub use crate::control::robot_agent::{LeaderLayer, LowLevelLaw};
 pub use crate::control::trajectory_observer::FollowerObserver;
-pub use schedule::Schedule;
+pub use crate::model::human::{AxisSchedules, Human};
+pub use crate::model::schedule::Schedule;
 
 crate::choice! {
     /// The physics engine (`physics.engine`): rapier, or the analytic Udwadia–Kalaba closed
@@ -201,62 +201,6 @@ impl Default for Object {
             position_m: [0.0, 0.0, 0.94],
             rpy_rad: [0.0; 3],
         }
-    }
-}
-
-/// The scripted human: a spring-damper f_h = K_h (p_h,d − p_h) − D_h ṗ_h (eq. 3) at the human
-/// grasp point, with per-axis piecewise-linear stiffness and damping schedules.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Human {
-    /// False: no human force at all.
-    pub enabled: bool,
-    /// Human grasp point Σ_h in the object frame [m] (inside the object).
-    pub grasp_point_m: [f64; 3],
-    /// Human desired position p_h,d, world [m].
-    pub desired_position_m: [f64; 3],
-    /// Stiffness k_h per axis [N/m].
-    pub stiffness: AxisSchedules,
-    /// Relative standard deviation of the leader's initial estimate of π_h: each entry is the
-    /// true one plus N(0, σ|π_h,i|), seeded (Section 5: 0.3).
-    pub initial_estimate_error: f64,
-    /// Damping d_h per axis [N·s/m].
-    pub damping: AxisSchedules,
-}
-
-impl Default for Human {
-    fn default() -> Self {
-        Human {
-            enabled: true,
-            grasp_point_m: [0.0; 3],
-            desired_position_m: [0.0, 0.0, 0.94],
-            stiffness: AxisSchedules::constant([50.0, 50.0, 50.0]),
-            initial_estimate_error: 0.3,
-            damping: AxisSchedules::constant([20.0, 20.0, 20.0]),
-        }
-    }
-}
-
-/// Keyframes `[[t_s, value], …]` per axis; linear between keyframes, constant outside.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AxisSchedules {
-    pub x: Schedule,
-    pub y: Schedule,
-    pub z: Schedule,
-}
-
-impl AxisSchedules {
-    pub fn constant(v: [f64; 3]) -> Self {
-        AxisSchedules {
-            x: Schedule::constant(v[0]),
-            y: Schedule::constant(v[1]),
-            z: Schedule::constant(v[2]),
-        }
-    }
-    /// Values of the three axes at time `t` [s].
-    pub fn at(&self, t: f64) -> [f64; 3] {
-        [self.x.at(t), self.y.at(t), self.z.at(t)]
     }
 }
 

@@ -5,7 +5,8 @@
 //! [`RobotSetup`].
 
 pub mod grasp;
-pub mod human;
+/// The scripted human lives in the model layer (the leader's oracle reads it too).
+pub use crate::model::human;
 pub mod placement;
 pub mod robot;
 
