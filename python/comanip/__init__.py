@@ -198,12 +198,7 @@ def _sweep(scene, axes, o, out, backend, ray_address, force) -> List[Dict[str, A
         out_dir = Path(tmp)
     else:
         out_dir = Path(out)
-        if out_dir.exists() and any(out_dir.iterdir()) and not force:
-            raise OSError(
-                f"output directory {out_dir} is not empty; pass force=True to replace its "
-                "files or out= to choose another"
-            )
-        out_dir.mkdir(parents=True, exist_ok=True)
+        _comanip.prepare_out_dir(os.fspath(out_dir), force)
     try:
         if backend == "local":
             table = _comanip.sweep_local(os.fspath(scene), axes, o, os.fspath(out_dir))

@@ -23,6 +23,9 @@ def run(
 ) -> Tuple[str, List[str], List[bytes]]:
     """(summary JSON, metrics column names, each column as little-endian f64 bytes)."""
 
+def prepare_out_dir(dir: _Path, force: bool) -> None:
+    """Refuses a non-empty `dir` unless `force` (OSError); creates it otherwise."""
+
 def sweep_points(
     scene: _Path, grid: List[Tuple[str, List[str]]], overrides: List[str], out: _Path
 ) -> List[Tuple[List[str], str]]:

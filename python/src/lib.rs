@@ -76,6 +76,18 @@ fn detached<T: Send + 'static>(
         .map_err(|_| PyRuntimeError::new_err("the simulation thread panicked"))
 }
 
+/// Refuses a non-empty `dir` unless `force` (the CLI's rule and message, with Python's
+/// words); creates it otherwise. Raises `OSError`.
+#[pyfunction]
+fn prepare_out_dir(dir: PathBuf, force: bool) -> PyResult<()> {
+    comanip::record::prepare_out_dir(
+        &dir,
+        force,
+        "pass force=True to replace its files or out= to choose another",
+    )
+    .map_err(|e| PyOSError::new_err(format!("{e:#}")))
+}
+
 /// Runs a scene. Returns (summary JSON, the metrics' column names, each column as little-endian
 /// f64 bytes). With `out`, writes `summary.json`, and `metrics.csv`/`run.rrd` as the scene's
 /// `record` asks (with `record` false: neither); `force` replaces a non-empty `out`.
@@ -92,12 +104,7 @@ fn run(
     let s = Scene::load(&scene, &overrides).map_err(scene_error)?;
     let outputs = match &out {
         Some(dir) => {
-            comanip::record::prepare_out_dir(
-                dir,
-                force,
-                "pass force=True to replace its files or out= to choose another",
-            )
-            .map_err(|e| PyOSError::new_err(format!("{e:#}")))?;
+            prepare_out_dir(dir.clone(), force)?;
             Outputs::new(dir, record && s.record.rrd, record && s.record.metrics)
         }
         None => Outputs::none(),
@@ -233,6 +240,7 @@ fn _comanip(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_points, m)?)?;
     m.add_function(wrap_pyfunction!(run_point, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_local, m)?)?;
+    m.add_function(wrap_pyfunction!(prepare_out_dir, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

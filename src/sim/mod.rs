@@ -34,10 +34,27 @@ use crate::math::{Vec3, Vec6};
 use crate::scene::{Scene, SceneError};
 use crate::world::World;
 
-/// The tick's phases, in order, for the per-phase times.
-pub const PHASES: [&str; 8] = [
-    "sense", "agents", "bus", "truth", "actuate", "human", "physics", "compare",
-];
+/// The tick's phases, in order, each timed (`summary.json`'s `phase_us_per_tick`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    Sense,
+    Agents,
+    Bus,
+    Truth,
+    Actuate,
+    Human,
+    Physics,
+    /// The analytic reference of `comanip compare` (and the tests' observer).
+    Compare,
+}
+
+impl Phase {
+    /// How many phases a tick has.
+    pub const COUNT: usize = 8;
+}
+
+// The last phase closes the count (a phase added at the end must raise it).
+const _: () = assert!(Phase::Compare as usize + 1 == Phase::COUNT);
 
 /// Errors of the agents' estimates against the truth of the step their sensors saw.
 #[derive(Clone, Debug, Default)]
@@ -88,8 +105,8 @@ pub struct TickReport {
     /// The physics step's own failure (a non-finite state, named); the tick is still reported
     /// so that the recording shows it.
     pub step_error: Option<String>,
-    /// Wall time of each of [`PHASES`].
-    pub phases: [Duration; 8],
+    /// Wall time of each [`Phase`], indexed by `Phase as usize`.
+    pub phases: [Duration; Phase::COUNT],
 }
 
 /// A tick that could not be completed.
@@ -184,29 +201,29 @@ impl Simulation {
         let sensors: Vec<_> = (0..self.agents.len())
             .map(|i| self.world.sense(RobotId(i)))
             .collect();
-        clock.lap(0);
+        clock.lap(Phase::Sense);
         let mut torques = self.step_agents(&sensors);
-        clock.lap(1);
+        clock.lap(Phase::Agents);
         self.bus.exchange(&self.outgoing);
-        clock.lap(2);
+        clock.lap(Phase::Bus);
         let (errors, seen) = self.compare_with_truth();
-        clock.lap(3);
+        clock.lap(Phase::Truth);
         if let Some(e) = health::non_finite_torque(&self.world, &torques) {
             return Err(TickError::NonFiniteTorque(e));
         }
         let (torque_norms, saturated) = self.actuate(&mut torques);
-        clock.lap(4);
+        clock.lap(Phase::Actuate);
         self.world.apply_human();
-        clock.lap(5);
+        clock.lap(Phase::Human);
         if let Some(c) = self.comparison.as_mut() {
             c.before_step(&self.world, &torques);
         }
         before_physics(&self.world, &torques);
-        clock.lap(7);
+        clock.lap(Phase::Compare);
         let step_error = self.world.step().err().map(|e| e.to_string());
-        clock.lap(6);
+        clock.lap(Phase::Physics);
         let compare = self.comparison.as_mut().map(|c| c.after_step(&self.world));
-        clock.lap(7);
+        clock.lap(Phase::Compare);
         Ok(TickReport {
             index,
             errors,
@@ -301,19 +318,20 @@ fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> E
 /// Accumulates the wall time of each phase of one tick.
 struct PhaseClock {
     last: Instant,
-    phases: [Duration; 8],
+    phases: [Duration; Phase::COUNT],
 }
 
 impl PhaseClock {
     fn start() -> PhaseClock {
         PhaseClock {
             last: Instant::now(),
-            phases: [Duration::ZERO; 8],
+            phases: [Duration::ZERO; Phase::COUNT],
         }
     }
 
-    /// Adds the time since the previous lap to phase `k`.
-    fn lap(&mut self, k: usize) {
+    /// Adds the time since the previous lap to `phase`.
+    fn lap(&mut self, phase: Phase) {
+        let k = phase as usize;
         let now = Instant::now();
         self.phases[k] += now - self.last;
         self.last = now;

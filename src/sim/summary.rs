@@ -5,7 +5,10 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use super::{EstimateErrors, Simulation, TickReport};
+use super::{EstimateErrors, Phase, Simulation, TickReport};
+
+/// The recording's slot in `phase_totals`, after the tick's phases.
+const RECORD: usize = Phase::COUNT;
 use crate::math::Vec3;
 use crate::scene::Scene;
 use crate::world::World;
@@ -265,21 +268,13 @@ fn controller_description(scene: &Scene) -> String {
 /// Accumulates the shared-motion means of the summary (Figs. 11–16).
 #[derive(Default)]
 struct MotionStats {
-    /// Σ‖f_h‖, Σ‖p_h − p_h,d‖, Σ‖ṗ_h‖ over `ticks`; Σ‖u_v‖ and its max over `u_ticks`.
-    sums: [f64; 3],
-    ticks: u64,
-    u_sum: f64,
+    /// ‖f_h‖, ‖p_h − p_h,d‖, ‖ṗ_h‖ (with a human).
+    human: [Mean; 3],
+    /// ‖u_v‖ of the leader's layer, and its largest value.
+    u: Mean,
     u_max: f64,
-    u_ticks: u64,
-    /// Σ‖p̈_v‖ of the leader's χ_v over `a_ticks`.
-    a_sum: f64,
-    a_ticks: u64,
-}
-
-impl MotionStats {
-    fn mean(&self, k: usize) -> Option<f64> {
-        (self.ticks > 0).then(|| self.sums[k] / self.ticks as f64)
-    }
+    /// ‖p̈_v‖ of the leader's χ_v.
+    a: Mean,
 }
 
 /// Accumulates the summary's estimation figures.
@@ -332,14 +327,14 @@ struct Extremes {
     residual_moment_nm: f64,
 }
 
-/// Mean of a figure over the leader's last second: Σ and count.
-#[derive(Default)]
-struct LastSecondMean {
+/// A running mean: Σ and count.
+#[derive(Clone, Copy, Default)]
+struct Mean {
     sum: f64,
     ticks: u64,
 }
 
-impl LastSecondMean {
+impl Mean {
     fn add(&mut self, v: f64) {
         self.sum += v;
         self.ticks += 1;
@@ -374,9 +369,9 @@ pub struct SummaryBuilder {
     after_first_second: u64,
     settle_tick: u64,
     estimates: EstimateStats,
-    params: LastSecondMean,
-    params_xy: LastSecondMean,
-    z_error: LastSecondMean,
+    params: Mean,
+    params_xy: Mean,
+    z_error: Mean,
     track: TrackingStats,
     motion: MotionStats,
     h_int_samples: Samples,
@@ -385,8 +380,8 @@ pub struct SummaryBuilder {
     saturation_ticks: Vec<u64>,
     velocity_limit_ticks: Vec<u64>,
     extremes: Extremes,
-    /// Σ of each phase's wall time ([`crate::sim::PHASES`]), then the recording.
-    phase_totals: [Duration; 9],
+    /// Σ of each [`Phase`]'s wall time, then the recording's (`RECORD`).
+    phase_totals: [Duration; Phase::COUNT + 1],
 }
 
 impl SummaryBuilder {
@@ -403,9 +398,9 @@ impl SummaryBuilder {
             after_first_second: per_second,
             settle_tick: (scene.gains.observer_settle_s / scene.physics.dt_s).round() as u64,
             estimates: EstimateStats::default(),
-            params: LastSecondMean::default(),
-            params_xy: LastSecondMean::default(),
-            z_error: LastSecondMean::default(),
+            params: Mean::default(),
+            params_xy: Mean::default(),
+            z_error: Mean::default(),
             track: TrackingStats::default(),
             motion: MotionStats::default(),
             h_int_samples: Samples::default(),
@@ -414,7 +409,7 @@ impl SummaryBuilder {
             saturation_ticks: vec![0; n],
             velocity_limit_ticks: vec![0; n],
             extremes: Extremes::default(),
-            phase_totals: [Duration::ZERO; 9],
+            phase_totals: [Duration::ZERO; Phase::COUNT + 1],
         }
     }
 
@@ -449,9 +444,8 @@ impl SummaryBuilder {
                     .add(human_params_rel_error_xy(&l.pi_hat, &r.seen.pi_true));
             }
             let u = l.u_v.norm();
-            self.motion.u_sum += u;
+            self.motion.u.add(u);
             self.motion.u_max = self.motion.u_max.max(u);
-            self.motion.u_ticks += 1;
         }
         let (p_h, v_h) = (r.seen.p_h, r.seen.v_h);
         if self.human_enabled {
@@ -460,14 +454,12 @@ impl SummaryBuilder {
                 (p_h - self.p_hd).norm(),
                 v_h.norm(),
             ];
-            for (sum, v) in self.motion.sums.iter_mut().zip(values) {
-                *sum += v;
+            for (mean, v) in self.motion.human.iter_mut().zip(values) {
+                mean.add(v);
             }
-            self.motion.ticks += 1;
         }
         if let Some(chi) = lt.chi_v {
-            self.motion.a_sum += chi[2].fixed_rows::<3>(0).norm();
-            self.motion.a_ticks += 1;
+            self.motion.a.add(chi[2].fixed_rows::<3>(0).norm());
             let e_p = (chi[0].fixed_rows::<3>(0) - p_h).norm();
             let e_v = (chi[1].fixed_rows::<3>(0) - v_h).norm();
             let h_int = e
@@ -510,7 +502,7 @@ impl SummaryBuilder {
 
     /// Wall time spent recording one tick.
     pub fn add_record_time(&mut self, d: Duration) {
-        self.phase_totals[8] += d;
+        self.phase_totals[RECORD] += d;
     }
 
     fn phase_times(&self, ticks: u64) -> PhaseTimes {
@@ -523,15 +515,15 @@ impl SummaryBuilder {
         };
         let p = self.phase_totals.map(per_tick);
         PhaseTimes {
-            sense_us: p[0],
-            agents_us: p[1],
-            bus_us: p[2],
-            truth_us: p[3],
-            actuate_us: p[4],
-            human_us: p[5],
-            physics_us: p[6],
-            compare_us: p[7],
-            record_us: p[8],
+            sense_us: p[Phase::Sense as usize],
+            agents_us: p[Phase::Agents as usize],
+            bus_us: p[Phase::Bus as usize],
+            truth_us: p[Phase::Truth as usize],
+            actuate_us: p[Phase::Actuate as usize],
+            human_us: p[Phase::Human as usize],
+            physics_us: p[Phase::Physics as usize],
+            compare_us: p[Phase::Compare as usize],
+            record_us: p[RECORD],
             total_us: p.iter().sum(),
         }
     }
@@ -541,7 +533,6 @@ impl SummaryBuilder {
         let sim_time = done as f64 * self.dt_s;
         let wall = end.wall_time_s;
         let (est, track, motion, x) = (&self.estimates, &self.track, &self.motion, &self.extremes);
-        let mean = |sum: f64, ticks: u64| (ticks > 0).then(|| sum / ticks as f64);
         Summary {
             scene: scene.name.clone(),
             seed: scene.seed,
@@ -594,12 +585,12 @@ impl SummaryBuilder {
             tracking_error_vel_rms_mps: track.rms(1),
             control_norm_max: track.control_norm_max,
             control_norm_mean: track.control_norm_sum / done.max(1) as f64,
-            human_force_mean_N: motion.mean(0),
-            human_target_distance_mean_m: motion.mean(1),
-            object_speed_mean_mps: motion.mean(2),
-            virtual_acceleration_mean_mps2: mean(motion.a_sum, motion.a_ticks),
-            virtual_input_norm_mean: mean(motion.u_sum, motion.u_ticks),
-            virtual_input_norm_max: (motion.u_ticks > 0).then_some(motion.u_max),
+            human_force_mean_N: motion.human[0].mean(),
+            human_target_distance_mean_m: motion.human[1].mean(),
+            object_speed_mean_mps: motion.human[2].mean(),
+            virtual_acceleration_mean_mps2: motion.a.mean(),
+            virtual_input_norm_mean: motion.u.mean(),
+            virtual_input_norm_max: (motion.u.ticks > 0).then_some(motion.u_max),
             adaptation: (scene.team.low_level == crate::scene::LowLevelLaw::Adaptive)
                 .then_some(scene.gains.adaptation),
             human_params_rel_error_final: self.params.mean(),
