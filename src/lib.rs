@@ -19,8 +19,10 @@ pub mod record;
 pub mod run;
 pub mod scene;
 pub mod seeds;
+pub mod setup;
 pub mod sim;
 pub mod sweep;
+pub mod team;
 pub mod world;
 
 /// Writes `args` (and a newline, with `newline`) to stdout. A closed pipe (`comanip bench |

@@ -160,8 +160,8 @@ fn real_main() -> anyhow::Result<()> {
         }
         Command::Check { scene, set } => {
             let scene = Scene::load(&scene, &set)?;
-            // Building the world also checks that every grasp is reachable.
-            comanip::world::World::build(&scene)?;
+            // Setting it up also checks the URDF, every grasp's reachability and the graph.
+            comanip::setup::check(&scene)?;
             comanip::out!("{}", scene.to_toml());
             eprintln!(
                 "{}: ok ({} robots, every grasp reachable)",

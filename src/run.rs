@@ -13,7 +13,6 @@ use crate::record::signals::TickExtras;
 use crate::record::sink::{CsvSink, RrdSink, Sink};
 use crate::record::{Outputs, Row};
 use crate::scene::{Scene, SceneError};
-pub use crate::sim::build_agents;
 pub use crate::sim::health::{
     DIVERGED_OBJECT_SPEED_MPS, DIVERGED_SEPARATION_M, DIVERGED_SPEED_FACTOR,
 };
@@ -72,7 +71,7 @@ fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
         extras.leader = Some((l, sim.world.human.parameters(0.0), Default::default()));
     }
     if sim.comparison().is_some() {
-        extras.compare = Some(crate::analytic::compare::CompareTick {
+        extras.compare = Some(crate::sim::compare::CompareTick {
             force_error: vec![0.0; n],
             moment_error: vec![0.0; n],
             internal_error: 0.0,

@@ -107,8 +107,7 @@ pub fn prepare(
             let mut o = set.to_vec();
             o.extend(p.iter().cloned());
             let s = Scene::load(scene, &o)?;
-            crate::world::World::build(&s)
-                .with_context(|| format!("sweep point {}", p.join(" ")))?;
+            crate::setup::check(&s).with_context(|| format!("sweep point {}", p.join(" ")))?;
             let dir = out.join(folder_name(&p));
             Ok(SweepPoint {
                 overrides: p,

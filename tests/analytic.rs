@@ -5,7 +5,7 @@
 mod common;
 
 use comanip::analytic::integrator::AnalyticSim;
-use comanip::analytic::{ChainModel, ChainState, solve};
+use comanip::analytic::solve;
 use comanip::math::{Vec3, Vec6};
 
 #[test]
@@ -31,11 +31,11 @@ fn static_team_both_methods_balance_the_weight_and_agree() {
                 if tick + 1 < ticks {
                     return;
                 }
-                let cm = chain.get_or_insert_with(|| ChainModel::from_world(w));
+                let cm = chain.get_or_insert_with(|| w.team.clone());
                 let m = cm.object.mass_kg;
                 if !stepped {
                     // The analytic wrenches at rapier's state and torques, before the step.
-                    let sol = solve(cm, &ChainState::from_world(w), tau, f_h, None);
+                    let sol = solve(cm, &w.state(), tau, f_h, None);
                     let sum_f: Vec3 = sol.grasp.iter().map(|g| g.force).sum();
                     balance_analytic = (sum_f + f_h + m * cm.gravity).norm();
                     closure = (sum_f + f_h + m * cm.gravity - m * sol.a_o).norm();
@@ -144,9 +144,7 @@ fn analytic_integrator_follows_rapier_and_balances_energy() {
     let mut worst_q: f64 = 0.0;
     let (mut work, mut e0, mut e1) = (0.0, 0.0, 0.0);
     common::drive(&o, 1000, |tick, w, tau, f_h, stepped| {
-        let sim = sim.get_or_insert_with(|| {
-            AnalyticSim::new(ChainModel::from_world(w), ChainState::from_world(w), w.dt)
-        });
+        let sim = sim.get_or_insert_with(|| AnalyticSim::new(w.team.clone(), w.state(), w.dt));
         if !stepped {
             if tick == 0 {
                 let (k, p) = sim.energy();
@@ -162,7 +160,7 @@ fn analytic_integrator_follows_rapier_and_balances_energy() {
             let (k, p) = sim.energy();
             e1 = k + p;
         } else {
-            let st = ChainState::from_world(w);
+            let st = w.state();
             worst_pos = worst_pos
                 .max((st.x_wo.translation.vector - sim.state.x_wo.translation.vector).norm());
             for (a, b) in st.q.iter().zip(&sim.state.q) {

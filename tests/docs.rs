@@ -1,6 +1,6 @@
 //! The scene and outputs references (`docs/scene.md`, `docs/outputs.md`) are generated from
 //! the doc comments of the schema (`src/scene/mod.rs`, `src/model/human.rs`), the summary (`src/sim/summary.rs`,
-//! `src/analytic/compare.rs`) and the signal names (`src/record/names.rs`), with the defaults
+//! `src/sim/compare.rs`) and the signal names (`src/record/names.rs`), with the defaults
 //! from `Scene::default()`: this test regenerates them and fails when the committed files
 //! differ, so they cannot drift. `COMANIP_BLESS=1 cargo test --release --test docs` rewrites
 //! them.
@@ -194,10 +194,10 @@ fn scene_reference() -> (String, usize) {
 fn outputs_reference() -> (String, usize) {
     let repo = common::repo();
     let summary = structs(&std::fs::read_to_string(repo.join("src/sim/summary.rs")).unwrap());
-    let compare = structs(&std::fs::read_to_string(repo.join("src/analytic/compare.rs")).unwrap());
+    let compare = structs(&std::fs::read_to_string(repo.join("src/sim/compare.rs")).unwrap());
     let mut md = String::from(
         "# Outputs reference\n\n\
-         Generated from the doc comments of `src/sim/summary.rs`, `src/analytic/compare.rs` and\n\
+         Generated from the doc comments of `src/sim/summary.rs`, `src/sim/compare.rs` and\n\
          `src/record/names.rs` by `tests/docs.rs` (`COMANIP_BLESS=1 cargo test --release --test\n\
          docs` rewrites it; the test fails when it drifts).\n\n\
          A run writes into its folder (default `runs/<scene name>`):\n\n\
@@ -250,7 +250,7 @@ fn outputs_reference() -> (String, usize) {
                     );
                 }
             }
-            "Option<crate::analytic::compare::CompareSummary>" => {
+            "Option<crate::sim::compare::CompareSummary>" => {
                 for (f, _, d) in &compare["CompareSummary"] {
                     push(&mut md, f.clone(), &format!("`comanip compare` only: {d}"));
                 }

@@ -8,7 +8,6 @@
 mod common;
 
 use comanip::scene::Scene;
-use comanip::world::World;
 use rand::{Rng, SeedableRng};
 
 const REPLACEMENTS: [&str; 22] = [
@@ -75,7 +74,7 @@ fn mutated_scenes_are_accepted_or_refused_by_key_never_a_panic() {
         let outcome = std::panic::catch_unwind(|| {
             match Scene::from_toml_str(&text, scenes[k], "fuzz", common::repo(), &[]) {
                 Err(e) => Err(e.to_string()),
-                Ok(scene) => match World::build(&scene) {
+                Ok(scene) => match comanip::setup::build(&scene) {
                     Err(e) => Err(e.to_string()),
                     Ok(_) => Ok(scene),
                 },
@@ -170,7 +169,9 @@ fn mutated_urdfs_are_accepted_or_refused_by_name_never_a_panic() {
             let set = vec![format!("team.urdf={:?}", path.display().to_string())];
             match Scene::load(&common::repo().join("scenes/paper.toml"), &set) {
                 Err(e) => Err(e.to_string()),
-                Ok(scene) => World::build(&scene).map(|_| ()).map_err(|e| e.to_string()),
+                Ok(scene) => comanip::setup::build(&scene)
+                    .map(|_| ())
+                    .map_err(|e| e.to_string()),
             }
         });
         match outcome {

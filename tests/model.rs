@@ -8,7 +8,6 @@ mod common;
 use comanip::math::{Vec3, Vec6, orientation_error, stack};
 use comanip::model::dynamics::{crba, gravity, kinetic_energy, mass_matrix_dot_and_coriolis, rnea};
 use comanip::model::kinematics::{Kinematics, body_poses};
-use comanip::world::World;
 use nalgebra::{DMatrix, DVector};
 
 const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
@@ -176,10 +175,10 @@ fn mass_matrix_derivative_and_christoffel_coriolis_match_finite_differences() {
 #[test]
 fn model_agrees_with_rapier_multibody() {
     let scene = common::hold_scene(&[]);
-    let (mut world, setups) = World::build(&scene).expect("world builds");
-    let m = world.model.clone();
+    let mut world = comanip::setup::build(&scene).expect("scene builds").world;
+    let m = world.team.model.clone();
     let n = m.ndof();
-    for (i, setup) in setups.iter().enumerate() {
+    for (i, x_wr) in world.team.placements.clone().iter().enumerate() {
         for seed in SEEDS {
             let (q, qd, _) = common::random_state(&m, seed + 10 * i as u64);
             world.set_joint_state(i, &q, &qd);
@@ -189,7 +188,7 @@ fn model_agrees_with_rapier_multibody() {
                 "joint state round trip"
             );
             assert!((qd_r - DVector::from_column_slice(&qd)).amax() < 1e-12);
-            let k = Kinematics::at_rest(&m, &setup.x_wr, &q);
+            let k = Kinematics::at_rest(&m, x_wr, &q);
             // Link poses.
             let mut e_pose: f64 = 0.0;
             for (b, x) in world.link_poses(i).iter().enumerate() {
@@ -221,7 +220,7 @@ fn model_agrees_with_rapier_multibody() {
             }
             let m_rapier = minv.try_inverse().expect("invertible");
             let m_rapier = DMatrix::from_fn(n, n, |r, c| m_rapier[(dof[r], dof[c])]);
-            let m_mine = crba(&m, &setup.x_wr, &q);
+            let m_mine = crba(&m, x_wr, &q);
             let e_m = rel(&m_mine, &m_rapier);
             println!(
                 "robot {} seed {seed}: link pose {e_pose:.2e} m/rad, body Jacobian {e_jac:.2e}, mass matrix rel {e_m:.2e} (tolerance 1e-9)",

@@ -111,7 +111,7 @@ fn force_balance(world: &World) -> Vec3 {
         .map(|h| h.fixed_rows::<3>(0).into_owned())
         .sum::<Vec3>()
         + t.human_wrench.fixed_rows::<3>(0)
-        + world.object_spec.mass_kg * world.gravity()
+        + world.team.object.mass_kg * world.team.gravity
 }
 
 /// At rest the measured grasp forces plus the human force balance the object's weight.
@@ -772,8 +772,8 @@ fn every_recorded_visual_sits_on_its_link_at_the_fk_of_the_recorded_joints() {
     let outputs = Outputs::new(&dir, true, false);
     let s = run(&scene, &outputs, &RunOptions::default()).expect("run");
     assert_eq!(s.status, "completed");
-    let (world, _) = World::build(&scene).expect("world");
-    let model = &world.model;
+    let (team, _) = comanip::setup::team(&scene).expect("team");
+    let model = &team.model;
     let out = Command::new(common::rerun_python())
         .arg(common::repo().join("tests/read_rrd_poses.py"))
         .arg(&dir)
@@ -803,7 +803,7 @@ fn every_recorded_visual_sits_on_its_link_at_the_fk_of_the_recorded_joints() {
         let q = nums(&f["q"]);
         assert_eq!(q.len(), model.ndof());
         times.insert((f["time_s"].as_f64().unwrap() * 1e3).round() as i64);
-        let fk = body_poses(model, &world.placements[i], &q);
+        let fk = body_poses(model, &team.placements[i], &q);
         let links = f["links"].as_object().expect("links");
         assert_eq!(
             links.len(),

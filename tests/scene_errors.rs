@@ -4,7 +4,6 @@
 mod common;
 
 use comanip::scene::Scene;
-use comanip::world::World;
 
 /// Loads `scenes/hold.toml` with overrides, expecting an error; returns its text.
 fn rejected(overrides: &[&str]) -> String {
@@ -12,7 +11,7 @@ fn rejected(overrides: &[&str]) -> String {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let err = match Scene::load(&path, &o) {
         Err(e) => e.to_string(),
-        Ok(scene) => match World::build(&scene) {
+        Ok(scene) => match comanip::setup::build(&scene) {
             Err(e) => e.to_string(),
             Ok(_) => panic!("scene with {overrides:?} was accepted"),
         },

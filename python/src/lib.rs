@@ -33,7 +33,7 @@ fn scene_error(e: impl std::fmt::Display) -> PyErr {
 /// Loads and validates a scene the way `comanip check` does (every grasp reachable).
 fn load_checked(scene: &Path, overrides: &[String]) -> PyResult<Scene> {
     let s = Scene::load(scene, overrides).map_err(scene_error)?;
-    comanip::world::World::build(&s).map_err(scene_error)?;
+    comanip::setup::check(&s).map_err(scene_error)?;
     Ok(s)
 }
 

@@ -4,20 +4,20 @@
 
 use nalgebra::DVector;
 
-use super::{Baumgarte, ChainModel, ChainState, UkSolution, solve};
+use super::{Baumgarte, TeamModel, TeamState, UkSolution, solve};
 use crate::math::{Quat, Vec3};
 use crate::model::dynamics::{kinetic_energy, potential_energy};
 
 pub struct AnalyticSim {
-    pub chain: ChainModel,
-    pub state: ChainState,
+    pub chain: TeamModel,
+    pub state: TeamState,
     pub dt: f64,
     pub stabilisation: Baumgarte,
 }
 
 impl AnalyticSim {
     /// Default stabilisation: ω = 0.2/dt rad/s (200 rad/s at 1 kHz), critically damped.
-    pub fn new(chain: ChainModel, state: ChainState, dt: f64) -> Self {
+    pub fn new(chain: TeamModel, state: TeamState, dt: f64) -> Self {
         AnalyticSim {
             chain,
             state,

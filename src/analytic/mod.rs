@@ -12,76 +12,15 @@
 //! reported. The constraint force is M(q̈ − a) = Aᵀλ; the grasp joint applies −λ_i on the
 //! object (force at the grasp point, couple) and J_gᵀλ_i on the robot.
 
-pub mod compare;
 pub mod integrator;
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::math::{Iso3, Mat3, Vec3, Vec6, orientation_error, skew, stack, transport_wrench};
-use crate::model::Model;
 use crate::model::dynamics::{crba_from, rnea_from};
 use crate::model::kinematics::Kinematics;
-use crate::world::grasp::JointWrench;
-use crate::world::{ObjectSpec, World};
-
-/// The closed chain's constant data.
-#[derive(Clone, Debug)]
-pub struct ChainModel {
-    pub model: Model,
-    /// Root placement of each robot.
-    pub placements: Vec<Iso3>,
-    pub ee_body: usize,
-    /// Per grasp: X_EG (end-effector body → grasp) and X_OG (object → grasp).
-    pub grasp_frames: Vec<(Iso3, Iso3)>,
-    pub object: ObjectSpec,
-    pub joint_friction: f64,
-    pub gravity: Vec3,
-}
-
-/// The chain's state.
-#[derive(Clone, Debug)]
-pub struct ChainState {
-    /// Joint positions and velocities per robot, n each.
-    pub q: Vec<DVector<f64>>,
-    pub qd: Vec<DVector<f64>>,
-    /// Object pose (world ← object; its origin is the COM).
-    pub x_wo: Iso3,
-    /// COM velocity and angular velocity, world.
-    pub v_o: Vec3,
-    pub w_o: Vec3,
-}
-
-impl ChainModel {
-    pub fn from_world(w: &World) -> ChainModel {
-        ChainModel {
-            model: w.model.clone(),
-            placements: w.placements.clone(),
-            ee_body: w.ee_body,
-            grasp_frames: w.grasp_frames.clone(),
-            object: w.object_spec.clone(),
-            joint_friction: w.joint_friction,
-            gravity: w.gravity(),
-        }
-    }
-
-    pub fn robots(&self) -> usize {
-        self.placements.len()
-    }
-}
-
-impl ChainState {
-    pub fn from_world(w: &World) -> ChainState {
-        let (q, qd): (Vec<_>, Vec<_>) = (0..w.robots.len()).map(|i| w.joint_state(i)).unzip();
-        let (v_o, w_o) = w.object_velocity();
-        ChainState {
-            q,
-            qd,
-            x_wo: w.object_pose(),
-            v_o,
-            w_o,
-        }
-    }
-}
+use crate::team::JointWrench;
+pub use crate::team::{TeamModel, TeamState};
 
 /// Baumgarte stabilisation of the grasp constraints: b ← b − 2ζω ė − ω² e.
 #[derive(Clone, Copy, Debug)]
@@ -146,7 +85,7 @@ impl UkSolution {
 }
 
 /// Grasp-frame pose through robot i's chain and through the object.
-fn grasp_poses(cm: &ChainModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3, Iso3) {
+fn grasp_poses(cm: &TeamModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3, Iso3) {
     let (x_eg, x_og) = &cm.grasp_frames[i];
     (k.x_wb[cm.ee_body] * x_eg, x_wo * x_og)
 }
@@ -164,8 +103,8 @@ struct System {
 /// Robot `i`'s block: its mass matrix and forces, and grasp i's six constraint rows (with
 /// Baumgarte's terms when `stab`).
 fn robot_block(
-    cm: &ChainModel,
-    state: &ChainState,
+    cm: &TeamModel,
+    state: &TeamState,
     tau: &[DVector<f64>],
     stab: Option<Baumgarte>,
     i: usize,
@@ -222,7 +161,7 @@ fn robot_block(
 
 /// The object's block at its COM: its mass and world inertia, gravity, the human force and
 /// the gyroscopic term.
-fn object_block(cm: &ChainModel, state: &ChainState, f_h: &Vec3, sys: &mut System) {
+fn object_block(cm: &TeamModel, state: &TeamState, f_h: &Vec3, sys: &mut System) {
     let c = state.x_wo.translation.vector;
     let w = state.w_o;
     let o = &cm.object;
@@ -246,8 +185,8 @@ fn object_block(cm: &ChainModel, state: &ChainState, f_h: &Vec3, sys: &mut Syste
 /// Solves the Udwadia–Kalaba equation at `state` with joint torques `tau` (per robot) and the
 /// human force `f_h` at the human grasp point.
 pub fn solve(
-    cm: &ChainModel,
-    state: &ChainState,
+    cm: &TeamModel,
+    state: &TeamState,
     tau: &[DVector<f64>],
     f_h: &Vec3,
     stab: Option<Baumgarte>,

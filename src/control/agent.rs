@@ -5,45 +5,10 @@
 
 use nalgebra::DVector;
 
-use super::graph::RobotId;
-use crate::math::{Iso3, Mat3, Vec3, Vec6};
+use crate::math::{Iso3, Vec3, Vec6};
 use crate::model::Model;
 use crate::model::kinematics::{FrameState, frame_state};
-
-/// A robot's own measurements at one tick.
-#[derive(Clone, Debug)]
-pub struct LocalSensors {
-    pub tick: u64,
-    /// Time of the tick [s].
-    pub time_s: f64,
-    /// Joint positions (base_x, base_y, j1 … j6) [m, rad], n.
-    pub q: DVector<f64>,
-    /// Joint velocities [m/s, rad/s], n.
-    pub qd: DVector<f64>,
-    /// h_i: the wrench this robot applies on the object, at Σ_h, world [N; N·m]
-    /// (from the joint impulses of the last physics step, DESIGN.md §3).
-    pub grasp_wrench: Vec6,
-}
-
-/// One broadcast: exactly what the paper exchanges (DESIGN.md §4). Fields a controller does
-/// not produce stay `None`.
-#[derive(Clone, Debug)]
-pub struct Message {
-    pub from: RobotId,
-    /// Tick at which it was sent.
-    pub sent_tick: u64,
-    /// x_j: the sender's pose of Σ_h through its own chain, world.
-    pub pose: Iso3,
-    /// ẋ_j: its twist `[v; ω]`, world [m/s; rad/s].
-    pub twist: Vec6,
-    /// ^jĥ_h: its estimate of the human wrench at Σ_h [N; N·m] (eq. 35).
-    pub human_wrench: Option<Vec6>,
-    /// ^jχ̂_v = [x_v, ẋ_v, ẍ_v] (eq. 39), position part as `[p; rotation vector]`.
-    pub chi_v: Option<[Vec6; 3]>,
-    /// The tick at which `chi_v` is valid: the sending tick, except for a relaying follower,
-    /// which passes on the leader's χ_v of an earlier leader tick.
-    pub chi_valid_tick: u64,
-}
+pub use crate::team::{LocalSensors, Message, ObjectModel, RobotId};
 
 /// What the agent returns each tick.
 #[derive(Clone, Debug)]
@@ -98,16 +63,6 @@ pub trait Agent: Send {
     fn telemetry(&self) -> Telemetry {
         Telemetry::default()
     }
-}
-
-/// The object model known to every robot (Assumption 2).
-#[derive(Clone, Debug)]
-pub struct ObjectModel {
-    pub mass_kg: f64,
-    /// Inertia about the centre of mass, object axes [kg·m²].
-    pub inertia: Mat3,
-    /// Centre of mass in the Σ_h frame [m] (Σ_h is parallel to the object frame).
-    pub com_in_h: Vec3,
 }
 
 /// What one robot knows before the run starts: its own model and geometry.

@@ -3,8 +3,6 @@
 
 use nalgebra::DMatrix;
 
-use crate::scene::GraphSpec;
-
 crate::choice! {
     /// The communication graph's shape (`graph.topology`); `star`'s centre is the leader,
     /// `edges` reads `graph.edges`.
@@ -17,16 +15,7 @@ crate::choice! {
     }
 }
 
-/// Index of a robot in the team (0-based; the paper's robot `id.0 + 1`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub struct RobotId(pub usize);
-
-/// A plain index is a robot's id (tests and loops over `0..n`).
-impl From<usize> for RobotId {
-    fn from(i: usize) -> RobotId {
-        RobotId(i)
-    }
-}
+pub use crate::team::RobotId;
 
 #[derive(Clone, Debug)]
 pub struct Graph {
@@ -39,9 +28,15 @@ pub struct Graph {
 }
 
 impl Graph {
-    /// Builds the graph of a scene. Errors carry (key, message).
-    pub fn from_spec(spec: &GraphSpec, n: usize, leader: usize) -> Result<Graph, (String, String)> {
-        let edges: Vec<(usize, usize)> = match spec.topology {
+    /// The graph of a topology over `n` robots (`edges`, 1-based, for `Topology::Edges`).
+    /// Errors carry (scene key, message).
+    pub fn from_spec(
+        topology: Topology,
+        edges: &[[usize; 2]],
+        n: usize,
+        leader: usize,
+    ) -> Result<Graph, (String, String)> {
+        let list: Vec<(usize, usize)> = match topology {
             Topology::Line => (1..n).map(|i| (i - 1, i)).collect(),
             Topology::Ring => (0..n).map(|i| (i, (i + 1) % n)).collect(),
             Topology::Star => (0..n)
@@ -53,7 +48,7 @@ impl Graph {
                 .collect(),
             Topology::Edges => {
                 let mut e = vec![];
-                for (k, &[a, b]) in spec.edges.iter().enumerate() {
+                for (k, &[a, b]) in edges.iter().enumerate() {
                     if a < 1 || a > n || b < 1 || b > n {
                         return Err((
                             format!("graph.edges[{k}]"),
@@ -68,16 +63,16 @@ impl Graph {
                 e
             }
         };
-        if spec.topology != Topology::Edges && !spec.edges.is_empty() {
+        if topology != Topology::Edges && !edges.is_empty() {
             return Err((
                 "graph.edges".into(),
                 format!(
                     "edges are only read with topology = \"edges\" (topology is \"{}\")",
-                    spec.topology
+                    topology
                 ),
             ));
         }
-        let g = Graph::new(n, &edges);
+        let g = Graph::new(n, &list);
         if !g.is_connected() {
             return Err((
                 "graph".into(),
@@ -217,12 +212,7 @@ mod tests {
 
     #[test]
     fn disconnected_graph_is_reported_with_its_components() {
-        let spec = GraphSpec {
-            topology: Topology::Edges,
-            edges: vec![[1, 2], [3, 4]],
-            ..Default::default()
-        };
-        let (key, msg) = Graph::from_spec(&spec, 4, 0).unwrap_err();
+        let (key, msg) = Graph::from_spec(Topology::Edges, &[[1, 2], [3, 4]], 4, 0).unwrap_err();
         println!("{key}: {msg}");
         assert_eq!(key, "graph");
         assert!(msg.contains("[[1, 2], [3, 4]]"));

@@ -36,8 +36,7 @@ use crate::math::Vec6;
 /// Explicit-Euler substeps of the observer per tick.
 pub const SUBSTEPS: usize = 10;
 
-/// χ = [x; ẋ; ẍ], each `[p; rotation vector]` in SI units.
-pub type Chi = [Vec6; 3];
+pub use crate::team::Chi;
 
 /// X of the triple integrator's CARE with Q = diag(ω⁶, ω⁴, ω²), R = 1 (P₃⁻¹ of the module
 /// doc): the weights of a loop of bandwidth about ω [rad/s].

@@ -126,8 +126,8 @@ impl RrdWriter {
         let path = self.path.clone();
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
             .map_err(|x| err(&path, x))?;
-        let model = &world.model;
-        for (i, x_wr) in world.placements.iter().enumerate() {
+        let model = &world.team.model;
+        for (i, x_wr) in world.team.placements.iter().enumerate() {
             let base = format!("world/robot_{}", i + 1);
             rec.log_static(format!("{base}/root"), &transform(x_wr))
                 .map_err(|x| err(&path, x))?;
@@ -169,8 +169,8 @@ impl RrdWriter {
         self.poses = (0..self.pose_entities.len()).map(|_| vec![]).collect();
         // The object is a cylinder along its z; its radius and height from its inertia. Grey: the
         // robots' colours are theirs alone.
-        let i = &world.object_spec.inertia;
-        let m = world.object_spec.mass_kg;
+        let i = &world.team.object.inertia;
+        let m = world.team.object.mass_kg;
         let r = (2.0 * i[(2, 2)] / m).sqrt();
         let h = (12.0 * i[(0, 0)] / m - 3.0 * r * r).max(0.0).sqrt();
         rec.log_static(

@@ -22,7 +22,7 @@ pub struct TickExtras {
     /// Per robot: the adaptive law's terms (`None` for the other low-level laws).
     pub law: Vec<Option<crate::control::agent::LawTerms>>,
     /// rapier vs analytic errors of this tick (`comanip compare`).
-    pub compare: Option<crate::analytic::compare::CompareTick>,
+    pub compare: Option<crate::sim::compare::CompareTick>,
     /// The leader's shared-control layer, with the true π_h(t) beside its estimate.
     pub leader: Option<(
         crate::control::shared_control::SharedControlTelemetry,
@@ -215,7 +215,7 @@ impl Row {
     }
 
     /// rapier against the analytic engine (`comanip compare`).
-    fn fill_compare(&mut self, c: &crate::analytic::compare::CompareTick) {
+    fn fill_compare(&mut self, c: &crate::sim::compare::CompareTick) {
         for (i, (f, m)) in c.force_error.iter().zip(&c.moment_error).enumerate() {
             let r = i + 1;
             self.put(|| n::compare_robot(r, "force_error_N"), *f);

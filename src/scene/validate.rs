@@ -1,8 +1,9 @@
 //! The checks a scene must pass before a run starts. Each failure names the key and what
-//! was expected. (Reachability of the grasps is checked when the world is built, by IK.)
+//! was expected. (What needs the URDF or the graph — reachability of the grasps by IK, the graph's
+//! connectivity and the followers' observer on it — is checked when the run is set up:
+//! [`crate::setup`].)
 
 use super::{ExternalShare, Feedforward, LeaderLayer, Scene, SceneError, TrajectoryKind};
-use crate::control::graph::Graph;
 
 /// The largest team a scene may ask for (rapier's solver already fails for N ≥ 8 with the
 /// paper's object: docs/limits.md).
@@ -217,7 +218,8 @@ fn check_human_schedules(s: &Scene) -> Check {
     Ok(())
 }
 
-/// The graph and the channel, and the followers' observer (39) on it: stable under explicit integration and not too slow.
+/// The channel (the graph itself, and the followers' observer (39) on it, are checked where
+/// the graph is built: [`crate::setup`]).
 fn check_graph(s: &Scene) -> Check {
     if s.graph.delay_ticks > MAX_DELAY_TICKS {
         return err(
@@ -229,8 +231,6 @@ fn check_graph(s: &Scene) -> Check {
             ),
         );
     }
-    let graph = Graph::from_spec(&s.graph, s.team.n, s.team.leader - 1)
-        .map_err(|(key, msg)| SceneError::new(&s.source, key, msg))?;
     positive(s, "gains.observer_bandwidth", s.gains.observer_bandwidth)?;
     if s.gains.observer_bandwidth > MAX_OBSERVER_BANDWIDTH {
         return err(
@@ -239,34 +239,6 @@ fn check_graph(s: &Scene) -> Check {
             format!(
                 "expected at most {MAX_OBSERVER_BANDWIDTH} rad/s, found {}",
                 s.gains.observer_bandwidth
-            ),
-        );
-    }
-    // The followers' observer (39) is integrated explicitly: its fastest mode, μ₁ λ_max(H) k₃,
-    // must stay well inside the explicit-Euler limit 2/dt.
-    let (lmin, lmax) = graph.pinned_laplacian_range(s.team.leader - 1);
-    let k3 =
-        crate::control::trajectory_observer::triple_integrator_p_inv(s.gains.observer_bandwidth)
-            [(2, 2)];
-    let h = s.physics.dt_s / crate::control::trajectory_observer::SUBSTEPS as f64;
-    let fastest = s.gains.mu1 * lmax * k3 * h;
-    if fastest > 1.5 {
-        return err(
-            s,
-            "gains.observer_bandwidth",
-            format!(
-                "the followers' observer would be unstable at its substep {h} s: μ₁·λ_max(H)·k₃·h = {fastest:.2} > 1.5 \
-                 (λ_max(H) = {lmax:.2} for this graph); lower gains.observer_bandwidth or gains.mu1"
-            ),
-        );
-    }
-    if s.gains.mu1 * lmin < 0.5 {
-        return err(
-            s,
-            "gains.mu1",
-            format!(
-                "μ₁·λ_min(H) = {:.3} < 0.5: the followers' observer (39) is not guaranteed to converge",
-                s.gains.mu1 * lmin
             ),
         );
     }

@@ -46,7 +46,7 @@ pub fn diverged(world: &World) -> Option<String> {
     }
     for i in 0..world.robots.len() {
         let (_, qd) = world.joint_state(i);
-        for (v, j) in qd.iter().zip(&world.model.joints) {
+        for (v, j) in qd.iter().zip(&world.team.model.joints) {
             if v.abs() > DIVERGED_SPEED_FACTOR * j.velocity {
                 return Some(format!(
                     "{at}: joint {} of robot {} moves at {v:.3e} (its URDF limit is {}, the \
@@ -68,7 +68,7 @@ pub fn non_finite_torque(world: &World, torques: &[nalgebra::DVector<f64>]) -> O
         Some(format!(
             "non-finite torque of joint {} of robot {} (its controller's output) at tick {} \
              (t = {:.3} s)",
-            world.model.joints[k].name,
+            world.team.model.joints[k].name,
             i + 1,
             world.tick,
             world.time_s()

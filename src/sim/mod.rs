@@ -11,12 +11,13 @@
 //! stop if some τ_i is non-finite
 //! world.actuate(i, τ_i)      saturated at the URDF limits           (actuate)
 //! world.apply_human()        the scripted spring-damper (3)         (human)
-//! world.step()               one rapier or analytic step            (physics)
+//! engine.step()              one rapier or analytic step            (physics)
 //! ```
 //!
 //! The run loop ([`crate::run`]) records what the tick reports, feeds the summary and checks
 //! the state for divergence ([`health`]); the tests step the same function.
 
+pub mod compare;
 pub mod health;
 pub mod summary;
 
@@ -24,15 +25,16 @@ use std::time::{Duration, Instant};
 
 use nalgebra::DVector;
 
-use crate::analytic::compare::{CompareTick, Comparison};
-use crate::control::agent::{Agent, LawTerms, Message, RobotSetup, Telemetry};
+use crate::analytic::integrator::AnalyticSim;
+use crate::control::agent::{Agent, LawTerms, Message, Telemetry};
 use crate::control::bus::Bus;
-use crate::control::graph::{Graph, RobotId};
-use crate::control::robot_agent::RobotAgent;
 use crate::control::trajectory_observer::chi_error;
 use crate::math::{Vec3, Vec6};
 use crate::scene::{Scene, SceneError};
+use crate::setup;
+use crate::team::RobotId;
 use crate::world::World;
+use compare::{CompareTick, Comparison};
 
 /// The tick's phases, in order, each timed (`summary.json`'s `phase_us_per_tick`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -121,6 +123,7 @@ pub struct Simulation {
     pub world: World,
     pub agents: Vec<Box<dyn Agent>>,
     pub bus: Bus,
+    pub engine: Engine,
     /// The leader's index (0-based).
     pub leader: usize,
     comparison: Option<Comparison>,
@@ -128,53 +131,42 @@ pub struct Simulation {
     outgoing: Vec<Message>,
 }
 
-/// Builds the agents of a scene. Each robot's object model carries the scene's seeded error
-/// (uniform ±`team.object_model_error` on the mass and each principal inertia).
-pub fn build_agents(scene: &Scene, setups: Vec<RobotSetup>) -> Vec<Box<dyn Agent>> {
-    use rand::Rng;
-    let e = scene.team.object_model_error;
-    setups
-        .into_iter()
-        .map(|mut s| {
-            let mut rng = crate::seeds::Stream::ObjectModel(s.id.0).rng(scene.seed);
-            let mut factor = || {
-                if e > 0.0 {
-                    1.0 + rng.random_range(-e..e)
-                } else {
-                    1.0
-                }
-            };
-            s.object.mass_kg *= factor();
-            for k in 0..3 {
-                s.object.inertia[(k, k)] *= factor();
-            }
-            Box::new(RobotAgent::new(scene, s)) as Box<dyn Agent>
-        })
-        .collect()
+/// What integrates the world each tick (`physics.engine`).
+pub enum Engine {
+    /// Rapier's multibodies and impulse joints.
+    Rapier,
+    /// The Udwadia–Kalaba closed chain with Baumgarte-stabilised grasps, integrated
+    /// semi-implicitly; its state is written back into the world after each step.
+    Analytic(Box<AnalyticSim>),
 }
 
 impl Simulation {
     /// The scene's world, agents and bus; with `compare`, the analytic reference evaluated at
     /// every tick.
     pub fn new(scene: &Scene, compare: bool) -> Result<Simulation, SceneError> {
-        let (world, setups) = World::build(scene)?;
-        let leader = scene.team.leader - 1;
-        let graph = Graph::from_spec(&scene.graph, scene.team.n, leader)
-            .map_err(|(k, m)| SceneError::new(&scene.source, k, m))?;
-        let bus = Bus::new(
-            graph,
-            scene.graph.delay_ticks,
-            scene.graph.loss_probability,
-            scene.seed,
-        );
-        let agents = build_agents(scene, setups);
+        let setup::Setup {
+            world,
+            initial,
+            agents,
+            bus,
+            leader,
+        } = setup::build(scene)?;
+        let engine = match scene.physics.engine {
+            crate::scene::Engine::Rapier => Engine::Rapier,
+            crate::scene::Engine::Analytic => Engine::Analytic(Box::new(AnalyticSim::new(
+                world.team.clone(),
+                initial,
+                world.dt,
+            ))),
+        };
         let comparison = compare.then(|| Comparison::new(&world));
         Ok(Simulation {
             outgoing: Vec::with_capacity(agents.len()),
             world,
             agents,
             bus,
-            leader,
+            engine,
+            leader: leader.0,
             comparison,
             human_enabled: scene.human.enabled,
         })
@@ -220,7 +212,7 @@ impl Simulation {
         }
         before_physics(&self.world, &torques);
         clock.lap(Phase::Compare);
-        let step_error = self.world.step().err().map(|e| e.to_string());
+        let step_error = self.step_physics(&torques).err().map(|e| e.to_string());
         clock.lap(Phase::Physics);
         let compare = self.comparison.as_mut().map(|c| c.after_step(&self.world));
         clock.lap(Phase::Compare);
@@ -234,6 +226,23 @@ impl Simulation {
             step_error,
             phases: clock.phases,
         })
+    }
+
+    /// One step of the engine with the applied (saturated) torques.
+    fn step_physics(&mut self, torques: &[DVector<f64>]) -> Result<(), crate::world::NonFinite> {
+        match &mut self.engine {
+            Engine::Rapier => self.world.step(),
+            Engine::Analytic(sim) => {
+                let f_h = self
+                    .world
+                    .truth
+                    .human_wrench
+                    .fixed_rows::<3>(0)
+                    .into_owned();
+                let solution = sim.step(torques, &f_h);
+                self.world.step_to(&sim.state, &solution.grasp)
+            }
+        }
     }
 
     /// Every agent on its own sensors and inbox; their messages wait in `outgoing`.

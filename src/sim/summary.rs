@@ -168,7 +168,7 @@ pub struct Summary {
     pub realtime: Option<RealtimeStats>,
     /// rapier vs analytic grasp wrenches (`comanip compare` only).
     #[serde(flatten)]
-    pub compare: Option<crate::analytic::compare::CompareSummary>,
+    pub compare: Option<crate::sim::compare::CompareSummary>,
 }
 
 /// max(‖k̂ − k‖/‖k‖, ‖d̂ − d‖/‖d‖, ‖p̂_h,d − p_h,d‖/‖p_h,d‖) for π = [d; k; K p_h,d].

@@ -9,28 +9,8 @@
 use rapier3d_f64::math::Pose;
 use rapier3d_f64::utils::RotationOps;
 
-use crate::math::{Vec3, Vec6, glam::vec_to_na, stack};
-
-/// Wrench a grasp joint applied on the object during a step.
-#[derive(Clone, Copy, Debug)]
-pub struct JointWrench {
-    /// Force on the object, world [N].
-    pub force: Vec3,
-    /// Pure couple on the object, world [N·m].
-    pub couple: Vec3,
-    /// Application point (f2's origin), world [m].
-    pub point: Vec3,
-}
-
-impl JointWrench {
-    /// `[F; moment about p]`, world.
-    pub fn about(&self, p: &Vec3) -> Vec6 {
-        stack(
-            &self.force,
-            &(self.couple + (self.point - p).cross(&self.force)),
-        )
-    }
-}
+use crate::math::glam::vec_to_na;
+pub use crate::team::JointWrench;
 
 /// Converts stored joint impulses to the wrench on body 2, from the pre-step joint frames.
 pub fn wrench_from_impulses(impulses: &[f64; 6], f1: &Pose, f2: &Pose, h_sub: f64) -> JointWrench {

@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 
-use super::{ChainModel, ChainState, UkSolution, internal_wrenches, solve};
+use crate::analytic::{TeamModel, UkSolution, internal_wrenches, solve};
 use crate::math::{Vec3, Vec6};
 use crate::world::World;
 use nalgebra::DVector;
@@ -55,7 +55,7 @@ pub const WARMUP_S: f64 = 0.05;
 
 /// The comparison of one run.
 pub struct Comparison {
-    chain: ChainModel,
+    chain: TeamModel,
     pending: Option<(UkSolution, Vec3)>,
     pub stats: CompareStats,
     singular_ticks: u64,
@@ -64,7 +64,7 @@ pub struct Comparison {
 impl Comparison {
     pub fn new(world: &World) -> Self {
         Comparison {
-            chain: ChainModel::from_world(world),
+            chain: world.team.clone(),
             pending: None,
             stats: CompareStats::default(),
             singular_ticks: 0,
@@ -74,13 +74,7 @@ impl Comparison {
     /// Before the physics step: the analytic solution at rapier's state and torques.
     pub fn before_step(&mut self, world: &World, torques: &[DVector<f64>]) {
         let f_h = world.truth.human_wrench.fixed_rows::<3>(0).into_owned();
-        let sol = solve(
-            &self.chain,
-            &ChainState::from_world(world),
-            torques,
-            &f_h,
-            None,
-        );
+        let sol = solve(&self.chain, &world.state(), torques, &f_h, None);
         if sol.singular() {
             if self.singular_ticks == 0 {
                 tracing::warn!(

@@ -1,0 +1,228 @@
+//! From a scene to the run's parts (DESIGN.md §1): the true team and its world, the
+//! communication graph (built here, once), what each robot knows ([`belief`]) and its agent,
+//! and the bus. The only layer that reads both the scene and the truth: below it the world,
+//! the controllers and the analytic engine know nothing of scene files, and the agents
+//! nothing of the truth.
+//!
+//! Everything a scene can get wrong that needs the URDF or the graph is refused here, naming
+//! the key: the tool frame, the per-joint vectors, the reachability of every grasp (IK), the
+//! graph's connectivity and the followers' observer on it.
+
+pub mod belief;
+pub mod placement;
+
+use crate::control::agent::Agent;
+use crate::control::bus::Bus;
+use crate::control::graph::Graph;
+use crate::control::trajectory_observer;
+use crate::math::{Iso3, pose_xyz_rpy};
+use crate::model::Model;
+use crate::model::human::HumanModel;
+use crate::scene::{BUILTIN_URDF, BUILTIN_URDF_NAME, Scene, SceneError};
+use crate::team::{ObjectSpec, RobotId, TeamModel, TeamState, cylinder_inertia};
+use crate::world::{Solver, World};
+
+/// A scene, set up: the world with its truth, the agents, the bus between them.
+pub struct Setup {
+    pub world: World,
+    /// The team's initial state (the analytic engine starts from it).
+    pub initial: TeamState,
+    pub agents: Vec<Box<dyn Agent>>,
+    pub bus: Bus,
+    /// The leader.
+    pub leader: RobotId,
+}
+
+/// Sets a scene up; fails naming the key when the URDF, the graph or a grasp does not fit it.
+pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
+    let (team, initial) = team(scene)?;
+    let leader = RobotId(scene.team.leader - 1);
+    let graph = graph(scene, leader)?;
+    let world = World::new(
+        team.clone(),
+        &initial,
+        HumanModel {
+            spec: scene.human.clone(),
+        },
+        Solver {
+            dt_s: scene.physics.dt_s,
+            substeps: scene.physics.substeps,
+            pgs_iterations: scene.physics.pgs_iterations,
+        },
+    );
+    let agents = belief::beliefs(scene, &team, &initial, &graph, leader)
+        .into_iter()
+        .map(|b| belief::agent(scene, b))
+        .collect();
+    let bus = Bus::new(
+        graph,
+        scene.graph.delay_ticks,
+        scene.graph.loss_probability,
+        scene.seed,
+    );
+    Ok(Setup {
+        world,
+        initial,
+        agents,
+        bus,
+        leader,
+    })
+}
+
+/// Every refusal [`build`] can give, without building the world and the agents: the URDF
+/// fits the scene, every grasp is reachable, the graph is connected and its observer stable.
+pub fn check(scene: &Scene) -> Result<(), SceneError> {
+    team(scene)?;
+    graph(scene, RobotId(scene.team.leader - 1))?;
+    Ok(())
+}
+
+/// The true team of a scene and its initial state: the URDF, the object, where each robot
+/// stands and its joints from IK.
+pub fn team(scene: &Scene) -> Result<(TeamModel, TeamState), SceneError> {
+    let model = load_model(scene)?;
+    let (ee_body, x_eg) = tool_frame(scene, &model)?;
+    check_joint_vectors(scene, &model)?;
+    warn_light_object(scene);
+    let o = &scene.object;
+    let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
+    let placements = placement::place_robots(scene, &model, ee_body, &x_eg, &x_wo)?;
+    let n = model.ndof();
+    let initial = TeamState {
+        q: placements
+            .iter()
+            .map(|p| nalgebra::DVector::from_column_slice(&p.q0))
+            .collect(),
+        qd: vec![nalgebra::DVector::zeros(n); placements.len()],
+        x_wo,
+        v_o: Default::default(),
+        w_o: Default::default(),
+    };
+    let team = TeamModel {
+        gravity: model.gravity,
+        placements: placements.iter().map(|p| p.x_wr).collect(),
+        ee_body,
+        grasp_frames: placements.iter().map(|p| (x_eg, p.x_og)).collect(),
+        object: ObjectSpec {
+            mass_kg: o.mass_kg,
+            inertia: cylinder_inertia(o.mass_kg, o.radius_m, o.height_m),
+            human_point: scene.human.grasp_point_m.into(),
+        },
+        joint_friction: scene.physics.joint_friction,
+        model,
+    };
+    Ok((team, initial))
+}
+
+/// Loads the robot model a scene names.
+pub fn load_model(scene: &Scene) -> Result<Model, SceneError> {
+    let result = if scene.team.urdf.is_empty() {
+        Model::from_urdf_str(BUILTIN_URDF, BUILTIN_URDF_NAME)
+    } else {
+        Model::from_urdf_file(&scene.base_dir.join(&scene.team.urdf))
+    };
+    result.map_err(|e| SceneError::new(&scene.source, "team.urdf", e.to_string()))
+}
+
+/// The robot's tool: the body that carries the grasp frame, and the grasp frame in it.
+fn tool_frame(scene: &Scene, model: &Model) -> Result<(usize, Iso3), SceneError> {
+    let file = &scene.source;
+    let tool = model.frame_id(&scene.team.tool_frame).ok_or_else(|| {
+        SceneError::new(
+            file,
+            "team.tool_frame",
+            format!(
+                "the URDF has no link named {:?}; links: {:?}",
+                scene.team.tool_frame,
+                model
+                    .frames
+                    .iter()
+                    .map(|f| f.name.as_str())
+                    .collect::<Vec<_>>()
+            ),
+        )
+    })?;
+    let Some(ee_body) = model.frames[tool].body else {
+        return Err(SceneError::new(
+            file,
+            "team.tool_frame",
+            "the tool frame does not move with any joint",
+        ));
+    };
+    Ok((ee_body, model.frames[tool].x_bf))
+}
+
+/// The per-joint vectors of the scene have one value per joint of the URDF.
+fn check_joint_vectors(scene: &Scene, model: &Model) -> Result<(), SceneError> {
+    let n = model.ndof();
+    for (key, v) in [
+        ("team.ik_seed", scene.team.ik_seed.len()),
+        ("gains.hold.kp", scene.gains.hold.kp.len()),
+        ("gains.hold.kd", scene.gains.hold.kd.len()),
+    ] {
+        if v != n {
+            return Err(SceneError::new(
+                &scene.source,
+                key,
+                format!(
+                    "expected {n} values (one per joint of the URDF: {:?}), found {v}",
+                    model
+                        .joints
+                        .iter()
+                        .map(|j| j.name.as_str())
+                        .collect::<Vec<_>>()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Measured (docs/limits.md): rapier's PGS diverges within 0.5 s for the 5 kg object with
+/// N = 8…12 robots of 410 kg; 5·N/3 kg is stable. A warning, not an error.
+fn warn_light_object(scene: &Scene) {
+    let (n, m) = (scene.team.n, scene.object.mass_kg);
+    if n >= 8 && m / (n as f64) < 1.6 {
+        tracing::warn!(
+            "{}: {n} robots on a {m} kg object: rapier's joint solver is known to diverge below \
+             about 1.6 kg of object per grasp with this many robots (try object.mass_kg = {:.0})",
+            scene.source,
+            5.0 * n as f64 / 3.0
+        );
+    }
+}
+
+/// The communication graph of a scene (the only place it is built), connected, and the
+/// followers' observer (39) on it stable under explicit integration and not too slow.
+pub fn graph(scene: &Scene, leader: RobotId) -> Result<Graph, SceneError> {
+    let fail = |key: &str, msg: String| SceneError::new(&scene.source, key, msg);
+    let g = &scene.graph;
+    let graph = Graph::from_spec(g.topology, &g.edges, scene.team.n, leader.0)
+        .map_err(|(key, msg)| fail(&key, msg))?;
+    let gains = &scene.gains;
+    // The followers' observer (39) is integrated explicitly: its fastest mode, μ₁ λ_max(H) k₃,
+    // must stay well inside the explicit-Euler limit 2/dt.
+    let (lmin, lmax) = graph.pinned_laplacian_range(leader.0);
+    let k3 = trajectory_observer::triple_integrator_p_inv(gains.observer_bandwidth)[(2, 2)];
+    let h = scene.physics.dt_s / trajectory_observer::SUBSTEPS as f64;
+    let fastest = gains.mu1 * lmax * k3 * h;
+    if fastest > 1.5 {
+        return Err(fail(
+            "gains.observer_bandwidth",
+            format!(
+                "the followers' observer would be unstable at its substep {h} s: μ₁·λ_max(H)·k₃·h = {fastest:.2} > 1.5 \
+                 (λ_max(H) = {lmax:.2} for this graph); lower gains.observer_bandwidth or gains.mu1"
+            ),
+        ));
+    }
+    if gains.mu1 * lmin < 0.5 {
+        return Err(fail(
+            "gains.mu1",
+            format!(
+                "μ₁·λ_min(H) = {:.3} < 0.5: the followers' observer (39) is not guaranteed to converge",
+                gains.mu1 * lmin
+            ),
+        ));
+    }
+    Ok(graph)
+}

@@ -1,0 +1,157 @@
+//! The shared vocabulary of the layers above the robot model (DESIGN.md §1): robot ids, what
+//! a robot senses and sends, the object trajectory χ, the wrench a grasp applies, and the
+//! team's closed chain (its constant data and its state).
+//!
+//! [`world`](crate::world), [`control`](crate::control) and [`analytic`](crate::analytic)
+//! all speak it and none of them imports another: the world produces [`LocalSensors`] and
+//! steps a [`TeamModel`], the agents consume sensors and exchange [`Message`]s, the analytic
+//! engine integrates a [`TeamState`].
+
+use nalgebra::DVector;
+
+use crate::math::{Iso3, Mat3, Vec3, Vec6, stack};
+use crate::model::Model;
+
+/// Index of a robot in the team (0-based; the paper's robot `id.0 + 1`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct RobotId(pub usize);
+
+/// A plain index is a robot's id (tests and loops over `0..n`).
+impl From<usize> for RobotId {
+    fn from(i: usize) -> RobotId {
+        RobotId(i)
+    }
+}
+
+/// χ = [x; ẋ; ẍ], each `[p; rotation vector]` in SI units.
+pub type Chi = [Vec6; 3];
+
+/// A robot's own measurements at one tick.
+#[derive(Clone, Debug)]
+pub struct LocalSensors {
+    pub tick: u64,
+    /// Time of the tick [s].
+    pub time_s: f64,
+    /// Joint positions (base_x, base_y, j1 … j6) [m, rad], n.
+    pub q: DVector<f64>,
+    /// Joint velocities [m/s, rad/s], n.
+    pub qd: DVector<f64>,
+    /// h_i: the wrench this robot applies on the object, at Σ_h, world [N; N·m]
+    /// (from the joint impulses of the last physics step, DESIGN.md §3).
+    pub grasp_wrench: Vec6,
+}
+
+/// One broadcast: exactly what the paper exchanges (DESIGN.md §4). Fields a controller does
+/// not produce stay `None`.
+#[derive(Clone, Debug)]
+pub struct Message {
+    /// The sender: the bus stamps it ([`Bus::exchange`](crate::control::Bus::exchange)), so
+    /// what an agent writes here is not trusted.
+    pub from: RobotId,
+    /// Tick at which it was sent.
+    pub sent_tick: u64,
+    /// x_j: the sender's pose of Σ_h through its own chain, world.
+    pub pose: Iso3,
+    /// ẋ_j: its twist `[v; ω]`, world [m/s; rad/s].
+    pub twist: Vec6,
+    /// ^jĥ_h: its estimate of the human wrench at Σ_h [N; N·m] (eq. 35).
+    pub human_wrench: Option<Vec6>,
+    /// ^jχ̂_v = [x_v, ẋ_v, ẍ_v] (eq. 39), position part as `[p; rotation vector]`.
+    pub chi_v: Option<Chi>,
+    /// The tick at which `chi_v` is valid: the sending tick, except for a relaying follower,
+    /// which passes on the leader's χ_v of an earlier leader tick.
+    pub chi_valid_tick: u64,
+}
+
+/// Wrench a grasp applied on the object during a step.
+#[derive(Clone, Copy, Debug)]
+pub struct JointWrench {
+    /// Force on the object, world [N].
+    pub force: Vec3,
+    /// Pure couple on the object, world [N·m].
+    pub couple: Vec3,
+    /// Application point, world [m].
+    pub point: Vec3,
+}
+
+impl JointWrench {
+    /// `[F; moment about p]`, world.
+    pub fn about(&self, p: &Vec3) -> Vec6 {
+        stack(
+            &self.force,
+            &(self.couple + (self.point - p).cross(&self.force)),
+        )
+    }
+}
+
+/// The object's true geometry and mass.
+#[derive(Clone, Debug)]
+pub struct ObjectSpec {
+    pub mass_kg: f64,
+    /// About the COM, object axes [kg·m²].
+    pub inertia: Mat3,
+    /// Human grasp point Σ_h in the object frame [m].
+    pub human_point: Vec3,
+}
+
+/// The object model a robot knows (Assumption 2), expressed at Σ_h.
+#[derive(Clone, Debug)]
+pub struct ObjectModel {
+    pub mass_kg: f64,
+    /// Inertia about the centre of mass, object axes [kg·m²].
+    pub inertia: Mat3,
+    /// Centre of mass in the Σ_h frame [m] (Σ_h is parallel to the object frame).
+    pub com_in_h: Vec3,
+}
+
+/// Inertia of a solid cylinder about its COM, axis along z [kg·m²].
+pub fn cylinder_inertia(m: f64, r: f64, h: f64) -> Mat3 {
+    let ixx = m * (3.0 * r * r + h * h) / 12.0;
+    Mat3::from_diagonal(&Vec3::new(ixx, ixx, 0.5 * m * r * r))
+}
+
+/// The team's closed chain, its constant (true) data: the robots, where they stand and grasp,
+/// and the object. The world and the analytic engine are both built from it.
+#[derive(Clone, Debug)]
+pub struct TeamModel {
+    /// The robot model (the same URDF for every robot).
+    pub model: Model,
+    /// Root placement of each robot (world ← root).
+    pub placements: Vec<Iso3>,
+    /// Index of the body carrying the grasp.
+    pub ee_body: usize,
+    /// Per grasp: X_EG (end-effector body → grasp) and X_OG (object → grasp).
+    pub grasp_frames: Vec<(Iso3, Iso3)>,
+    pub object: ObjectSpec,
+    /// Viscous joint friction [N·m·s/rad or N·s/m].
+    pub joint_friction: f64,
+    /// Gravity, world [m/s²].
+    pub gravity: Vec3,
+}
+
+impl TeamModel {
+    /// Team size N.
+    pub fn robots(&self) -> usize {
+        self.placements.len()
+    }
+
+    /// Σ_h in robot i's end-effector body frame: grasp offset ∘ object-to-Σ_h (Assumption 1).
+    pub fn x_eh(&self, i: usize) -> Iso3 {
+        let (x_eg, x_og) = self.grasp_frames[i];
+        let p = self.object.human_point;
+        x_eg * x_og.inverse() * Iso3::translation(p.x, p.y, p.z)
+    }
+}
+
+/// The chain's state.
+#[derive(Clone, Debug)]
+pub struct TeamState {
+    /// Joint positions and velocities per robot, n each.
+    pub q: Vec<DVector<f64>>,
+    pub qd: Vec<DVector<f64>>,
+    /// Object pose (world ← object; its origin is the COM).
+    pub x_wo: Iso3,
+    /// COM velocity and angular velocity, world.
+    pub v_o: Vec3,
+    pub w_o: Vec3,
+}
