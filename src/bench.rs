@@ -96,11 +96,10 @@ fn tempdir(n: usize) -> anyhow::Result<std::path::PathBuf> {
 /// the same problem by the per-axis closed form the leader uses.
 fn bench_care() {
     use crate::control::care::solve_care;
-    use crate::control::lqt::{Feedforward, Lqt, LqtWeights};
+    use crate::control::lqt::{Feedforward, Lqt};
     use crate::control::reference::Reference;
-    let g = crate::scene::Gains::default();
-    let w = LqtWeights::from_gains(
-        &g,
+    let g = crate::control::shared_control::SharedControlGains::default();
+    let w = g.lqt_weights(
         crate::math::Vec3::from_element(50.0),
         crate::math::Vec3::from_element(20.0),
         crate::math::Vec3::new(0.0, 0.0, 0.94),

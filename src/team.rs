@@ -2,8 +2,7 @@
 //! a robot senses and sends, the object trajectory χ, the wrench a grasp applies, and the
 //! team's closed chain (its constant data and its state).
 //!
-//! [`world`](crate::world), [`control`](crate::control) and [`analytic`](crate::analytic)
-//! all speak it and none of them imports another: the world produces [`LocalSensors`] and
+//! `world`, `control` and `analytic`, the layers above it, all speak it and none of them imports another: the world produces [`LocalSensors`] and
 //! steps a [`TeamModel`], the agents consume sensors and exchange [`Message`]s, the analytic
 //! engine integrates a [`TeamState`].
 
@@ -45,7 +44,7 @@ pub struct LocalSensors {
 /// not produce stay `None`.
 #[derive(Clone, Debug)]
 pub struct Message {
-    /// The sender: the bus stamps it ([`Bus::exchange`](crate::control::Bus::exchange)), so
+    /// The sender: the bus stamps it (`control::Bus::exchange`), so
     /// what an agent writes here is not trusted.
     pub from: RobotId,
     /// Tick at which it was sent.

@@ -23,6 +23,7 @@ fn structs(source: &str) -> BTreeMap<String, Fields> {
     let mut current: Option<(String, Fields)> = None;
     let mut doc: Vec<String> = vec![];
     let mut skip = false;
+    let mut flatten = false;
     for line in source.lines() {
         let t = line.trim();
         if let Some(rest) = t.strip_prefix("pub struct ")
@@ -43,15 +44,37 @@ fn structs(source: &str) -> BTreeMap<String, Fields> {
         } else if let Some(f) = t.strip_prefix("pub ") {
             let (field, ty) = f.split_once(": ").expect("a field");
             let ty = ty.trim_end_matches(',');
+            // A flattened block's keys sit in this table: marked, expanded by `keys`.
+            let ty = if std::mem::take(&mut flatten) {
+                format!("{FLATTEN}{ty}")
+            } else {
+                ty.to_owned()
+            };
             if !std::mem::take(&mut skip) {
-                fields.push((field.to_owned(), ty.to_owned(), doc.join(" ")));
+                fields.push((field.to_owned(), ty, doc.join(" ")));
             }
             doc.clear();
         } else if t.starts_with("#[") {
             // `#[serde(skip)]`: not a key of the file or of the summary.
             skip |= t.contains("serde(skip)");
+            flatten |= t.contains("serde(flatten)");
         } else {
             doc.clear();
+        }
+    }
+    out
+}
+
+/// The type prefix of a `#[serde(flatten)]` field in [`structs`].
+const FLATTEN: &str = "flatten ";
+
+/// A table's keys: its fields, each flattened block's fields in its place.
+fn keys(all: &BTreeMap<String, Fields>, ty: &str) -> Fields {
+    let mut out = vec![];
+    for f in &all[ty] {
+        match f.1.strip_prefix(FLATTEN) {
+            Some(block) => out.extend(keys(all, block)),
+            None => out.push(f.clone()),
         }
     }
     out
@@ -92,11 +115,24 @@ fn cell(text: &str) -> String {
     text.replace('|', "\\|")
 }
 
+/// The files whose structs make up the scene schema.
+const SCHEMA_FILES: [&str; 8] = [
+    "src/scene/mod.rs",
+    "src/model/human.rs",
+    "src/control/shared_control.rs",
+    "src/control/wrench_observer.rs",
+    "src/control/trajectory_observer.rs",
+    "src/control/adaptive.rs",
+    "src/control/hold.rs",
+    "src/control/reference.rs",
+];
+
 /// The scene reference, from the schema's doc comments and the defaults.
 fn scene_reference() -> (String, usize) {
-    // The schema: `src/scene/mod.rs`, and the human's table, which lives with its model.
+    // The schema: `src/scene/mod.rs`, the human's table, which lives with its model, and each
+    // controller's own parameter block, which lives with the controller.
     let mut all = BTreeMap::new();
-    for file in ["src/scene/mod.rs", "src/model/human.rs"] {
+    for file in SCHEMA_FILES {
         let source = std::fs::read_to_string(common::repo().join(file)).unwrap();
         all.extend(structs(&source));
     }
@@ -117,8 +153,9 @@ fn scene_reference() -> (String, usize) {
     let table_types: Vec<&str> = tables.iter().map(|t| t.1).collect();
     let mut md = String::from(
         "# Scene reference\n\n\
-         Generated from the doc comments of `src/scene/mod.rs` (and `src/model/human.rs` for\n\
-         `[human]`) and the defaults of `Scene::default()` by `tests/docs.rs`\n\
+         Generated from the doc comments of `src/scene/mod.rs` (`src/model/human.rs` for\n\
+         `[human]`, and each controller's module for its block of `[gains]` and for\n\
+         `[trajectory]`) and the defaults of `Scene::default()` by `tests/docs.rs`\n\
          (`COMANIP_BLESS=1 cargo test --release --test docs` rewrites it; the test fails when\n\
          it drifts). Every key has a default: the paper's\n\
          Table 2 and Section 5, with the `hold` law, so an empty file is the paper's setup held\n\
@@ -128,7 +165,7 @@ fn scene_reference() -> (String, usize) {
     );
     let mut rows = 0;
     for (path, ty) in tables {
-        let fields = &all[ty];
+        let fields = &keys(&all, ty);
         md.push_str(&format!(
             "\n## {}\n\n| key | value | default | meaning |\n|---|---|---|---|\n",
             if path.is_empty() {
@@ -250,7 +287,7 @@ fn outputs_reference() -> (String, usize) {
                     );
                 }
             }
-            "Option<crate::sim::compare::CompareSummary>" => {
+            "flatten Option<crate::sim::compare::CompareSummary>" => {
                 for (f, _, d) in &compare["CompareSummary"] {
                     push(&mut md, f.clone(), &format!("`comanip compare` only: {d}"));
                 }

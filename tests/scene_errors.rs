@@ -181,20 +181,25 @@ fn defaults_are_the_papers_table_2() {
         (3, 1, "line")
     );
     assert_eq!(
-        (s.gains.k_theta, s.gains.gamma, s.gains.lambda, s.gains.p0),
+        (
+            s.gains.wrench.k_theta,
+            s.gains.wrench.gamma,
+            s.gains.leader.lambda,
+            s.gains.leader.p0
+        ),
         (800.0, 300.0, 0.998, 1e4)
     );
     assert_eq!(
         (
-            s.gains.mu1,
-            s.gains.mu2,
-            s.gains.k_f,
-            s.gains.r_v,
-            s.gains.r_h
+            s.gains.follower.mu1,
+            s.gains.follower.mu2,
+            s.gains.adaptive.k_f,
+            s.gains.leader.r_v,
+            s.gains.leader.r_h
         ),
         (30.0, 25.0, 0.5, 0.1, 0.5)
     );
-    assert_eq!(s.gains.q_rd[0], 2500.0);
+    assert_eq!(s.gains.leader.q_rd[0], 2500.0);
     assert_eq!(
         (s.object.mass_kg, s.object.radius_m, s.object.height_m),
         (5.0, 1.0, 0.05)
@@ -202,8 +207,8 @@ fn defaults_are_the_papers_table_2() {
     assert_eq!(s.object.position_m, [0.0, 0.0, 0.94]);
     // And the paper scene file says the same.
     let p = common::hold_scene(&[]);
-    assert_eq!(p.gains.q_rd, s.gains.q_rd);
-    assert_eq!(p.gains.m_v, s.gains.m_v);
+    assert_eq!(p.gains.leader.q_rd, s.gains.leader.q_rd);
+    assert_eq!(p.gains.leader.m_v, s.gains.leader.m_v);
 }
 
 #[test]
@@ -259,10 +264,10 @@ fn sweep_shorthands() {
     let e = rejected(&["gains.virtual_accel_limit_mps2=-1.0"]);
     assert!(e.contains("`gains.virtual_accel_limit_mps2`"), "{e}");
     let s = common::hold_scene(&["gains.q_rp=500.0", "gains.m_vp=50.0"]);
-    let q = s.gains.q_rd;
+    let q = s.gains.leader.q_rd;
     assert_eq!([q[0], q[1], q[2], q[6], q[7], q[8]], [500.0; 6]);
     assert_eq!([q[3], q[4], q[5], q[9], q[10], q[11]], [10.0; 6]);
-    assert_eq!(s.gains.m_v, [50.0, 50.0, 50.0, 1.0, 1.0, 1.0]);
+    assert_eq!(s.gains.leader.m_v, [50.0, 50.0, 50.0, 1.0, 1.0, 1.0]);
 }
 
 #[test]
@@ -418,4 +423,42 @@ fn tables_are_tables_lines_are_lines_grasps_are_apart() {
     // The same inside a scene file.
     let e = rejected_text("gains = [1.0]\n");
     assert!(e.contains("`gains`"), "{e}");
+}
+
+/// The `[gains]` table is each controller's own parameter block flattened side by side
+/// (issue 12): an error inside a block still names its own key, and a key no block reads is
+/// refused with every key that is read.
+#[test]
+fn an_error_inside_a_gains_block_names_its_key() {
+    for (set, key, text) in [
+        ("gains.k_f=\"fast\"", "`gains.k_f`", "expected f64"),
+        ("gains.mu2=true", "`gains.mu2`", "expected f64"),
+        ("gains.k_theta=[1]", "`gains.k_theta`", "expected f64"),
+        (
+            "gains.follower_observer=\"x\"",
+            "`gains.follower_observer`",
+            "\"relay\"",
+        ),
+        ("gains.q_rd=[1,2]", "`gains.q_rd`", "length 12"),
+        (
+            "gains.confidence_latch=3",
+            "`gains.confidence_latch`",
+            "boolean",
+        ),
+        ("gains.k_ff=1", "`gains.k_ff`", "unknown field `k_ff`"),
+    ] {
+        let e = rejected(&[set]);
+        assert!(e.contains(key) && e.contains(text), "{set}: {e}");
+    }
+    let e = rejected(&["gains.k_ff=1"]);
+    for k in [
+        "`q_rp`",
+        "`k_f`",
+        "`mu1`",
+        "`k_theta`",
+        "`hold`",
+        "`robot_model_error`",
+    ] {
+        assert!(e.contains(k), "{k} missing from: {e}");
+    }
 }

@@ -38,7 +38,15 @@ struct Trace {
 fn ideal(scene: &Scene, seconds: f64) -> Trace {
     let x0 = Vec6::new(1.5, 0.0, 0.94, 0.0, 0.0, 0.0);
     let reference = Reference::from_spec(&scene.trajectory, &Iso3::translation(1.5, 0.0, 0.94));
-    let mut sc = SharedControl::new(scene, reference, x0);
+    // The leader's layer as the run sets it up: its prior and the scene's oracle.
+    let mut sc = SharedControl::new(
+        &scene.gains.leader,
+        scene.physics.dt_s,
+        comanip::setup::belief::human_prior(scene),
+        reference,
+        x0,
+        comanip::setup::belief::oracle(scene).lqt_human,
+    );
     let human = HumanModel {
         spec: scene.human.clone(),
     };

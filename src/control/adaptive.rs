@@ -27,13 +27,65 @@
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 
-use super::agent::{LawTerms, LocalSensors, RobotSetup};
+use super::agent::{Belief, LawTerms, LocalSensors};
 use super::trajectory_observer::Chi;
 use super::wrench_observer::WrenchEstimates;
 use crate::math::{Vec6, orientation_error, stack};
 use crate::model::kinematics::FrameState;
 use crate::model::regressor::{parameters, regressor_products};
-use crate::scene::Scene;
+
+/// The adaptive low-level law (41)–(47) (keys of `[gains]`; defaults: Table 2 where it gives
+/// them, docs/study.md for the rest).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct AdaptiveGains {
+    /// Internal-wrench integral gain k_f (eq. 41).
+    pub k_f: f64,
+    /// Synchronisation gain k_c (eq. 42).
+    pub k_c: f64,
+    /// Tracking gain k_p (eq. 43).
+    pub k_p: f64,
+    /// Velocity-error gain K_s (eq. 45), scalar times I₆.
+    pub k_s: f64,
+    /// The adaptive law's parameter update (47) on or off.
+    pub adaptation: bool,
+    /// K_π⁻¹ of (47): `k_pi_inv` times each parameter's squared scale (see
+    /// `control::adaptive::adaptation_gains`).
+    pub k_pi_inv: f64,
+    /// The robust gain κ of (46) [N·s/m], held constant at its bound (not in Table 2; the
+    /// study's 800 against 300: docs/study.md).
+    pub kappa: f64,
+    /// Weight of Δ̂u_f in the velocity reference ρ of (43) [m/(N·s)] (0: only in Δu).
+    pub k_f_velocity: f64,
+    /// Time constant of the low-pass on term c of (46), the measured external share [s]:
+    /// unfiltered, that unit-gain wrench feedback through the rigid grasps, one tick late,
+    /// oscillates and saturates the joints (measured).
+    pub external_share_filter_s: f64,
+    /// Term c of (46): `measured` ((h_i + θ_i − ^iĥ_h)/N, the paper's) or `model` ((1/N)·the
+    /// object's wrench for ẍ̂_v from its model).
+    pub external_share: ExternalShare,
+    /// With `external_share = "model"`: subtract (1/N)·^iĥ_h from term c through a low-pass of
+    /// this time constant [s] (0: not at all; at 0.05 s and below the loop diverged: measured).
+    pub human_share_filter_s: f64,
+}
+
+impl Default for AdaptiveGains {
+    fn default() -> Self {
+        AdaptiveGains {
+            k_f: 0.5,
+            k_c: 1.0,
+            k_p: 1.0,
+            k_s: 1.0,
+            adaptation: true,
+            k_pi_inv: 1e-3,
+            kappa: 300.0,
+            k_f_velocity: 0.0,
+            external_share_filter_s: 0.02,
+            external_share: ExternalShare::Measured,
+            human_share_filter_s: 0.0,
+        }
+    }
+}
 
 crate::choice! {
     /// Term c of (46) (`gains.external_share`): the measured share (h_i + θ_i − ^iĥ_h)/N, the
@@ -143,7 +195,7 @@ pub struct NeighbourState {
 pub struct AdaptiveLaw {
     /// The robot's initial model estimate (its belief), for the mass matrix of the null-space
     /// projection.
-    belief: crate::model::Model,
+    estimate: crate::model::Model,
     /// π̂ (11 n).
     pub pi_hat: DVector<f64>,
     adapt: bool,
@@ -178,15 +230,14 @@ pub struct AdaptiveLaw {
 }
 
 impl AdaptiveLaw {
-    pub fn new(scene: &Scene, setup: &RobotSetup) -> Self {
-        let g = &scene.gains;
-        // Initial estimate: the robot's own model with the seeded error of Section 5.
-        let mut rng = crate::seeds::Stream::RobotModel(setup.id.0).rng(scene.seed);
-        let estimate = perturbed_model(&setup.model, g.robot_model_error, &mut rng);
-        let pi_hat = parameters(&estimate, setup.joint_friction);
+    /// Robot `belief.id`'s law, starting from its own dynamics estimate.
+    pub fn new(gains: &AdaptiveGains, belief: &Belief) -> Self {
+        let g = gains;
+        let estimate = belief.dynamics_estimate.clone();
+        let pi_hat = parameters(&estimate, belief.joint_friction);
         let gain = adaptation_gains(&estimate, g.k_pi_inv);
         AdaptiveLaw {
-            belief: estimate,
+            estimate,
             pi_hat,
             adapt: g.adaptation,
             gain,
@@ -198,7 +249,7 @@ impl AdaptiveLaw {
             k_fv: g.k_f_velocity,
             k_null: 2.0,
             d_null: 50.0,
-            q_home: DVector::from_column_slice(&setup.q_initial),
+            q_home: DVector::from_column_slice(&belief.q_initial),
             sync_integral: Vec6::zeros(),
             du_f: Vec6::zeros(),
             terms: LawTerms::default(),
@@ -216,12 +267,12 @@ impl AdaptiveLaw {
     /// robot's own model estimate (zero if M̂ or Λ is not invertible).
     fn null_space_damping(
         &self,
-        setup: &RobotSetup,
+        belief: &Belief,
         q: &DVector<f64>,
         j: &DMatrix<f64>,
         s_q: &DVector<f64>,
     ) -> DVector<f64> {
-        let m = crate::model::dynamics::crba(&self.belief, &setup.x_wr, q.as_slice());
+        let m = crate::model::dynamics::crba(&self.estimate, &belief.x_wr, q.as_slice());
         dynamically_consistent_null_torque(&m, j, &(s_q * self.d_null))
             .unwrap_or_else(|| DVector::zeros(q.len()))
     }
@@ -230,7 +281,7 @@ impl AdaptiveLaw {
     #[allow(clippy::too_many_arguments)]
     pub fn torques(
         &mut self,
-        setup: &RobotSetup,
+        belief: &Belief,
         sensors: &LocalSensors,
         frame: &FrameState,
         chi: &Chi,
@@ -238,20 +289,20 @@ impl AdaptiveLaw {
         est: &WrenchEstimates,
         h_int_desired: &Vec6,
     ) -> DVector<f64> {
-        let dt = setup.dt_s;
+        let dt = belief.dt_s;
         let (rho, rho_d) = self.task_reference(dt, frame, chi, neighbours, est, h_int_desired);
         let s = rho - frame.twist;
         let Some((qd_r, qdd_r, pinv, null)) =
-            self.joint_reference(setup, sensors, frame, &rho, &rho_d)
+            self.joint_reference(belief, sensors, frame, &rho, &rho_d)
         else {
-            return DVector::zeros(setup.model.ndof());
+            return DVector::zeros(belief.model.ndof());
         };
         let (q, qd) = (&sensors.q, &sensors.qd);
         let s_q = &qd_r - qd;
         // Y π̂ for the torques and Yᵀ s_q for the update (47), without forming Y.
         let (y_pi, yt_s) = regressor_products(
-            &setup.model,
-            &setup.x_wr,
+            &belief.model,
+            &belief.x_wr,
             q.as_slice(),
             qd.as_slice(),
             qd_r.as_slice(),
@@ -259,7 +310,7 @@ impl AdaptiveLaw {
             &self.pi_hat,
             &s_q,
         );
-        self.external_share(setup, sensors, frame, chi, est);
+        self.external_share(belief, sensors, frame, chi, est);
         let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
         self.terms = LawTerms {
             s,
@@ -276,7 +327,7 @@ impl AdaptiveLaw {
         // an exact model and no adaptation on the paper's study, left 18.5 N of internal
         // wrench against 7.3 N this way (the same as with no null-space damping at all).
         let j = &frame.jacobian;
-        let tau = y_pi + j.transpose() * task + self.null_space_damping(setup, q, j, &s_q);
+        let tau = y_pi + j.transpose() * task + self.null_space_damping(belief, q, j, &s_q);
         self.previous_inverse = Some((pinv, null));
         if self.adapt {
             self.pi_hat += yt_s.component_mul(&self.gain) * dt;
@@ -323,14 +374,14 @@ impl AdaptiveLaw {
     #[allow(clippy::type_complexity)]
     fn joint_reference(
         &mut self,
-        setup: &RobotSetup,
+        belief: &Belief,
         sensors: &LocalSensors,
         frame: &FrameState,
         rho: &Vec6,
         rho_d: &Vec6,
     ) -> Option<(DVector<f64>, DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
-        let dt = setup.dt_s;
-        let n = setup.model.ndof();
+        let dt = belief.dt_s;
+        let n = belief.model.ndof();
         // Damped pseudo-inverse and null-space projector.
         let j = &frame.jacobian;
         let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-4;
@@ -360,7 +411,7 @@ impl AdaptiveLaw {
         };
         // The URDF's joint speed limits: a q̇_r beyond them is scaled down as a whole (keeping
         // its direction, so the task-space path is kept and only slowed) and q̈_r with it.
-        let scale = setup
+        let scale = belief
             .model
             .joints
             .iter()
@@ -380,20 +431,20 @@ impl AdaptiveLaw {
     /// Term c of (46), the robot's share of the external wrench, into `c_term`.
     fn external_share(
         &mut self,
-        setup: &RobotSetup,
+        belief: &Belief,
         sensors: &LocalSensors,
         frame: &FrameState,
         chi: &Chi,
         est: &WrenchEstimates,
     ) {
-        let dt = setup.dt_s;
-        let nn = setup.team_size as f64;
+        let dt = belief.dt_s;
+        let nn = belief.team_size as f64;
         if self.model_share {
             // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
             // measured wrenches; the human's share only with `human_share_filter_s` > 0 (at
             // 0.05 s and below it diverged: measured).
-            let o = &setup.object;
-            let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - setup.gravity);
+            let o = &belief.object;
+            let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - belief.gravity);
             let r_hc = frame.pose.rotation * o.com_in_h;
             self.c_term = stack(&f, &r_hc.cross(&f)) / nn;
             if self.human_filter_s > 0.0 {

@@ -1,7 +1,9 @@
 //! What an agent is allowed to know and do (DESIGN.md §1): it sees its own [`LocalSensors`]
-//! and its inbox, knows its own [`RobotSetup`] (its model, where it stands, how it grasps,
-//! the object model of Assumption 2), and returns joint torques plus one message.
-//! Nothing else reaches it: the signature is the paper's distributed claim.
+//! and its inbox, knows its own [`Belief`] (its model, where it stands, how it grasps,
+//! the object model of Assumption 2, its neighbours), and returns joint torques plus one
+//! message. Nothing else reaches it: the signature is the paper's distributed claim. The
+//! beliefs are built in one place, `setup::belief`; what a diagnostic may read of the
+//! truth comes in explicitly, as an [`Oracle`].
 
 use nalgebra::DVector;
 
@@ -65,9 +67,11 @@ pub trait Agent: Send {
     }
 }
 
-/// What one robot knows before the run starts: its own model and geometry.
+/// What one robot knows before the run starts: its own model and geometry, its neighbours,
+/// its models of itself and of the object with their errors (Section 5), the leader's prior
+/// on the human.
 #[derive(Clone, Debug)]
-pub struct RobotSetup {
+pub struct Belief {
     pub id: RobotId,
     /// Team size N.
     pub team_size: usize,
@@ -79,8 +83,12 @@ pub struct RobotSetup {
     /// Age [ticks] of the leader's information at the robot farthest from it: its hop
     /// distance times (message delay + 1). The horizon of the synchronised relay.
     pub reference_horizon_ticks: u64,
-    /// The robot's own model (its URDF).
+    /// The robot's own model: its URDF, whose kinematics it knows exactly (the simulator's
+    /// truth reads the same file).
     pub model: Model,
+    /// Its initial estimate of its own dynamics: the URDF's inertial parameters with Section
+    /// 5's seeded error (uniform ±`gains.robot_model_error`), the adaptive law's π̂(0).
+    pub dynamics_estimate: Model,
     /// Where its root stands (world ← root), known by localisation.
     pub x_wr: Iso3,
     /// Index of the body carrying the grasp.
@@ -91,13 +99,28 @@ pub struct RobotSetup {
     pub joint_friction: f64,
     /// The initial joint configuration (from IK), n.
     pub q_initial: Vec<f64>,
+    /// Its object model (Assumption 2), with Section 5's seeded error.
     pub object: ObjectModel,
+    /// The leader's prior π̂_h(0) = [d; k; K p_h,d] (the true π_h(0) with Section 5's seeded
+    /// error); `None` for a follower.
+    pub human_prior: Option<[f64; 9]>,
     pub gravity: Vec3,
     /// Control period [s].
     pub dt_s: f64,
 }
 
-impl RobotSetup {
+/// What a diagnostic lets an agent read of the truth, explicitly (the paper's agents read
+/// none of it; every field `None` by default).
+#[derive(Clone, Debug, Default)]
+pub struct Oracle {
+    /// `gains.leader_true_human_force`: the leader's layer reads the scripted human's force
+    /// instead of its estimate ^lĥ_h.
+    pub human_force: Option<crate::model::human::HumanModel>,
+    /// `gains.lqt_true_human`: the LQT uses the true π_h (the paper's p_v*).
+    pub lqt_human: Option<crate::model::human::HumanModel>,
+}
+
+impl Belief {
     /// Σ_h through this robot's own chain: pose, twist, Jacobian and J̇q̇.
     pub fn operational_frame(&self, q: &[f64], qd: &[f64]) -> FrameState {
         frame_state(

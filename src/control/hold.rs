@@ -4,10 +4,29 @@
 
 use nalgebra::DVector;
 
-use super::agent::{LocalSensors, RobotSetup};
+use super::agent::{Belief, LocalSensors};
 use crate::math::{Iso3, Vec6, stack};
 use crate::model::dynamics;
 use crate::model::kinematics::FrameState;
+
+/// Joint PD gains of the hold controller, per joint (base_x, base_y, j1 … j6).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HoldGains {
+    /// [N/m or N·m/rad]
+    pub kp: Vec<f64>,
+    /// [N·s/m or N·m·s/rad]
+    pub kd: Vec<f64>,
+}
+
+impl Default for HoldGains {
+    fn default() -> Self {
+        HoldGains {
+            kp: vec![2.0e4, 2.0e4, 8.0e3, 8.0e3, 6.0e3, 1.0e3, 1.0e3, 3.0e2],
+            kd: vec![4.0e3, 4.0e3, 1.2e3, 1.2e3, 8.0e2, 6.0e1, 6.0e1, 1.5e1],
+        }
+    }
+}
 
 #[derive(Clone, Debug)]
 pub struct HoldLaw {
@@ -18,34 +37,29 @@ pub struct HoldLaw {
 }
 
 impl HoldLaw {
-    pub fn new(setup: &RobotSetup, kp: &[f64], kd: &[f64]) -> Self {
+    pub fn new(belief: &Belief, kp: &[f64], kd: &[f64]) -> Self {
         HoldLaw {
             kp: DVector::from_column_slice(kp),
             kd: DVector::from_column_slice(kd),
-            q_hold: DVector::from_column_slice(&setup.q_initial),
+            q_hold: DVector::from_column_slice(&belief.q_initial),
         }
     }
 
     /// The wrench this robot should apply on the object at Σ_h to carry its share of the
     /// object's weight (world, [N; N·m]); the object's orientation is read from the robot's
     /// own Σ_h pose (Σ_h is parallel to the object frame).
-    pub fn weight_share(setup: &RobotSetup, pose_h: &Iso3) -> Vec6 {
-        let o = &setup.object;
-        let weight = o.mass_kg * setup.gravity;
+    pub fn weight_share(belief: &Belief, pose_h: &Iso3) -> Vec6 {
+        let o = &belief.object;
+        let weight = o.mass_kg * belief.gravity;
         let r_hc = pose_h.rotation * o.com_in_h;
-        stack(&(-weight), &(-r_hc.cross(&weight))) / setup.team_size as f64
+        stack(&(-weight), &(-r_hc.cross(&weight))) / belief.team_size as f64
     }
 
     /// Joint torques [N·m, N], n.
-    pub fn torques(
-        &self,
-        setup: &RobotSetup,
-        s: &LocalSensors,
-        frame: &FrameState,
-    ) -> DVector<f64> {
-        let g = dynamics::gravity(&setup.model, &setup.x_wr, s.q.as_slice());
-        let share = Self::weight_share(setup, &frame.pose);
+    pub fn torques(&self, belief: &Belief, s: &LocalSensors, frame: &FrameState) -> DVector<f64> {
+        let g = dynamics::gravity(&belief.model, &belief.x_wr, s.q.as_slice());
+        let share = Self::weight_share(belief, &frame.pose);
         let pd = self.kp.component_mul(&(&self.q_hold - &s.q)) - self.kd.component_mul(&s.qd);
-        pd + g + &s.qd * setup.joint_friction + frame.jacobian.transpose() * share
+        pd + g + &s.qd * belief.joint_friction + frame.jacobian.transpose() * share
     }
 }

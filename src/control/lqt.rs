@@ -18,8 +18,8 @@ use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, RowVector2, Vector
 
 use crate::control::care::CareError;
 use crate::control::reference::Reference;
-use crate::control::trajectory_observer::Chi;
 use crate::math::{Vec3, Vec6};
+use crate::team::Chi;
 
 /// The dead zone γ(h_h) of (19).
 pub fn dead_zone(h: &Vec6, k_gamma: f64, t_h: f64) -> Vec6 {
@@ -216,20 +216,6 @@ pub struct LqtWeights {
 }
 
 impl LqtWeights {
-    /// The scene's weights (Table 2) with a human estimate (k_h, d_h, p_h,d).
-    pub fn from_gains(g: &crate::scene::Gains, k_h: Vec3, d_h: Vec3, p_hd: Vec3) -> Self {
-        LqtWeights {
-            q_rd: g.q_rd,
-            r_v: g.r_v,
-            m_v: g.m_v,
-            w_hd: g.w_hd,
-            r_h: g.r_h,
-            k_h,
-            d_h,
-            p_hd,
-        }
-    }
-
     /// Q₁ + Q₂ of coordinate j and the constant part Q₂ r₂.
     fn axis(&self, j: usize) -> (Matrix2<f64>, Matrix2<f64>) {
         let q1 = Matrix2::new(self.q_rd[j], 0.0, 0.0, self.q_rd[6 + j]);

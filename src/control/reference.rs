@@ -1,9 +1,8 @@
 //! x_r,d: the robots' desired trajectory for the object's frame Σ_h, as χ = [x; ẋ; ẍ].
 //! Until the shared-control layer exists the leader publishes x_v = x_r,d.
 
-use crate::control::trajectory_observer::Chi;
 use crate::math::{Iso3, Vec3, Vec6, rotation_log, stack};
-use crate::scene::TrajectorySpec;
+use crate::team::Chi;
 
 crate::choice! {
     /// x_r,d's shape (`trajectory.kind`): stay at the initial pose, or a circle in the world's
@@ -11,6 +10,33 @@ crate::choice! {
     pub enum TrajectoryKind {
         Hold = "hold",
         Circle = "circle",
+    }
+}
+
+/// x_r,d: the robots' desired trajectory of Σ_h (the leader's χ_v until the shared-control
+/// layer exists).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrajectorySpec {
+    /// `hold` (stay at the initial pose) or `circle` (world xy plane, constant orientation,
+    /// starting at +x of the centre).
+    pub kind: TrajectoryKind,
+    pub centre_m: [f64; 3],
+    pub radius_m: f64,
+    pub period_s: f64,
+    /// The circle's angular rate ramps up from 0 over this time [s].
+    pub ramp_s: f64,
+}
+
+impl Default for TrajectorySpec {
+    fn default() -> Self {
+        TrajectorySpec {
+            kind: TrajectoryKind::Hold,
+            centre_m: [0.0, 0.0, 0.94],
+            radius_m: 1.5,
+            period_s: 3.8,
+            ramp_s: 0.0,
+        }
     }
 }
 

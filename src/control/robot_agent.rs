@@ -10,16 +10,17 @@
 
 use nalgebra::DVector;
 
-use super::adaptive::{AdaptiveLaw, NeighbourState};
-use super::agent::{Agent, AgentOutput, LocalSensors, Message, RobotSetup, Telemetry};
-use super::hold::HoldLaw;
-use super::reference::Reference;
-use super::shared_control::SharedControl;
+use super::adaptive::{AdaptiveGains, AdaptiveLaw, NeighbourState};
+use super::agent::{Agent, AgentOutput, Belief, LocalSensors, Message, Oracle, Telemetry};
+use super::hold::{HoldGains, HoldLaw};
+use super::reference::{Reference, TrajectorySpec};
+use super::shared_control::{SharedControl, SharedControlGains};
 use super::tracking::TrackingLaw;
-use super::trajectory_observer::{Chi, FollowerObserver, LeaderLog, TrajectoryObserver, predict};
-use super::wrench_observer::WrenchObserver;
+use super::trajectory_observer::{
+    Chi, FollowerObserver, FollowerObserverGains, LeaderLog, TrajectoryObserver, predict,
+};
+use super::wrench_observer::{WrenchObserver, WrenchObserverGains};
 use crate::math::Vec6;
-use crate::scene::Scene;
 
 /// How many past ticks of its own estimate a robot keeps: messages older than that (a delay
 /// above 255 ticks) are not used by the consensus.
@@ -70,13 +71,29 @@ enum LowLevel {
     Adaptive(Box<AdaptiveLaw>),
 }
 
+/// What every robot's controller is configured with: the scene's choices and each block's
+/// own gains (the same for every robot).
+#[derive(Clone, Debug)]
+pub struct AgentParams {
+    pub low_level: LowLevelLaw,
+    pub leader_layer: LeaderLayer,
+    /// x_r,d.
+    pub trajectory: TrajectorySpec,
+    pub hold: HoldGains,
+    pub wrench: WrenchObserverGains,
+    pub follower: FollowerObserverGains,
+    pub adaptive: AdaptiveGains,
+    /// The leader's shared-control layer.
+    pub leader: SharedControlGains,
+}
+
 pub struct RobotAgent {
-    setup: RobotSetup,
+    belief: Belief,
     low_level: LowLevel,
     wrench: WrenchObserver,
     role: Role,
     /// Latest ^jχ̂_v heard from each neighbour with the tick it is valid at (index into
-    /// setup.neighbours).
+    /// belief.neighbours).
     heard_chi: Vec<Option<(u64, Chi)>>,
     /// With `gains.follower_observer = "relay"`: the leader's χ_v by leader tick, from which
     /// every robot, the leader included, takes the team's common reference.
@@ -93,24 +110,25 @@ pub struct RobotAgent {
 }
 
 impl RobotAgent {
-    pub fn new(scene: &Scene, setup: RobotSetup) -> Self {
-        let g = &scene.gains;
-        let hold = HoldLaw::new(&setup, &g.hold.kp, &g.hold.kd);
+    /// Robot `belief.id`'s controller, from its parameters and its belief only; `oracle`
+    /// carries what a diagnostic lets it read of the truth.
+    pub fn new(params: &AgentParams, belief: Belief, oracle: Oracle) -> Self {
+        let hold = HoldLaw::new(&belief, &params.hold.kp, &params.hold.kd);
         let wrench = WrenchObserver::new(
-            setup.object.clone(),
-            setup.gravity,
-            g.k_theta,
-            g.gamma,
-            setup.team_size,
+            belief.object.clone(),
+            belief.gravity,
+            params.wrench.k_theta,
+            params.wrench.gamma,
+            belief.team_size,
         );
-        let initial = setup
-            .operational_frame(&setup.q_initial, &vec![0.0; setup.model.ndof()])
+        let initial = belief
+            .operational_frame(&belief.q_initial, &vec![0.0; belief.model.ndof()])
             .pose;
-        let reference = Reference::from_spec(&scene.trajectory, &initial);
+        let reference = Reference::from_spec(&params.trajectory, &initial);
         // What the leader publishes at t = 0, which every robot can compute: x_r,d(0) when the
         // leader publishes the reference, the object's pose at rest when it runs the virtual
         // object. Followers start from it; the relay's log holds it as χ_v of tick 0.
-        let start = if scene.team.leader_layer == LeaderLayer::Reference {
+        let start = if params.leader_layer == LeaderLayer::Reference {
             reference.chi(0.0)
         } else {
             [
@@ -119,44 +137,51 @@ impl RobotAgent {
                 crate::math::Vec6::zeros(),
             ]
         };
-        let low_level = match scene.team.low_level {
-            LowLevelLaw::Track => LowLevel::Track(TrackingLaw::new(&setup)),
-            LowLevelLaw::Adaptive => LowLevel::Adaptive(Box::new(AdaptiveLaw::new(scene, &setup))),
+        let low_level = match params.low_level {
+            LowLevelLaw::Track => LowLevel::Track(TrackingLaw::new(&belief)),
+            LowLevelLaw::Adaptive => {
+                LowLevel::Adaptive(Box::new(AdaptiveLaw::new(&params.adaptive, &belief)))
+            }
             LowLevelLaw::Hold => LowLevel::Hold(hold),
         };
-        let role = if setup.is_leader {
-            let shared = (scene.team.leader_layer == LeaderLayer::SharedControl).then(|| {
+        let role = if belief.is_leader {
+            let shared = (params.leader_layer == LeaderLayer::SharedControl).then(|| {
                 let x0 = crate::math::pose_vector(&initial);
-                Box::new(SharedControl::new(scene, reference.clone(), x0))
+                let prior = belief.human_prior.unwrap_or_default();
+                Box::new(SharedControl::new(
+                    &params.leader,
+                    belief.dt_s,
+                    prior,
+                    reference.clone(),
+                    x0,
+                    oracle.lqt_human.clone(),
+                ))
             });
             Role::Leader { reference, shared }
         } else {
+            let f = &params.follower;
             Role::Follower {
-                estimate: match g.follower_observer {
+                estimate: match f.follower_observer {
                     FollowerObserver::Relay => FollowerEstimate::Relay,
                     FollowerObserver::FiniteTime => FollowerEstimate::FiniteTime(
-                        TrajectoryObserver::new(g.mu1, g.mu2, g.observer_bandwidth, start),
+                        TrajectoryObserver::new(f.mu1, f.mu2, f.observer_bandwidth, start),
                     ),
                 },
             }
         };
-        let k = setup.neighbours.len();
+        let k = belief.neighbours.len();
         RobotAgent {
-            log: (g.follower_observer == FollowerObserver::Relay)
-                .then(|| LeaderLog::new(start, setup.reference_horizon_ticks)),
-            setup,
+            log: (params.follower.follower_observer == FollowerObserver::Relay)
+                .then(|| LeaderLog::new(start, belief.reference_horizon_ticks)),
+            belief,
             low_level,
             wrench,
             role,
             heard_chi: vec![None; k],
             heard_state: vec![None; k],
-            oracle_human: scene.gains.leader_true_human_force.then(|| {
-                crate::model::human::HumanModel {
-                    spec: scene.human.clone(),
-                }
-            }),
-            track_reference: (scene.team.leader_layer == LeaderLayer::Reference)
-                .then(|| Reference::from_spec(&scene.trajectory, &initial)),
+            oracle_human: oracle.human_force,
+            track_reference: (params.leader_layer == LeaderLayer::Reference)
+                .then(|| Reference::from_spec(&params.trajectory, &initial)),
             own_history: std::collections::VecDeque::with_capacity(OWN_HISTORY),
             telemetry: Telemetry::default(),
         }
@@ -170,7 +195,7 @@ impl RobotAgent {
     fn read_inbox(&mut self, s: &LocalSensors, inbox: &[Message]) -> Vec<(Vec6, Vec6)> {
         let mut pairs: Vec<(Vec6, Vec6)> = Vec::with_capacity(inbox.len());
         for m in inbox {
-            let Some(k) = self.setup.neighbours.iter().position(|&j| j == m.from) else {
+            let Some(k) = self.belief.neighbours.iter().position(|&j| j == m.from) else {
                 continue; // not a neighbour: the bus never does this, but be strict
             };
             if let Some(hj) = m.human_wrench {
@@ -192,7 +217,7 @@ impl RobotAgent {
             // x_j is valid at the tick it was sent: carry it forward by its age with ẋ_j
             // (first order; the rotation-vector part is exact for the small rotations of a
             // tick or two).
-            let age = s.tick.saturating_sub(m.sent_tick) as f64 * self.setup.dt_s;
+            let age = s.tick.saturating_sub(m.sent_tick) as f64 * self.belief.dt_s;
             self.heard_state[k] = Some(NeighbourState {
                 x: crate::math::pose_vector(&m.pose) + m.twist * age,
                 xd: m.twist,
@@ -209,12 +234,12 @@ impl RobotAgent {
         frame: &crate::model::kinematics::FrameState,
         human: &Vec6,
     ) -> Chi {
-        let dt = self.setup.dt_s;
+        let dt = self.belief.dt_s;
         let leader = self
-            .setup
+            .belief
             .neighbours
             .iter()
-            .position(|&j| j.0 == self.setup.leader.0);
+            .position(|&j| j.0 == self.belief.leader.0);
         // A message's χ is valid at the tick it was sent: carry it forward by its age.
         let now = s.tick;
         let aged =
@@ -277,13 +302,13 @@ impl RobotAgent {
             None => chi_tracked,
         };
         match &mut self.low_level {
-            LowLevel::Hold(h) => h.torques(&self.setup, s, frame),
-            LowLevel::Track(law) => law.torques(&self.setup, s, frame, &target),
+            LowLevel::Hold(h) => h.torques(&self.belief, s, frame),
+            LowLevel::Track(law) => law.torques(&self.belief, s, frame, &target),
             LowLevel::Adaptive(law) => {
                 let neighbours: Vec<NeighbourState> =
                     self.heard_state.iter().flatten().copied().collect();
                 law.torques(
-                    &self.setup,
+                    &self.belief,
                     s,
                     frame,
                     &target,
@@ -322,10 +347,10 @@ impl Agent for RobotAgent {
     fn step(&mut self, s: &LocalSensors, inbox: &[Message]) -> AgentOutput {
         let pairs = self.read_inbox(s, inbox);
         let frame = self
-            .setup
+            .belief
             .operational_frame(s.q.as_slice(), s.qd.as_slice());
         let est = self.wrench.step(
-            self.setup.dt_s,
+            self.belief.dt_s,
             &frame.pose,
             &frame.twist,
             &s.grasp_wrench,
@@ -337,7 +362,7 @@ impl Agent for RobotAgent {
         self.own_history.push_back((s.tick, est.human));
         let chi = self.virtual_object(s, &frame, &est.human);
         // The team's common reference (relay), else this robot's own χ_v or ^iχ̂_v.
-        if self.setup.is_leader
+        if self.belief.is_leader
             && let Some(log) = self.log.as_mut()
         {
             log.record(s.tick, chi);
@@ -345,14 +370,14 @@ impl Agent for RobotAgent {
         let chi_tracked = self
             .log
             .as_ref()
-            .map_or(chi, |l| l.reference(s.tick, self.setup.dt_s));
+            .map_or(chi, |l| l.reference(s.tick, self.belief.dt_s));
         let torques = self.low_level_torques(s, &frame, &est, chi_tracked);
         self.update_telemetry(&est, chi);
-        let mut message = self.setup.pose_message(s.tick, &frame);
+        let mut message = self.belief.pose_message(s.tick, &frame);
         message.human_wrench = Some(est.human);
         // What this robot publishes: the leader its χ_v; a relaying follower the freshest
         // leader χ_v it has, valid at that leader tick; an observing follower its ^iχ̂_v.
-        let (valid, published) = match (&self.log, self.setup.is_leader) {
+        let (valid, published) = match (&self.log, self.belief.is_leader) {
             (Some(log), false) => log.newest(),
             _ => (s.tick, chi),
         };

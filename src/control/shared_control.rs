@@ -2,14 +2,139 @@
 //! confidence index, and the virtual object driven by the admittance (I_c = 0) or the LQT
 //! (I_c = 1). Its output is χ_v, which the leader publishes.
 
-use rand_distr::{Distribution, Normal};
-
 use super::human_rls::{HumanRls, Pi, split};
 use super::lqt::{Feedforward, Lqt, LqtWeights, VirtualObject, dead_zone};
 use super::reference::Reference;
 use super::trajectory_observer::Chi;
 use crate::math::{Vec3, Vec6};
-use crate::scene::Scene;
+
+/// The leader's shared-control layer (keys of `[gains]`; defaults: the paper's Table 2): the
+/// virtual object (8), the LQT (9)–(25), the admittance (18)–(19) and the human RLS (15)–(17).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct SharedControlGains {
+    /// Virtual inertia M_v, diagonal (eq. 8) [kg, kg·m²].
+    pub m_v: [f64; 6],
+    /// Admittance damping D_v, diagonal (eq. 18) [N·s/m, N·m·s].
+    pub d_v: [f64; 6],
+    /// Dead-zone gain K_γ (eq. 19), scalar times I₆.
+    pub k_gamma: f64,
+    /// Dead-zone threshold t_h (eq. 19) [N].
+    pub t_h: f64,
+    /// Human effort weight R_h (eq. 9), scalar times I₃.
+    pub r_h: f64,
+    /// Virtual input weight R_v (eq. 9), scalar times I₆.
+    pub r_v: f64,
+    /// Robots' tracking weight Q_r,d, diagonal (eq. 9), 12 entries.
+    pub q_rd: [f64; 12],
+    /// The paper's shorthands of Section 5, for sweeps: Q_r,d = diag{Q_r,p I₃, Q_r,o I₃,
+    /// Q_r,p I₃, Q_r,o I₃} and M_v = diag{M_v,p I₃, M_v,o I₃}. When given, they overwrite the
+    /// matching entries of `q_rd` and `m_v` (so `--set-grid gains.q_rp=10,500` works).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_rp: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_ro: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub m_vp: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub m_vo: Option<f64>,
+    /// Human target weight W_h,d (eq. 10), scalar times I₆.
+    pub w_hd: f64,
+    /// RLS forgetting factor λ (eq. 15).
+    pub lambda: f64,
+    /// RLS initial covariance P₀ (eq. 15), scalar times I₉.
+    pub p0: f64,
+    /// Excitation threshold α (eq. 16).
+    pub alpha: f64,
+    /// Error threshold ε̄ (eq. 17) [N].
+    pub eps_bar: f64,
+    /// Excitation window Δ (eq. 17) [s].
+    pub delta_s: f64,
+    /// How v of (24) is computed: `exosystem` (exact, for the circle or a constant target) or
+    /// `quasi_static`.
+    pub lqt_feedforward: Feedforward,
+    /// The leader ignores its human-wrench estimate for this long after the start [s]: the
+    /// finite time T_h of Lemma 2 in which the observer converges (measured ≈ 30 ms).
+    pub observer_settle_s: f64,
+    /// The admittance's human input fades in linearly over this time after
+    /// `observer_settle_s` [s] (0: a step).
+    pub human_input_ramp_s: f64,
+    /// Time constant of the low-pass through which the admittance (18) reads ^lĥ_h [s].
+    pub admittance_filter_s: f64,
+    /// Relative change of the LQT weights that triggers a new Riccati solve.
+    pub lqt_resolve_tolerance: f64,
+    /// Bound on the virtual object's translational acceleration ‖p̈_v‖ [m/s²] (0: none).
+    pub virtual_accel_limit_mps2: f64,
+    /// Once the confidence index (17) has risen it stays 1 (see `control::human_rls`);
+    /// `false` is the literal reading of (17).
+    pub confidence_latch: bool,
+}
+
+impl Default for SharedControlGains {
+    fn default() -> Self {
+        SharedControlGains {
+            m_v: [2.0, 2.0, 2.0, 1.0, 1.0, 1.0],
+            d_v: [10.0, 10.0, 10.0, 8.0, 8.0, 8.0],
+            k_gamma: 0.3,
+            t_h: 1.0,
+            r_h: 0.5,
+            r_v: 0.1,
+            q_rd: [
+                2500.0, 2500.0, 2500.0, 10.0, 10.0, 10.0, 2500.0, 2500.0, 2500.0, 10.0, 10.0, 10.0,
+            ],
+            q_rp: None,
+            q_ro: None,
+            m_vp: None,
+            m_vo: None,
+            w_hd: 1.0,
+            lambda: 0.998,
+            p0: 1e4,
+            alpha: 0.1,
+            eps_bar: 0.5,
+            delta_s: 0.2,
+            lqt_feedforward: Feedforward::Exosystem,
+            observer_settle_s: 0.05,
+            human_input_ramp_s: 0.0,
+            admittance_filter_s: 0.0,
+            lqt_resolve_tolerance: 1e-3,
+            virtual_accel_limit_mps2: 0.0,
+            confidence_latch: true,
+        }
+    }
+}
+
+impl SharedControlGains {
+    /// The LQT's weights (Table 2) with a human estimate (k_h, d_h, p_h,d).
+    pub fn lqt_weights(&self, k_h: Vec3, d_h: Vec3, p_hd: Vec3) -> LqtWeights {
+        LqtWeights {
+            q_rd: self.q_rd,
+            r_v: self.r_v,
+            m_v: self.m_v,
+            w_hd: self.w_hd,
+            r_h: self.r_h,
+            k_h,
+            d_h,
+            p_hd,
+        }
+    }
+
+    /// Writes `q_rp`, `q_ro`, `m_vp`, `m_vo` (when given) into `q_rd` and `m_v`.
+    pub fn apply_shorthands(&mut self) {
+        for (value, entries) in [
+            (self.q_rp, [0, 1, 2, 6, 7, 8]),
+            (self.q_ro, [3, 4, 5, 9, 10, 11]),
+        ] {
+            if let Some(v) = value {
+                entries.iter().for_each(|&k| self.q_rd[k] = v);
+            }
+        }
+        for (value, entries) in [(self.m_vp, [0, 1, 2]), (self.m_vo, [3, 4, 5])] {
+            if let Some(v) = value {
+                entries.iter().for_each(|&k| self.m_v[k] = v);
+            }
+        }
+    }
+}
 
 /// What the layer exposes for plots.
 #[derive(Clone, Debug, Default)]
@@ -37,9 +162,9 @@ pub struct SharedControl {
     lqt: Option<(Lqt, LqtWeights)>,
     mode: Feedforward,
     tolerance: f64,
-    /// Use the true human parameters (from the scene) in the LQT: the paper's p_v*.
+    /// The true human for the LQT (`gains.lqt_true_human`, the paper's p_v*): an oracle.
     oracle: Option<crate::model::human::HumanModel>,
-    scene: Scene,
+    gains: SharedControlGains,
     /// First time I_c became 1 [s].
     pub t_confidence: Option<f64>,
     /// ^lĥ_h, p_h and ṗ_h low-passed (see `step`).
@@ -51,33 +176,26 @@ pub struct SharedControl {
 }
 
 impl SharedControl {
-    /// `initial` is Σ_h's pose at t = 0 as `[p; rotation vector]`.
-    pub fn new(scene: &Scene, reference: Reference, initial: Vec6) -> Self {
-        let g = &scene.gains;
-        // Initial estimate: the true π_h(0) perturbed by N(0, σ·|π_h,i|), seeded (Section 5).
-        let truth = crate::model::human::HumanModel {
-            spec: scene.human.clone(),
-        }
-        .parameters(0.0);
-        let mut rng = crate::seeds::Stream::HumanPrior.rng(scene.seed);
-        let pi0 = Pi::from_fn(|i, _| {
-            let sd = scene.human.initial_estimate_error * truth[i].abs();
-            truth[i]
-                + if sd > 0.0 {
-                    Normal::new(0.0, sd).map_or(0.0, |n| n.sample(&mut rng))
-                } else {
-                    0.0
-                }
-        });
+    /// The leader's layer: `prior` is its π̂_h(0), `initial` Σ_h's pose at t = 0 as
+    /// `[p; rotation vector]`, `oracle` the true human for the LQT (the paper's p_v*).
+    pub fn new(
+        gains: &SharedControlGains,
+        dt_s: f64,
+        prior: [f64; 9],
+        reference: Reference,
+        initial: Vec6,
+        oracle: Option<crate::model::human::HumanModel>,
+    ) -> Self {
+        let g = gains;
         SharedControl {
             rls: HumanRls::new(
-                pi0,
+                Pi::from_column_slice(&prior),
                 g.p0,
                 g.lambda,
                 g.alpha,
                 g.eps_bar,
                 g.delta_s,
-                scene.physics.dt_s,
+                dt_s,
             )
             .latched(g.confidence_latch),
             virt: VirtualObject::new(g.m_v, initial),
@@ -85,10 +203,8 @@ impl SharedControl {
             lqt: None,
             mode: g.lqt_feedforward,
             tolerance: g.lqt_resolve_tolerance,
-            oracle: g.lqt_true_human.then(|| crate::model::human::HumanModel {
-                spec: scene.human.clone(),
-            }),
-            scene: scene.clone(),
+            oracle,
+            gains: g.clone(),
             t_confidence: None,
             h_filtered: Vec6::zeros(),
             p_filtered: Vec3::zeros(),
@@ -102,7 +218,7 @@ impl SharedControl {
     /// own chain) and the leader's ^lĥ_h, choose u_v, integrate the virtual object. Returns
     /// χ_v valid at `t`.
     pub fn step(&mut self, t: f64, dt: f64, p_h: &Vec3, v_h: &Vec3, human_wrench: &Vec6) -> Chi {
-        let g = &self.scene.gains;
+        let g = &self.gains;
         if t < g.observer_settle_s {
             // Lemma 2 converges in finite time T_h: until then ^lĥ_h is not a measurement, and
             // feeding it to the admittance or the RLS would act on the observer's transient.
@@ -129,7 +245,7 @@ impl SharedControl {
                     &self.virt.x,
                     &self.virt.xd,
                     &self.reference,
-                    &self.scene.gains.q_rd,
+                    &self.gains.q_rd,
                 ),
                 None => self.admittance(human_wrench, t),
             }
@@ -161,7 +277,7 @@ impl SharedControl {
     /// velocity through the same filter, which keeps f = Y(p, ṗ)π exact for constant π (the
     /// filter is linear and time-invariant).
     fn filter_inputs(&mut self, dt: f64, p_h: &Vec3, v_h: &Vec3, human_wrench: &Vec6) {
-        let a = (dt / self.scene.gains.admittance_filter_s.max(dt)).min(1.0);
+        let a = (dt / self.gains.admittance_filter_s.max(dt)).min(1.0);
         if self.filter_started {
             self.h_filtered += a * (human_wrench - self.h_filtered);
             self.p_filtered += a * (p_h - self.p_filtered);
@@ -201,7 +317,7 @@ impl SharedControl {
         } else {
             here
         };
-        let w = LqtWeights::from_gains(&self.scene.gains, k_h, d_h, p_hd);
+        let w = self.gains.lqt_weights(k_h, d_h, p_hd);
         let stale = self
             .lqt
             .as_ref()
@@ -224,7 +340,7 @@ impl SharedControl {
     /// (0: no limit). The paper's light virtual object (M_v,p = 2 kg) asks a 1.2 t team for
     /// the accelerations of a 2 kg body; the limit keeps x_v within what the robots realise.
     fn limit_acceleration(&self, mut u: Vec6) -> Vec6 {
-        let g = &self.scene.gains;
+        let g = &self.gains;
         if g.virtual_accel_limit_mps2 > 0.0 {
             let a = Vec3::from_fn(|j, _| u[j] / g.m_v[j]).norm();
             if a > g.virtual_accel_limit_mps2 {
@@ -237,7 +353,7 @@ impl SharedControl {
 
     /// u_v = −D_v ẋ_v + γ(h_h) (18)–(19).
     fn admittance(&self, h: &Vec6, t: f64) -> Vec6 {
-        let g = &self.scene.gains;
+        let g = &self.gains;
         // The human's input fades in over `human_input_ramp_s` after the observer has settled,
         // so the virtual object does not ask the team for a step in acceleration.
         let fade = ((t - g.observer_settle_s) / g.human_input_ramp_s.max(1e-9)).clamp(0.0, 1.0);

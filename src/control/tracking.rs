@@ -7,7 +7,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::agent::{LocalSensors, RobotSetup};
+use super::agent::{Belief, LocalSensors};
 use super::trajectory_observer::{Chi, predict};
 use crate::math::{Vec6, stack};
 use crate::model::dynamics::{crba, rnea};
@@ -26,10 +26,10 @@ pub struct TrackingLaw {
 }
 
 impl TrackingLaw {
-    pub fn new(setup: &RobotSetup) -> Self {
-        let n = setup.model.ndof();
+    pub fn new(belief: &Belief) -> Self {
+        let n = belief.model.ndof();
         TrackingLaw {
-            q_d: DVector::from_column_slice(&setup.q_initial),
+            q_d: DVector::from_column_slice(&belief.q_initial),
             qd_d: DVector::zeros(n),
             qdd_d: DVector::zeros(n),
             omega: 30.0,
@@ -41,19 +41,19 @@ impl TrackingLaw {
     /// joint torques.
     pub fn torques(
         &mut self,
-        setup: &RobotSetup,
+        belief: &Belief,
         s: &LocalSensors,
         frame: &FrameState,
         chi_now: &Chi,
     ) -> DVector<f64> {
-        let dt = setup.dt_s;
-        let n = setup.model.ndof();
+        let dt = belief.dt_s;
+        let n = belief.model.ndof();
         let chi = predict(chi_now, dt);
         let target = crate::math::Iso3::from_parts(
             chi[0].fixed_rows::<3>(0).into_owned().into(),
             crate::math::Quat::from_scaled_axis(chi[0].fixed_rows::<3>(3).into_owned()),
         );
-        let desired = setup.operational_frame(self.q_d.as_slice(), self.qd_d.as_slice());
+        let desired = belief.operational_frame(self.q_d.as_slice(), self.qd_d.as_slice());
         let e = pose_error(&target, &desired.pose);
         let j = &desired.jacobian;
         let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-6;
@@ -69,16 +69,22 @@ impl TrackingLaw {
         self.q_d += &self.qd_d * dt;
 
         let q = s.q.as_slice();
-        let m = crba(&setup.model, &setup.x_wr, q);
-        let bias = rnea(&setup.model, &setup.x_wr, q, s.qd.as_slice(), &vec![0.0; n]);
+        let m = crba(&belief.model, &belief.x_wr, q);
+        let bias = rnea(
+            &belief.model,
+            &belief.x_wr,
+            q,
+            s.qd.as_slice(),
+            &vec![0.0; n],
+        );
         let (kp, kd) = (self.omega * self.omega, 2.0 * self.omega);
         let acc = &self.qdd_d + (&self.qd_d - &s.qd) * kd + (&self.q_d - &s.q) * kp;
         // The object's wrench for the desired motion at Σ_h, shared equally (orientation fixed).
-        let o = &setup.object;
+        let o = &belief.object;
         let a_d = chi_now[2].fixed_rows::<3>(0).into_owned();
-        let f = o.mass_kg * (a_d - setup.gravity);
+        let f = o.mass_kg * (a_d - belief.gravity);
         let r_hc = frame.pose.rotation * o.com_in_h;
-        let share: Vec6 = stack(&f, &r_hc.cross(&f)) / setup.team_size as f64;
-        m * acc + bias + &s.qd * setup.joint_friction + frame.jacobian.transpose() * share
+        let share: Vec6 = stack(&f, &r_hc.cross(&f)) / belief.team_size as f64;
+        m * acc + bias + &s.qd * belief.joint_friction + frame.jacobian.transpose() * share
     }
 }

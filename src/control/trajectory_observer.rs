@@ -38,6 +38,35 @@ pub const SUBSTEPS: usize = 10;
 
 pub use crate::team::Chi;
 
+/// The followers' estimate of χ_v (keys of `[gains]`; defaults: Table 2): the finite-time
+/// observer (39) or the relay.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct FollowerObserverGains {
+    /// Follower observer gains μ₁, μ₂ (eq. 39).
+    pub mu1: f64,
+    pub mu2: f64,
+    /// Bandwidth ω of the weights that choose P_χ of (39) [rad/s] (default 5): P₃⁻¹ solves the triple
+    /// integrator's Riccati equation with Q = diag(ω⁶, ω⁴, ω²) (not in the paper, which only
+    /// asks P_χ > 0).
+    pub observer_bandwidth: f64,
+    /// The followers' estimate of χ_v: `finite_time` (the paper's observer (39)) or `relay`
+    /// (the freshest neighbour estimate carried forward by its age; not the paper's, see
+    /// `control::trajectory_observer::relay`).
+    pub follower_observer: FollowerObserver,
+}
+
+impl Default for FollowerObserverGains {
+    fn default() -> Self {
+        FollowerObserverGains {
+            mu1: 30.0,
+            mu2: 25.0,
+            observer_bandwidth: 5.0,
+            follower_observer: FollowerObserver::FiniteTime,
+        }
+    }
+}
+
 /// X of the triple integrator's CARE with Q = diag(ω⁶, ω⁴, ω²), R = 1 (P₃⁻¹ of the module
 /// doc): the weights of a loop of bandwidth about ω [rad/s].
 pub fn triple_integrator_p_inv(omega: f64) -> Matrix3<f64> {

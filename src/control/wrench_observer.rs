@@ -17,8 +17,28 @@
 //! amplitude of about γ·dt per neighbour on z_i: that is recorded, not filtered.
 //! Wrenches are `[f; moment]`, world frame, at Σ_h unless a name says `_com`.
 
-use crate::control::agent::ObjectModel;
 use crate::math::{Iso3, Vec3, Vec6, stack, transport_wrench};
+use crate::team::ObjectModel;
+
+/// Every robot's wrench observer (keys of `[gains]`; defaults: Table 2): the momentum
+/// observer (28) and the human-wrench consensus (35).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct WrenchObserverGains {
+    /// Momentum observer gain K_θ (eq. 28), scalar times I₆ [1/s].
+    pub k_theta: f64,
+    /// Consensus gain γ (eq. 35).
+    pub gamma: f64,
+}
+
+impl Default for WrenchObserverGains {
+    fn default() -> Self {
+        WrenchObserverGains {
+            k_theta: 800.0,
+            gamma: 300.0,
+        }
+    }
+}
 
 /// Component-wise signum with sign(0) = 0 (`f64::signum(0.0)` is 1).
 pub fn sign(v: &Vec6) -> Vec6 {

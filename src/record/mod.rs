@@ -50,7 +50,7 @@ impl Outputs {
     }
 
     /// No files at all: the summary is returned and the signals go to the sinks given to
-    /// [`crate::run::run_with_sinks`].
+    /// `run::run_with_sinks`.
     pub fn none() -> Outputs {
         Outputs {
             dir: PathBuf::new(),

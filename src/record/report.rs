@@ -247,9 +247,10 @@ impl Sheet<'_> {
 pub fn report_run(run: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let table = Table::read(&run.join("metrics.csv"))?;
     // A run without its summary (or one written by another version) is drawn without t_c.
-    let summary: Option<crate::run::Summary> = std::fs::read_to_string(run.join("summary.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok());
+    let summary: Option<crate::sim::summary::Summary> =
+        std::fs::read_to_string(run.join("summary.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok());
     let t = table.get("time_s").context("metrics.csv has no time_s")?;
     let data = RunData {
         table: &table,

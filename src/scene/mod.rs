@@ -11,12 +11,15 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub use crate::control::adaptive::ExternalShare;
+pub use crate::control::adaptive::{AdaptiveGains, ExternalShare};
 pub use crate::control::graph::Topology;
+pub use crate::control::hold::HoldGains;
 pub use crate::control::lqt::Feedforward;
-pub use crate::control::reference::TrajectoryKind;
+pub use crate::control::reference::{TrajectoryKind, TrajectorySpec};
 pub use crate::control::robot_agent::{LeaderLayer, LowLevelLaw};
-pub use crate::control::trajectory_observer::FollowerObserver;
+pub use crate::control::shared_control::SharedControlGains;
+pub use crate::control::trajectory_observer::{FollowerObserver, FollowerObserverGains};
+pub use crate::control::wrench_observer::WrenchObserverGains;
 pub use crate::model::human::{AxisSchedules, Human};
 pub use crate::model::schedule::Schedule;
 
@@ -229,112 +232,28 @@ impl Default for GraphSpec {
     }
 }
 
-/// Controller gains; defaults are the paper's Table 2.
+/// Controller gains, one `[gains]` table in the file: each block's keys sit side by side
+/// (`serde(flatten)`) and each block is its controller's own parameter struct; defaults are
+/// the paper's Table 2.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Gains {
-    /// Virtual inertia M_v, diagonal (eq. 8) [kg, kg·m²].
-    pub m_v: [f64; 6],
-    /// Admittance damping D_v, diagonal (eq. 18) [N·s/m, N·m·s].
-    pub d_v: [f64; 6],
-    /// Dead-zone gain K_γ (eq. 19), scalar times I₆.
-    pub k_gamma: f64,
-    /// Dead-zone threshold t_h (eq. 19) [N].
-    pub t_h: f64,
-    /// Human effort weight R_h (eq. 9), scalar times I₃.
-    pub r_h: f64,
-    /// Virtual input weight R_v (eq. 9), scalar times I₆.
-    pub r_v: f64,
-    /// Robots' tracking weight Q_r,d, diagonal (eq. 9), 12 entries.
-    pub q_rd: [f64; 12],
-    /// The paper's shorthands of Section 5, for sweeps: Q_r,d = diag{Q_r,p I₃, Q_r,o I₃,
-    /// Q_r,p I₃, Q_r,o I₃} and M_v = diag{M_v,p I₃, M_v,o I₃}. When given, they overwrite the
-    /// matching entries of `q_rd` and `m_v` (so `--set-grid gains.q_rp=10,500` works).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub q_rp: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub q_ro: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub m_vp: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub m_vo: Option<f64>,
-    /// Human target weight W_h,d (eq. 10), scalar times I₆.
-    pub w_hd: f64,
-    /// RLS forgetting factor λ (eq. 15).
-    pub lambda: f64,
-    /// RLS initial covariance P₀ (eq. 15), scalar times I₉.
-    pub p0: f64,
-    /// Excitation threshold α (eq. 16).
-    pub alpha: f64,
-    /// Error threshold ε̄ (eq. 17) [N].
-    pub eps_bar: f64,
-    /// Excitation window Δ (eq. 17) [s].
-    pub delta_s: f64,
-    /// Momentum observer gain K_θ (eq. 28), scalar times I₆ [1/s].
-    pub k_theta: f64,
-    /// Consensus gain γ (eq. 35).
-    pub gamma: f64,
-    /// Follower observer gains μ₁, μ₂ (eq. 39).
-    pub mu1: f64,
-    pub mu2: f64,
-    /// Bandwidth ω of the weights that choose P_χ of (39) [rad/s] (default 5): P₃⁻¹ solves the triple
-    /// integrator's Riccati equation with Q = diag(ω⁶, ω⁴, ω²) (not in the paper, which only
-    /// asks P_χ > 0).
-    pub observer_bandwidth: f64,
-    /// The followers' estimate of χ_v: `finite_time` (the paper's observer (39)) or `relay`
-    /// (the freshest neighbour estimate carried forward by its age; not the paper's, see
-    /// `control::trajectory_observer::relay`).
-    pub follower_observer: FollowerObserver,
-    /// Internal-wrench integral gain k_f (eq. 41).
-    pub k_f: f64,
-    /// Synchronisation gain k_c (eq. 42).
-    pub k_c: f64,
-    /// Tracking gain k_p (eq. 43).
-    pub k_p: f64,
-    /// Velocity-error gain K_s (eq. 45), scalar times I₆.
-    pub k_s: f64,
-    /// How v of (24) is computed: `exosystem` (exact, for the circle or a constant target) or
-    /// `quasi_static`.
-    pub lqt_feedforward: Feedforward,
-    /// The leader ignores its human-wrench estimate for this long after the start [s]: the
-    /// finite time T_h of Lemma 2 in which the observer converges (measured ≈ 30 ms).
-    pub observer_settle_s: f64,
-    /// The admittance's human input fades in linearly over this time after
-    /// `observer_settle_s` [s] (0: a step).
-    pub human_input_ramp_s: f64,
-    /// Time constant of the low-pass through which the admittance (18) reads ^lĥ_h [s].
-    pub admittance_filter_s: f64,
-    /// Relative change of the LQT weights that triggers a new Riccati solve.
-    pub lqt_resolve_tolerance: f64,
-    /// Bound on the virtual object's translational acceleration ‖p̈_v‖ [m/s²] (0: none).
-    pub virtual_accel_limit_mps2: f64,
-    /// Once the confidence index (17) has risen it stays 1 (see `control::human_rls`);
-    /// `false` is the literal reading of (17).
-    pub confidence_latch: bool,
+    /// The leader's shared-control layer (8)–(25).
+    #[serde(flatten)]
+    pub leader: SharedControlGains,
+    /// Every robot's wrench observer (28)–(35).
+    #[serde(flatten)]
+    pub wrench: WrenchObserverGains,
+    /// The followers' trajectory observer (39).
+    #[serde(flatten)]
+    pub follower: FollowerObserverGains,
+    /// The adaptive low-level law (41)–(47).
+    #[serde(flatten)]
+    pub adaptive: AdaptiveGains,
     /// Use the true human parameters in the LQT (the paper's p_v*, for comparison).
     pub lqt_true_human: bool,
-    /// The adaptive law's parameter update (47) on or off.
-    pub adaptation: bool,
-    /// K_π⁻¹ of (47): `k_pi_inv` times each parameter's squared scale (see
-    /// `control::adaptive::adaptation_gains`).
-    pub k_pi_inv: f64,
-    /// The robust gain κ of (46) [N·s/m], held constant at its bound (not in Table 2; the
-    /// study's 800 against 300: docs/study.md).
-    pub kappa: f64,
     /// Each robot's initial model error, uniform ±, seeded (Section 5: 5 %).
     pub robot_model_error: f64,
-    /// Weight of Δ̂u_f in the velocity reference ρ of (43) [m/(N·s)] (0: only in Δu).
-    pub k_f_velocity: f64,
-    /// Time constant of the low-pass on term c of (46), the measured external share [s]:
-    /// unfiltered, that unit-gain wrench feedback through the rigid grasps, one tick late,
-    /// oscillates and saturates the joints (measured).
-    pub external_share_filter_s: f64,
-    /// Term c of (46): `measured` ((h_i + θ_i − ^iĥ_h)/N, the paper's) or `model` ((1/N)·the
-    /// object's wrench for ẍ̂_v from its model).
-    pub external_share: ExternalShare,
-    /// With `external_share = "model"`: subtract (1/N)·^iĥ_h from term c through a low-pass of
-    /// this time constant [s] (0: not at all; at 0.05 s and below the loop diverged: measured).
-    pub human_share_filter_s: f64,
     /// Diagnostic: the leader's layer reads the true human force instead of ^lĥ_h (the agent
     /// then knows more than the paper allows; for isolating the estimation loop).
     pub leader_true_human_force: bool,
@@ -345,72 +264,14 @@ pub struct Gains {
 impl Default for Gains {
     fn default() -> Self {
         Gains {
-            m_v: [2.0, 2.0, 2.0, 1.0, 1.0, 1.0],
-            d_v: [10.0, 10.0, 10.0, 8.0, 8.0, 8.0],
-            k_gamma: 0.3,
-            t_h: 1.0,
-            r_h: 0.5,
-            r_v: 0.1,
-            q_rd: [
-                2500.0, 2500.0, 2500.0, 10.0, 10.0, 10.0, 2500.0, 2500.0, 2500.0, 10.0, 10.0, 10.0,
-            ],
-            w_hd: 1.0,
-            lambda: 0.998,
-            p0: 1e4,
-            alpha: 0.1,
-            eps_bar: 0.5,
-            delta_s: 0.2,
-            k_theta: 800.0,
-            gamma: 300.0,
-            mu1: 30.0,
-            mu2: 25.0,
-            observer_bandwidth: 5.0,
-            follower_observer: FollowerObserver::FiniteTime,
-            k_f: 0.5,
-            k_c: 1.0,
-            k_p: 1.0,
-            k_s: 1.0,
-            lqt_feedforward: Feedforward::Exosystem,
-            lqt_resolve_tolerance: 1e-3,
-            virtual_accel_limit_mps2: 0.0,
-            q_rp: None,
-            q_ro: None,
-            m_vp: None,
-            m_vo: None,
-            observer_settle_s: 0.05,
-            human_input_ramp_s: 0.0,
-            admittance_filter_s: 0.0,
+            leader: SharedControlGains::default(),
+            wrench: WrenchObserverGains::default(),
+            follower: FollowerObserverGains::default(),
+            adaptive: AdaptiveGains::default(),
             lqt_true_human: false,
-            confidence_latch: true,
-            adaptation: true,
-            k_pi_inv: 1e-3,
-            kappa: 300.0,
             robot_model_error: 0.05,
-            k_f_velocity: 0.0,
-            external_share_filter_s: 0.02,
-            external_share: ExternalShare::Measured,
-            human_share_filter_s: 0.0,
             leader_true_human_force: false,
             hold: HoldGains::default(),
-        }
-    }
-}
-
-/// Joint PD gains of the hold controller, per joint (base_x, base_y, j1 … j6).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HoldGains {
-    /// [N/m or N·m/rad]
-    pub kp: Vec<f64>,
-    /// [N·s/m or N·m·s/rad]
-    pub kd: Vec<f64>,
-}
-
-impl Default for HoldGains {
-    fn default() -> Self {
-        HoldGains {
-            kp: vec![2.0e4, 2.0e4, 8.0e3, 8.0e3, 6.0e3, 1.0e3, 1.0e3, 3.0e2],
-            kd: vec![4.0e3, 4.0e3, 1.2e3, 1.2e3, 8.0e2, 6.0e1, 6.0e1, 1.5e1],
         }
     }
 }
@@ -445,33 +306,6 @@ impl Default for Physics {
     }
 }
 
-/// x_r,d: the robots' desired trajectory of Σ_h (the leader's χ_v until the shared-control
-/// layer exists).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrajectorySpec {
-    /// `hold` (stay at the initial pose) or `circle` (world xy plane, constant orientation,
-    /// starting at +x of the centre).
-    pub kind: TrajectoryKind,
-    pub centre_m: [f64; 3],
-    pub radius_m: f64,
-    pub period_s: f64,
-    /// The circle's angular rate ramps up from 0 over this time [s].
-    pub ramp_s: f64,
-}
-
-impl Default for TrajectorySpec {
-    fn default() -> Self {
-        TrajectorySpec {
-            kind: TrajectoryKind::Hold,
-            centre_m: [0.0, 0.0, 0.94],
-            radius_m: 1.5,
-            period_s: 3.8,
-            ramp_s: 0.0,
-        }
-    }
-}
-
 /// What a run writes.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -501,24 +335,61 @@ impl Default for RecordSpec {
     }
 }
 
-impl Gains {
-    /// Writes `q_rp`, `q_ro`, `m_vp`, `m_vo` (when given) into `q_rd` and `m_v`.
-    fn apply_shorthands(&mut self) {
-        for (value, entries) in [
-            (self.q_rp, [0, 1, 2, 6, 7, 8]),
-            (self.q_ro, [3, 4, 5, 9, 10, 11]),
-        ] {
-            if let Some(v) = value {
-                entries.iter().for_each(|&k| self.q_rd[k] = v);
-            }
-        }
-        for (value, entries) in [(self.m_vp, [0, 1, 2]), (self.m_vo, [3, 4, 5])] {
-            if let Some(v) = value {
-                entries.iter().for_each(|&k| self.m_v[k] = v);
-            }
+/// The key and message of an error in the `[gains]` table, which serde reports at `gains`
+/// for the blocks flattened into it: the first block that cannot read its keys, by its own
+/// path, or a key no block reads.
+fn locate_gains_error(table: &toml::Value) -> Option<(String, String)> {
+    fn read<T>(table: &toml::Value) -> Result<toml::Value, (String, String)>
+    where
+        T: serde::de::DeserializeOwned + Serialize,
+    {
+        let block: T = serde_path_to_error::deserialize(table.clone()).map_err(|e| {
+            (
+                format!("gains.{}", e.path()),
+                e.into_inner().message().to_owned(),
+            )
+        })?;
+        Ok(toml::Value::try_from(block).unwrap_or(toml::Value::Boolean(false)))
+    }
+    let blocks = [
+        read::<SharedControlGains>(table),
+        read::<WrenchObserverGains>(table),
+        read::<FollowerObserverGains>(table),
+        read::<AdaptiveGains>(table),
+    ];
+    let mut read_keys: Vec<String> = GAINS_OWN_KEYS.iter().map(|k| k.to_string()).collect();
+    for b in blocks {
+        match b {
+            Err(e) => return Some(e),
+            Ok(toml::Value::Table(t)) => read_keys.extend(t.keys().cloned()),
+            Ok(_) => {}
         }
     }
+    let toml::Value::Table(given) = table else {
+        return None;
+    };
+    let unknown = given.keys().find(|k| !read_keys.contains(k))?;
+    // Every key, the optional shorthands included.
+    let mut all = Gains::default();
+    let l = &mut all.leader;
+    (l.q_rp, l.q_ro, l.m_vp, l.m_vo) = (Some(0.0), Some(0.0), Some(0.0), Some(0.0));
+    let known = match toml::Value::try_from(all) {
+        Ok(toml::Value::Table(t)) => t.keys().cloned().collect::<Vec<_>>().join("`, `"),
+        _ => String::new(),
+    };
+    Some((
+        format!("gains.{unknown}"),
+        format!("unknown field `{unknown}`, expected one of `{known}`"),
+    ))
 }
+
+/// The keys of [`Gains`] outside its flattened blocks.
+const GAINS_OWN_KEYS: [&str; 4] = [
+    "lqt_true_human",
+    "robot_model_error",
+    "leader_true_human_force",
+    "hold",
+];
 
 impl Scene {
     /// Reads, overrides (`key=value` pairs, TOML syntax for the value) and validates a scene.
@@ -563,20 +434,33 @@ impl Scene {
                 )
             })?;
         }
+        let gains_table = doc.get("gains").cloned();
         let mut scene: Scene =
             serde_path_to_error::deserialize(toml::Value::Table(doc)).map_err(|e| {
                 let key = e.path().to_string();
+                let message = e.into_inner().message().to_owned();
+                // serde does not follow a path into a flattened block: find the key there.
+                if key == "gains"
+                    && let Some((key, message)) = gains_table.as_ref().and_then(locate_gains_error)
+                {
+                    return SceneError::new(file, key, message);
+                }
                 SceneError::new(
                     file,
                     if key == "." { "<file>".into() } else { key },
-                    e.into_inner().message().to_owned(),
+                    message,
                 )
             })?;
         scene.base_dir = base_dir;
         scene.source = file.to_owned();
-        scene.gains.apply_shorthands();
+        scene.gains.leader.apply_shorthands();
         validate::validate(&scene)?;
         Ok(scene)
+    }
+
+    /// The leader robot (`team.leader` is 1-based, as in the paper).
+    pub fn leader(&self) -> crate::team::RobotId {
+        crate::team::RobotId(self.team.leader - 1)
     }
 
     /// Number of ticks of the run.

@@ -1,7 +1,7 @@
 //! The checks a scene must pass before a run starts. Each failure names the key and what
 //! was expected. (What needs the URDF or the graph — reachability of the grasps by IK, the graph's
 //! connectivity and the followers' observer on it — is checked when the run is set up:
-//! [`crate::setup`].)
+//! `setup`.)
 
 use super::{ExternalShare, Feedforward, LeaderLayer, Scene, SceneError, TrajectoryKind};
 
@@ -219,7 +219,7 @@ fn check_human_schedules(s: &Scene) -> Check {
 }
 
 /// The channel (the graph itself, and the followers' observer (39) on it, are checked where
-/// the graph is built: [`crate::setup`]).
+/// the graph is built: `setup`).
 fn check_graph(s: &Scene) -> Check {
     if s.graph.delay_ticks > MAX_DELAY_TICKS {
         return err(
@@ -231,14 +231,18 @@ fn check_graph(s: &Scene) -> Check {
             ),
         );
     }
-    positive(s, "gains.observer_bandwidth", s.gains.observer_bandwidth)?;
-    if s.gains.observer_bandwidth > MAX_OBSERVER_BANDWIDTH {
+    positive(
+        s,
+        "gains.observer_bandwidth",
+        s.gains.follower.observer_bandwidth,
+    )?;
+    if s.gains.follower.observer_bandwidth > MAX_OBSERVER_BANDWIDTH {
         return err(
             s,
             "gains.observer_bandwidth",
             format!(
                 "expected at most {MAX_OBSERVER_BANDWIDTH} rad/s, found {}",
-                s.gains.observer_bandwidth
+                s.gains.follower.observer_bandwidth
             ),
         );
     }
@@ -300,14 +304,16 @@ fn check_physics_and_record(s: &Scene) -> Check {
 
 /// Settings that only make sense together (a filter of one mode, the exosystem feedforward on a pure circle).
 fn check_modes(s: &Scene) -> Check {
-    if s.gains.human_share_filter_s > 0.0 && s.gains.external_share != ExternalShare::Model {
+    if s.gains.adaptive.human_share_filter_s > 0.0
+        && s.gains.adaptive.external_share != ExternalShare::Model
+    {
         return err(
             s,
             "gains.human_share_filter_s",
             format!(
                 "applies to gains.external_share = \"model\" only (the measured share already \
                  holds ^iĥ_h), found external_share = \"{}\"",
-                s.gains.external_share
+                s.gains.adaptive.external_share
             ),
         );
     }
@@ -323,7 +329,7 @@ fn check_modes(s: &Scene) -> Check {
         );
     }
     if s.team.leader_layer == LeaderLayer::SharedControl
-        && s.gains.lqt_feedforward == Feedforward::Exosystem
+        && s.gains.leader.lqt_feedforward == Feedforward::Exosystem
         && s.trajectory.kind == TrajectoryKind::Circle
         && s.trajectory.ramp_s > 0.0
     {
@@ -351,44 +357,56 @@ fn check_gains(s: &Scene) -> Check {
         }
     }
     for (key, v) in [
-        ("gains.k_theta", s.gains.k_theta),
-        ("gains.gamma", s.gains.gamma),
-        ("gains.mu1", s.gains.mu1),
-        ("gains.mu2", s.gains.mu2),
-        ("gains.r_v", s.gains.r_v),
-        ("gains.r_h", s.gains.r_h),
-        ("gains.p0", s.gains.p0),
-        ("gains.alpha", s.gains.alpha),
-        ("gains.eps_bar", s.gains.eps_bar),
-        ("gains.delta_s", s.gains.delta_s),
-        ("gains.lqt_resolve_tolerance", s.gains.lqt_resolve_tolerance),
+        ("gains.k_theta", s.gains.wrench.k_theta),
+        ("gains.gamma", s.gains.wrench.gamma),
+        ("gains.mu1", s.gains.follower.mu1),
+        ("gains.mu2", s.gains.follower.mu2),
+        ("gains.r_v", s.gains.leader.r_v),
+        ("gains.r_h", s.gains.leader.r_h),
+        ("gains.p0", s.gains.leader.p0),
+        ("gains.alpha", s.gains.leader.alpha),
+        ("gains.eps_bar", s.gains.leader.eps_bar),
+        ("gains.delta_s", s.gains.leader.delta_s),
+        (
+            "gains.lqt_resolve_tolerance",
+            s.gains.leader.lqt_resolve_tolerance,
+        ),
         ("record.estimate_band_N", s.record.estimate_band_N),
     ] {
         positive(s, key, v)?;
     }
     for (key, v) in [
-        ("gains.k_f", s.gains.k_f),
+        ("gains.k_f", s.gains.adaptive.k_f),
         (
             "gains.virtual_accel_limit_mps2",
-            s.gains.virtual_accel_limit_mps2,
+            s.gains.leader.virtual_accel_limit_mps2,
         ),
-        ("gains.human_share_filter_s", s.gains.human_share_filter_s),
-        ("gains.k_c", s.gains.k_c),
-        ("gains.k_p", s.gains.k_p),
-        ("gains.k_s", s.gains.k_s),
-        ("gains.k_pi_inv", s.gains.k_pi_inv),
-        ("gains.kappa", s.gains.kappa),
-        ("gains.observer_settle_s", s.gains.observer_settle_s),
-        ("gains.k_gamma", s.gains.k_gamma),
-        ("gains.t_h", s.gains.t_h),
-        ("gains.w_hd", s.gains.w_hd),
-        ("gains.k_f_velocity", s.gains.k_f_velocity),
+        (
+            "gains.human_share_filter_s",
+            s.gains.adaptive.human_share_filter_s,
+        ),
+        ("gains.k_c", s.gains.adaptive.k_c),
+        ("gains.k_p", s.gains.adaptive.k_p),
+        ("gains.k_s", s.gains.adaptive.k_s),
+        ("gains.k_pi_inv", s.gains.adaptive.k_pi_inv),
+        ("gains.kappa", s.gains.adaptive.kappa),
+        ("gains.observer_settle_s", s.gains.leader.observer_settle_s),
+        ("gains.k_gamma", s.gains.leader.k_gamma),
+        ("gains.t_h", s.gains.leader.t_h),
+        ("gains.w_hd", s.gains.leader.w_hd),
+        ("gains.k_f_velocity", s.gains.adaptive.k_f_velocity),
         (
             "gains.external_share_filter_s",
-            s.gains.external_share_filter_s,
+            s.gains.adaptive.external_share_filter_s,
         ),
-        ("gains.admittance_filter_s", s.gains.admittance_filter_s),
-        ("gains.human_input_ramp_s", s.gains.human_input_ramp_s),
+        (
+            "gains.admittance_filter_s",
+            s.gains.leader.admittance_filter_s,
+        ),
+        (
+            "gains.human_input_ramp_s",
+            s.gains.leader.human_input_ramp_s,
+        ),
         ("physics.joint_friction", s.physics.joint_friction),
         (
             "human.initial_estimate_error",
@@ -399,24 +417,24 @@ fn check_gains(s: &Scene) -> Check {
             return err(s, key, format!("expected a finite number ≥ 0, found {v}"));
         }
     }
-    if s.gains.k_theta * s.physics.dt_s >= 1.0 {
+    if s.gains.wrench.k_theta * s.physics.dt_s >= 1.0 {
         return err(
             s,
             "gains.k_theta",
             format!(
                 "K_θ·dt = {} ≥ 1 makes the explicit momentum filter oscillate; keep K_θ < {} 1/s",
-                s.gains.k_theta * s.physics.dt_s,
+                s.gains.wrench.k_theta * s.physics.dt_s,
                 1.0 / s.physics.dt_s
             ),
         );
     }
-    if !(s.gains.lambda > 0.0 && s.gains.lambda <= 1.0) {
+    if !(s.gains.leader.lambda > 0.0 && s.gains.leader.lambda <= 1.0) {
         return err(
             s,
             "gains.lambda",
             format!(
                 "expected a forgetting factor in (0, 1], found {}",
-                s.gains.lambda
+                s.gains.leader.lambda
             ),
         );
     }
@@ -427,10 +445,10 @@ fn check_gains(s: &Scene) -> Check {
 fn check_gain_vectors(s: &Scene) -> Check {
     // The Section 5 shorthands (already written into m_v and q_rd) under their own key first.
     for (key, v) in [
-        ("gains.q_rp", s.gains.q_rp),
-        ("gains.q_ro", s.gains.q_ro),
-        ("gains.m_vp", s.gains.m_vp),
-        ("gains.m_vo", s.gains.m_vo),
+        ("gains.q_rp", s.gains.leader.q_rp),
+        ("gains.q_ro", s.gains.leader.q_ro),
+        ("gains.m_vp", s.gains.leader.m_vp),
+        ("gains.m_vo", s.gains.leader.m_vo),
     ] {
         if let Some(v) = v {
             positive(s, key, v)?;
@@ -438,8 +456,8 @@ fn check_gain_vectors(s: &Scene) -> Check {
     }
     // Vectors of gains: every entry finite and ≥ 0; positions: finite.
     for (key, values) in [
-        ("gains.d_v", &s.gains.d_v[..]),
-        ("gains.q_rd", &s.gains.q_rd[..]),
+        ("gains.d_v", &s.gains.leader.d_v[..]),
+        ("gains.q_rd", &s.gains.leader.q_rd[..]),
     ] {
         if let Some(v) = values.iter().find(|v| !v.is_finite() || **v < 0.0) {
             return err(s, key, format!("expected finite entries ≥ 0, found {v}"));
@@ -457,10 +475,10 @@ fn check_gain_vectors(s: &Scene) -> Check {
             return err(s, key, format!("expected finite numbers, found {v}"));
         }
     }
-    for (k, m) in s.gains.m_v.iter().enumerate() {
+    for (k, m) in s.gains.leader.m_v.iter().enumerate() {
         positive(s, &format!("gains.m_v[{k}]"), *m)?;
     }
-    for (k, q) in s.gains.q_rd.iter().enumerate() {
+    for (k, q) in s.gains.leader.q_rd.iter().enumerate() {
         if q.is_nan() || *q < 0.0 {
             return err(
                 s,

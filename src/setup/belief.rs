@@ -4,11 +4,15 @@
 //! human. Every draw comes from a named stream of [`crate::seeds`].
 
 use rand::Rng;
+use rand_distr::{Distribution, Normal};
 
-use crate::control::agent::{Agent, RobotSetup};
+use crate::control::adaptive::perturbed_model;
+use crate::control::agent::{Agent, Belief, Oracle};
 use crate::control::graph::Graph;
-use crate::control::robot_agent::RobotAgent;
+use crate::control::robot_agent::{AgentParams, RobotAgent};
+use crate::model::human::HumanModel;
 use crate::scene::Scene;
+use crate::seeds::Stream;
 use crate::team::{ObjectModel, RobotId, TeamModel, TeamState};
 
 /// Every robot's belief.
@@ -18,7 +22,7 @@ pub fn beliefs(
     initial: &TeamState,
     graph: &Graph,
     leader: RobotId,
-) -> Vec<RobotSetup> {
+) -> Vec<Belief> {
     // The relay's horizon: the farthest robot's hops times each hop's ticks.
     let farthest = graph
         .hops_from(leader.0)
@@ -28,7 +32,7 @@ pub fn beliefs(
         .unwrap_or(0);
     let reference_horizon_ticks = (farthest * (scene.graph.delay_ticks + 1)) as u64;
     (0..team.robots())
-        .map(|k| RobotSetup {
+        .map(|k| Belief {
             id: RobotId(k),
             team_size: team.robots(),
             is_leader: RobotId(k) == leader,
@@ -36,12 +40,18 @@ pub fn beliefs(
             neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
             reference_horizon_ticks,
             model: team.model.clone(),
+            dynamics_estimate: perturbed_model(
+                &team.model,
+                scene.gains.robot_model_error,
+                &mut Stream::RobotModel(k).rng(scene.seed),
+            ),
             x_wr: team.placements[k],
             ee_body: team.ee_body,
             x_eh: team.x_eh(k),
             joint_friction: team.joint_friction,
             q_initial: initial.q[k].as_slice().to_vec(),
             object: object_model(scene, team, RobotId(k)),
+            human_prior: (RobotId(k) == leader).then(|| human_prior(scene)),
             gravity: team.gravity,
             dt_s: scene.physics.dt_s,
         })
@@ -52,7 +62,7 @@ pub fn beliefs(
 /// mass and each principal inertia ([`Stream::ObjectModel`](crate::seeds::Stream::ObjectModel)).
 fn object_model(scene: &Scene, team: &TeamModel, id: RobotId) -> ObjectModel {
     let e = scene.team.object_model_error;
-    let mut rng = crate::seeds::Stream::ObjectModel(id.0).rng(scene.seed);
+    let mut rng = Stream::ObjectModel(id.0).rng(scene.seed);
     let mut factor = || {
         if e > 0.0 {
             1.0 + rng.random_range(-e..e)
@@ -73,7 +83,52 @@ fn object_model(scene: &Scene, team: &TeamModel, id: RobotId) -> ObjectModel {
     object
 }
 
-/// The agent a robot runs, from its belief.
-pub fn agent(scene: &Scene, belief: RobotSetup) -> Box<dyn Agent> {
-    Box::new(RobotAgent::new(scene, belief))
+/// The leader's prior on π_h: the true π_h(0) with N(0, σ·|π_h,i|) on each entry,
+/// σ = `human.initial_estimate_error` ([`Stream::HumanPrior`], Section 5).
+pub fn human_prior(scene: &Scene) -> [f64; 9] {
+    let truth = HumanModel {
+        spec: scene.human.clone(),
+    }
+    .parameters(0.0);
+    let mut rng = Stream::HumanPrior.rng(scene.seed);
+    std::array::from_fn(|i| {
+        let sd = scene.human.initial_estimate_error * truth[i].abs();
+        truth[i]
+            + if sd > 0.0 {
+                Normal::new(0.0, sd).map_or(0.0, |n| n.sample(&mut rng))
+            } else {
+                0.0
+            }
+    })
+}
+
+/// The controllers' parameters of a scene (the same for every robot).
+pub fn agent_params(scene: &Scene) -> AgentParams {
+    let g = &scene.gains;
+    AgentParams {
+        low_level: scene.team.low_level,
+        leader_layer: scene.team.leader_layer,
+        trajectory: scene.trajectory.clone(),
+        hold: g.hold.clone(),
+        wrench: g.wrench.clone(),
+        follower: g.follower.clone(),
+        adaptive: g.adaptive.clone(),
+        leader: g.leader.clone(),
+    }
+}
+
+/// What the scene's diagnostics let the agents read of the truth (the scripted human).
+pub fn oracle(scene: &Scene) -> Oracle {
+    let human = || HumanModel {
+        spec: scene.human.clone(),
+    };
+    Oracle {
+        human_force: scene.gains.leader_true_human_force.then(human),
+        lqt_human: scene.gains.lqt_true_human.then(human),
+    }
+}
+
+/// The agent a robot runs: its parameters and its belief, and the scene's oracle.
+pub fn agent(params: &AgentParams, belief: Belief, oracle: Oracle) -> Box<dyn Agent> {
+    Box::new(RobotAgent::new(params, belief, oracle))
 }

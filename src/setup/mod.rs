@@ -36,7 +36,7 @@ pub struct Setup {
 /// Sets a scene up; fails naming the key when the URDF, the graph or a grasp does not fit it.
 pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
     let (team, initial) = team(scene)?;
-    let leader = RobotId(scene.team.leader - 1);
+    let leader = scene.leader();
     let graph = graph(scene, leader)?;
     let world = World::new(
         team.clone(),
@@ -50,9 +50,11 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
             pgs_iterations: scene.physics.pgs_iterations,
         },
     );
+    let params = belief::agent_params(scene);
+    let oracle = belief::oracle(scene);
     let agents = belief::beliefs(scene, &team, &initial, &graph, leader)
         .into_iter()
-        .map(|b| belief::agent(scene, b))
+        .map(|b| belief::agent(&params, b, oracle.clone()))
         .collect();
     let bus = Bus::new(
         graph,
@@ -73,7 +75,7 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
 /// fits the scene, every grasp is reachable, the graph is connected and its observer stable.
 pub fn check(scene: &Scene) -> Result<(), SceneError> {
     team(scene)?;
-    graph(scene, RobotId(scene.team.leader - 1))?;
+    graph(scene, scene.leader())?;
     Ok(())
 }
 
@@ -199,7 +201,7 @@ pub fn graph(scene: &Scene, leader: RobotId) -> Result<Graph, SceneError> {
     let g = &scene.graph;
     let graph = Graph::from_spec(g.topology, &g.edges, scene.team.n, leader.0)
         .map_err(|(key, msg)| fail(&key, msg))?;
-    let gains = &scene.gains;
+    let gains = &scene.gains.follower;
     // The followers' observer (39) is integrated explicitly: its fastest mode, μ₁ λ_max(H) k₃,
     // must stay well inside the explicit-Euler limit 2/dt.
     let (lmin, lmax) = graph.pinned_laplacian_range(leader.0);

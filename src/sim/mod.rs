@@ -14,7 +14,7 @@
 //! engine.step()              one rapier or analytic step            (physics)
 //! ```
 //!
-//! The run loop ([`crate::run`]) records what the tick reports, feeds the summary and checks
+//! The run loop (`run`, above) records what the tick reports, feeds the summary and checks
 //! the state for divergence ([`health`]); the tests step the same function.
 
 pub mod compare;

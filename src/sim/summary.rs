@@ -248,11 +248,11 @@ fn controller_description(scene: &Scene) -> String {
         }
         LeaderLayer::Reference => "leader: publishes x_v = x_r,d",
     };
-    let followers = match scene.gains.follower_observer {
+    let followers = match scene.gains.follower.follower_observer {
         FollowerObserver::FiniteTime => "observer (39)",
         FollowerObserver::Relay => "synchronised relay of x_v",
     };
-    let low = match (scene.team.low_level, scene.gains.adaptation) {
+    let low = match (scene.team.low_level, scene.gains.adaptive.adaptation) {
         (LowLevelLaw::Adaptive, true) => "adaptive (41)-(47), parameter update on",
         (LowLevelLaw::Adaptive, false) => "adaptive (41)-(47), parameter update off",
         (LowLevelLaw::Track, _) => {
@@ -396,7 +396,7 @@ impl SummaryBuilder {
             initial_position: world.object_pose().translation.vector,
             last_second_from: scene.ticks().saturating_sub(per_second),
             after_first_second: per_second,
-            settle_tick: (scene.gains.observer_settle_s / scene.physics.dt_s).round() as u64,
+            settle_tick: (scene.gains.leader.observer_settle_s / scene.physics.dt_s).round() as u64,
             estimates: EstimateStats::default(),
             params: Mean::default(),
             params_xy: Mean::default(),
@@ -592,7 +592,7 @@ impl SummaryBuilder {
             virtual_input_norm_mean: motion.u.mean(),
             virtual_input_norm_max: (motion.u.ticks > 0).then_some(motion.u_max),
             adaptation: (scene.team.low_level == crate::scene::LowLevelLaw::Adaptive)
-                .then_some(scene.gains.adaptation),
+                .then_some(scene.gains.adaptive.adaptation),
             human_params_rel_error_final: self.params.mean(),
             human_params_rel_error_xy_final: self.params_xy.mean(),
         }

@@ -2,7 +2,7 @@
 //! fixed impulse joint per grasp, the scripted human, and each robot's sensors.
 //!
 //! The world holds the *true* models ([`TeamModel`], the scripted human); agents only get
-//! [`LocalSensors`]. It is built by [`crate::setup`] and stepped by rapier
+//! [`LocalSensors`]. It is built by `setup` and stepped by rapier
 //! ([`World::step`]) or by an engine outside it ([`World::step_to`], the analytic one).
 
 pub mod grasp;
