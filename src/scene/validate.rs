@@ -47,6 +47,7 @@ pub(super) fn validate(s: &Scene) -> Check {
     check_physics_and_record(s)?;
     check_modes(s)?;
     check_gains(s)?;
+    check_filters(s)?;
     check_gain_vectors(s)?;
     Ok(())
 }
@@ -417,6 +418,11 @@ fn check_gains(s: &Scene) -> Check {
             return err(s, key, format!("expected a finite number ≥ 0, found {v}"));
         }
     }
+    Ok(())
+}
+
+/// The momentum filter (28) stable at the step, the RLS's forgetting factor (15) in range.
+fn check_filters(s: &Scene) -> Check {
     if s.gains.wrench.k_theta * s.physics.dt_s >= 1.0 {
         return err(
             s,

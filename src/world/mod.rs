@@ -481,8 +481,8 @@ impl World {
     }
 
     /// Sets the joint state of robot `i`.
-    pub fn set_joint_state(&mut self, i: usize, q: &[f64], qd: &[f64]) {
-        let rb = &self.robots[i];
+    pub fn set_joint_state(&mut self, robot: impl Into<RobotId>, q: &[f64], qd: &[f64]) {
+        let rb = &self.robots[robot.into().0];
         let mb = self
             .multibody_joints
             .get_multibody_mut(rb.multibody)
