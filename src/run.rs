@@ -56,7 +56,7 @@ fn io_error(p: &Path) -> impl FnOnce(std::io::Error) -> RunError {
 /// The signals' per-tick inputs beside the world, sized for the scene, with the leader's
 /// layer named from the first tick on (so that its signals exist from the start).
 fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
-    let n = sim.agents.len();
+    let n = sim.world.robots.len();
     let mut extras = TickExtras {
         torque_norms: vec![0.0; n],
         ..TickExtras::default()
@@ -65,7 +65,7 @@ fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
     if scene.team.low_level == crate::scene::LowLevelLaw::Adaptive {
         extras.law = vec![Some(Default::default()); n];
     }
-    if let Some(l) = sim.agents[sim.leader].telemetry().leader.or_else(|| {
+    if let Some(l) = sim.host.telemetry()[sim.leader].leader.clone().or_else(|| {
         (scene.team.leader_layer == crate::scene::LeaderLayer::SharedControl).then(Default::default)
     }) {
         extras.leader = Some((l, sim.world.human.parameters(0.0), Default::default()));

@@ -17,7 +17,8 @@ pub enum Stream {
     /// The leader's prior on π_h: the true π_h(0) plus N(0, σ|π_h,i|),
     /// σ = `human.initial_estimate_error` (Section 5: 0.3).
     HumanPrior,
-    /// The channel's losses (`graph.loss_probability`), per (message, receiver).
+    /// The channel's losses (`graph.loss_probability`), per (message, receiver): counter-based,
+    /// see [`message_lost`].
     MessageLoss,
 }
 
@@ -36,6 +37,21 @@ impl Stream {
     pub fn rng(self, seed: u64) -> ChaCha8Rng {
         ChaCha8Rng::seed_from_u64(seed ^ self.salt())
     }
+}
+
+/// Whether the message robot `from` sends at `sent_tick` is lost on its way to robot `to`
+/// (probability `p`). The draw depends on those three numbers and the seed only — ChaCha8 of
+/// [`Stream::MessageLoss`] at stream `from·2³² + to`, word `2·sent_tick` — so that the
+/// in-process bus and an agent in its own process decide every loss alike, in any order.
+pub fn message_lost(seed: u64, from: usize, to: usize, sent_tick: u64, p: f64) -> bool {
+    use rand::Rng;
+    if p <= 0.0 {
+        return false;
+    }
+    let mut rng = Stream::MessageLoss.rng(seed);
+    rng.set_stream(((from as u64) << 32) | to as u64);
+    rng.set_word_pos(2 * sent_tick as u128);
+    rng.random::<f64>() < p
 }
 
 #[cfg(test)]
@@ -64,5 +80,28 @@ mod tests {
             Stream::HumanPrior.rng(7).random::<u64>(),
             Stream::HumanPrior.rng(7).random::<u64>()
         );
+    }
+
+    /// The loss draw is a function of (seed, from, to, tick): the same in any order, and its
+    /// frequency is the probability (10 000 draws per pair, 4σ ≈ 2 % at p = 0.3).
+    #[test]
+    fn message_loss_is_counter_based_at_its_probability() {
+        let p = 0.3;
+        let forward: Vec<bool> = (0..10_000).map(|k| message_lost(5, 1, 2, k, p)).collect();
+        let backward: Vec<bool> = (0..10_000)
+            .rev()
+            .map(|k| message_lost(5, 1, 2, k, p))
+            .collect();
+        assert!(forward.iter().eq(backward.iter().rev()));
+        for (from, to) in [(1, 2), (2, 1), (0, 3)] {
+            let lost = (0..10_000).filter(|&k| message_lost(5, from, to, k, p)).count();
+            let f = lost as f64 / 1e4;
+            println!("{from} → {to}: {f:.4} lost (p = {p})");
+            assert!((f - p).abs() < 0.02);
+        }
+        let a: Vec<bool> = (0..64).map(|k| message_lost(5, 1, 2, k, 0.5)).collect();
+        let b: Vec<bool> = (0..64).map(|k| message_lost(5, 2, 1, k, 0.5)).collect();
+        assert_ne!(a, b, "each direction its own stream");
+        assert!(!(0..100).any(|k| message_lost(5, 1, 2, k, 0.0)));
     }
 }

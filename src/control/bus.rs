@@ -1,21 +1,22 @@
 //! The message bus: a message robot j sends at tick k is read by its graph neighbours at tick
 //! k + 1 + d (d = `graph.delay_ticks`; with d = 0 every agent reads the previous tick's
 //! messages, Jacobi style). Each (message, receiver) pair is lost with the scene's
-//! probability, drawn from the scene's seed.
+//! probability, drawn from the scene's seed by [`message_lost`] (the same draw an agent in its
+//! own process makes).
 
 use std::collections::VecDeque;
 
-use rand::Rng;
-use rand_chacha::ChaCha8Rng;
-
 use super::agent::Message;
+use crate::seeds::message_lost;
 use super::graph::{Graph, RobotId};
 
 pub struct Bus {
     graph: Graph,
     delay: usize,
     loss: f64,
-    rng: ChaCha8Rng,
+    seed: u64,
+    /// Ticks exchanged so far (the sending tick of the next exchange).
+    tick: u64,
     /// Per past tick, per receiver, the messages that survived; oldest first.
     in_flight: VecDeque<Vec<Vec<Message>>>,
     /// Messages to read at the current tick, per receiver.
@@ -33,7 +34,8 @@ impl Bus {
             graph,
             delay: delay_ticks,
             loss: loss_probability,
-            rng: crate::seeds::Stream::MessageLoss.rng(seed),
+            seed,
+            tick: 0,
             in_flight: VecDeque::new(),
             inboxes: vec![vec![]; n],
             lost: 0,
@@ -53,7 +55,7 @@ impl Bus {
         let mut per_receiver: Vec<Vec<Message>> = vec![vec![]; self.graph.n];
         for (j, msg) in outgoing.iter().enumerate() {
             for &i in &self.graph.neighbours[j] {
-                if self.loss > 0.0 && self.rng.random::<f64>() < self.loss {
+                if message_lost(self.seed, j, i, self.tick, self.loss) {
                     self.lost += 1;
                     continue;
                 }
@@ -62,6 +64,7 @@ impl Bus {
                 per_receiver[i].push(m);
             }
         }
+        self.tick += 1;
         self.in_flight.push_back(per_receiver);
         if self.in_flight.len() > self.delay {
             self.inboxes = self.in_flight.pop_front().unwrap_or_default();

@@ -19,6 +19,7 @@
 
 pub mod compare;
 pub mod health;
+pub mod host;
 pub mod summary;
 
 use std::time::{Duration, Instant};
@@ -26,7 +27,8 @@ use std::time::{Duration, Instant};
 use nalgebra::DVector;
 
 use crate::analytic::integrator::AnalyticSim;
-use crate::control::agent::{Agent, LawTerms, Message, Telemetry};
+use crate::control::agent::{Agent, LawTerms, Telemetry};
+use host::{AgentHost, HostError, InProcess};
 use crate::control::bus::Bus;
 use crate::control::trajectory_observer::chi_error;
 use crate::math::{Vec3, Vec6};
@@ -117,18 +119,29 @@ pub enum TickError {
     /// A controller returned a non-finite torque: the world is not actuated with it.
     #[error("{0}")]
     NonFiniteTorque(String),
+    /// The agents did not answer (an agent process died or stopped answering).
+    #[error(transparent)]
+    Agents(#[from] HostError),
+}
+
+/// A simulation that could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Host(#[from] HostError),
 }
 
 pub struct Simulation {
     pub world: World,
-    pub agents: Vec<Box<dyn Agent>>,
-    pub bus: Bus,
+    /// The agents, in this process or in their own.
+    pub host: Box<dyn AgentHost>,
     pub engine: Engine,
     /// The leader's index (0-based).
     pub leader: usize,
     comparison: Option<Comparison>,
     human_enabled: bool,
-    outgoing: Vec<Message>,
 }
 
 /// What integrates the world each tick (`physics.engine`).
@@ -144,6 +157,23 @@ impl Simulation {
     /// The scene's world, agents and bus; with `compare`, the analytic reference evaluated at
     /// every tick.
     pub fn new(scene: &Scene, compare: bool) -> Result<Simulation, SceneError> {
+        Simulation::with_host(scene, compare, |agents, bus| {
+            Ok(Box::new(InProcess::new(agents, bus)))
+        })
+        .map_err(|e| match e {
+            SimError::Scene(e) => e,
+            // (in this process the agents always answer)
+            SimError::Host(e) => SceneError::new(&scene.source, "<agents>", e.0),
+        })
+    }
+
+    /// [`Simulation::new`] with the agents hosted by `host`, which is given the agents and
+    /// the bus the scene sets up (an out-of-process host keeps only what it needs of them).
+    pub fn with_host(
+        scene: &Scene,
+        compare: bool,
+        host: impl FnOnce(Vec<Box<dyn Agent>>, Bus) -> Result<Box<dyn AgentHost>, HostError>,
+    ) -> Result<Simulation, SimError> {
         let setup::Setup {
             world,
             initial,
@@ -161,10 +191,8 @@ impl Simulation {
         };
         let comparison = compare.then(|| Comparison::new(&world));
         Ok(Simulation {
-            outgoing: Vec::with_capacity(agents.len()),
+            host: host(agents, bus)?,
             world,
-            agents,
-            bus,
             engine,
             leader: leader.0,
             comparison,
@@ -190,13 +218,13 @@ impl Simulation {
     ) -> Result<TickReport, TickError> {
         let mut clock = PhaseClock::start();
         let index = self.world.tick;
-        let sensors: Vec<_> = (0..self.agents.len())
+        let sensors: Vec<_> = (0..self.world.robots.len())
             .map(|i| self.world.sense(RobotId(i)))
             .collect();
         clock.lap(Phase::Sense);
-        let mut torques = self.step_agents(&sensors);
+        let mut torques = self.host.step(&sensors).map_err(TickError::Agents)?;
         clock.lap(Phase::Agents);
-        self.bus.exchange(&self.outgoing);
+        self.host.exchange();
         clock.lap(Phase::Bus);
         let (errors, seen) = self.compare_with_truth();
         clock.lap(Phase::Truth);
@@ -245,21 +273,6 @@ impl Simulation {
         }
     }
 
-    /// Every agent on its own sensors and inbox; their messages wait in `outgoing`.
-    fn step_agents(
-        &mut self,
-        sensors: &[crate::control::agent::LocalSensors],
-    ) -> Vec<DVector<f64>> {
-        self.outgoing.clear();
-        let mut torques = Vec::with_capacity(self.agents.len());
-        for (i, agent) in self.agents.iter_mut().enumerate() {
-            let out = agent.step(&sensors[i], self.bus.inbox(RobotId(i)));
-            torques.push(out.torques);
-            self.outgoing.push(out.message);
-        }
-        torques
-    }
-
     /// Saturates and applies the torques; returns ‖τ_i‖ after saturation and whether a joint
     /// of robot i was saturated.
     fn actuate(&mut self, torques: &mut [DVector<f64>]) -> (Vec<f64>, Vec<bool>) {
@@ -289,15 +302,14 @@ impl Simulation {
             },
             pi_true: w.human.parameters(w.time_s()),
         };
-        (estimate_errors(w, &self.agents, self.leader), seen)
+        (estimate_errors(w, self.host.telemetry(), self.leader), seen)
     }
 }
 
-fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> EstimateErrors {
+fn estimate_errors(world: &World, tel: &[Telemetry], leader: usize) -> EstimateErrors {
     let t = &world.truth;
-    let n = agents.len();
+    let n = tel.len();
     let mean: Vec6 = t.grasp_wrenches.iter().sum::<Vec6>() / n as f64;
-    let mut tel: Vec<_> = agents.iter().map(|a| a.telemetry()).collect();
     let chi_v = tel[leader].chi_v;
     let mut e = EstimateErrors::default();
     for (i, ti) in tel.iter().enumerate() {
@@ -320,7 +332,7 @@ fn estimate_errors(world: &World, agents: &[Box<dyn Agent>], leader: usize) -> E
         e.internal_true.push(h_int);
         e.velocity_limited.push(ti.velocity_limited);
     }
-    e.leader = tel.swap_remove(leader);
+    e.leader = tel[leader].clone();
     e
 }
 

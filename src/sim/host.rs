@@ -1,0 +1,79 @@
+//! Where the agents run: beside the world in this process, stepped one after the other with
+//! the in-memory [`Bus`] between them ([`InProcess`]), or each in its own process behind a
+//! transport (`deploy`). The tick sees only this interface: sensors in, torques out, and
+//! what the agents estimated (for the plots; never fed back).
+
+use nalgebra::DVector;
+
+use crate::control::agent::{Agent, Telemetry};
+use crate::control::bus::Bus;
+use crate::team::{LocalSensors, Message, RobotId};
+
+/// A tick the agents could not complete (an agent process died or did not answer).
+#[derive(Clone, Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct HostError(pub String);
+
+/// The agents of a run, wherever they are.
+pub trait AgentHost: Send {
+    /// Every robot's joint torques for this tick (`sensors[i]` is robot i's).
+    fn step(&mut self, sensors: &[LocalSensors]) -> Result<Vec<DVector<f64>>, HostError>;
+
+    /// Sends this tick's messages along the graph (the tick's `bus` phase; agents in their
+    /// own processes send their own).
+    fn exchange(&mut self) {}
+
+    /// Every robot's estimates after its latest step.
+    fn telemetry(&self) -> &[Telemetry];
+
+    /// Messages delivered along the graph so far, and lost (`graph.loss_probability`).
+    fn message_counts(&self) -> (u64, u64);
+
+    /// The run is over (completed, failed or interrupted): let the agents go.
+    fn finish(&mut self) {}
+}
+
+/// The agents in this process, with the bus between them.
+pub struct InProcess {
+    agents: Vec<Box<dyn Agent>>,
+    bus: Bus,
+    outgoing: Vec<Message>,
+    telemetry: Vec<Telemetry>,
+}
+
+impl InProcess {
+    pub fn new(agents: Vec<Box<dyn Agent>>, bus: Bus) -> InProcess {
+        InProcess {
+            telemetry: agents.iter().map(|a| a.telemetry()).collect(),
+            outgoing: Vec::with_capacity(agents.len()),
+            agents,
+            bus,
+        }
+    }
+}
+
+impl AgentHost for InProcess {
+    fn step(&mut self, sensors: &[LocalSensors]) -> Result<Vec<DVector<f64>>, HostError> {
+        self.outgoing.clear();
+        let mut torques = Vec::with_capacity(self.agents.len());
+        for (i, agent) in self.agents.iter_mut().enumerate() {
+            let out = agent.step(&sensors[i], self.bus.inbox(RobotId(i)));
+            torques.push(out.torques);
+            self.outgoing.push(out.message);
+            self.telemetry[i] = agent.telemetry();
+        }
+        Ok(torques)
+    }
+
+    fn exchange(&mut self) {
+        self.bus.exchange(&self.outgoing);
+    }
+
+    fn telemetry(&self) -> &[Telemetry] {
+        &self.telemetry
+    }
+
+    fn message_counts(&self) -> (u64, u64) {
+        (self.bus.delivered, self.bus.lost)
+    }
+}
