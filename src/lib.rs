@@ -13,6 +13,7 @@ pub mod analytic;
 pub mod bench;
 pub mod choice;
 pub mod control;
+pub mod deploy;
 pub mod math;
 pub mod model;
 pub mod record;

@@ -28,9 +28,40 @@ enum Command {
     Run {
         #[command(flatten)]
         run: RunArgs,
-        /// Pace the ticks to the wall clock and report missed deadlines.
+        /// Pace the ticks to the wall clock and report missed deadlines (with `--agents
+        /// processes`/`external`: never wait for a late agent, hold its last torques).
         #[arg(long)]
         realtime: bool,
+        #[command(flatten)]
+        deploy: DeployArgs,
+    },
+    /// One robot's controller as a process, talking to the plant and its graph neighbours over
+    /// Zenoh (what `run --agents processes` starts per robot; docs/deployment.md).
+    Agent {
+        scene: PathBuf,
+        /// The robot, 1-based.
+        #[arg(long)]
+        robot: usize,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// The run's id in the key expressions (the plant's `--run-id`).
+        #[arg(long, default_value = "comanip")]
+        run_id: String,
+        /// The plant's endpoint(s), e.g. tcp/192.168.1.10:7447.
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        connect: Vec<String>,
+        /// Endpoints to listen on (none by default).
+        #[arg(long)]
+        listen: Vec<String>,
+        /// Step as soon as the sensors arrive, on the messages in by then.
+        #[arg(long)]
+        realtime: bool,
+        /// Wait this long for the plant's first tick [s].
+        #[arg(long, default_value_t = 300.0)]
+        wait_plant_s: f64,
+        /// Exit when the plant is silent this long between two ticks [s].
+        #[arg(long, default_value_t = 10.0)]
+        plant_timeout_s: f64,
     },
     /// Run a scene in rapier and compare, every tick, its grasp wrenches with the analytic
     /// (Udwadia–Kalaba) ones at the same state and torques.
@@ -95,6 +126,64 @@ enum Command {
     },
 }
 
+/// Where `run`'s agents run.
+#[derive(Args)]
+struct DeployArgs {
+    /// `in_process` (default), `processes` (one `comanip agent` child per robot over Zenoh on
+    /// a Unix socket) or `external` (wait for agents started elsewhere, on `--listen`).
+    #[arg(long, value_enum, default_value_t = AgentsArg::InProcess)]
+    agents: AgentsArg,
+    /// `external`: the endpoints the plant listens on.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    listen: Vec<String>,
+    /// Endpoints the plant connects to (another Zenoh router).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// The run's id in the key expressions (default: `comanip` for `external`, unique for
+    /// `processes`).
+    #[arg(long)]
+    run_id: Option<String>,
+    /// Lock-step: an agent that does not answer a tick within this stops the run [ms].
+    #[arg(long, default_value_t = 100)]
+    agent_timeout_ms: u64,
+    /// `external`: how long to wait for every agent to join [s].
+    #[arg(long, default_value_t = 120.0)]
+    wait_agents_s: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[clap(rename_all = "snake_case")]
+enum AgentsArg {
+    InProcess,
+    Processes,
+    External,
+}
+
+impl DeployArgs {
+    fn agents(&self, realtime: bool) -> comanip::run::AgentsAt {
+        use comanip::deploy::plant::{Launch, PlantOptions};
+        let launch = match self.agents {
+            AgentsArg::InProcess => return comanip::run::AgentsAt::InProcess,
+            AgentsArg::Processes => Launch::Processes,
+            AgentsArg::External => Launch::External {
+                wait: std::time::Duration::from_secs_f64(self.wait_agents_s.max(0.0)),
+            },
+        };
+        let default = PlantOptions::processes();
+        comanip::run::AgentsAt::Processes(PlantOptions {
+            run_id: self.run_id.clone().unwrap_or(match launch {
+                Launch::Processes => default.run_id,
+                Launch::External { .. } => "comanip".into(),
+            }),
+            listen: self.listen.clone(),
+            connect: self.connect.clone(),
+            realtime,
+            timeout: std::time::Duration::from_millis(self.agent_timeout_ms),
+            launch,
+        })
+    }
+}
+
 /// What `run` and `compare` share.
 #[derive(Args)]
 struct RunArgs {
@@ -132,14 +221,49 @@ fn main() {
 fn real_main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+            // Zenoh's own session notes (open, close) only at warn: RUST_LOG=info shows them.
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,zenoh=warn,zenoh_transport=warn".into()),
         )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
     match cli.command {
-        Command::Compare { run } => run_command(run, false, true),
-        Command::Run { run, realtime } => run_command(run, realtime, false),
+        Command::Compare { run } => run_command(run, false, true, Default::default()),
+        Command::Run {
+            run,
+            realtime,
+            deploy,
+        } => {
+            let agents = deploy.agents(realtime);
+            run_command(run, realtime, false, agents)
+        }
+        Command::Agent {
+            scene,
+            robot,
+            set,
+            run_id,
+            connect,
+            listen,
+            realtime,
+            wait_plant_s,
+            plant_timeout_s,
+        } => {
+            let scene = Scene::load(&scene, &set)?;
+            let opts = comanip::deploy::agent::AgentOptions {
+                run_id,
+                connect,
+                listen,
+                realtime,
+                wait_plant: std::time::Duration::from_secs_f64(wait_plant_s.max(0.0)),
+                plant_timeout: std::time::Duration::from_secs_f64(plant_timeout_s.max(0.0)),
+            };
+            if robot == 0 {
+                bail!("--robot is 1-based: 1 to {}", scene.team.n);
+            }
+            comanip::deploy::agent::run_agent(&scene, comanip::team::RobotId(robot - 1), &opts)?;
+            Ok(())
+        }
         Command::Sweep {
             scene,
             set_grid,
@@ -273,7 +397,12 @@ fn sweep_on_ray(
     Ok(())
 }
 
-fn run_command(args: RunArgs, realtime: bool, compare: bool) -> anyhow::Result<()> {
+fn run_command(
+    args: RunArgs,
+    realtime: bool,
+    compare: bool,
+    agents: comanip::run::AgentsAt,
+) -> anyhow::Result<()> {
     let RunArgs {
         scene,
         out,
@@ -298,6 +427,7 @@ fn run_command(args: RunArgs, realtime: bool, compare: bool) -> anyhow::Result<(
         progress: std::io::stderr().is_terminal(),
         stop: Some(stop),
         compare,
+        agents,
     };
     tracing::info!(
         "running {} ({} robots, {} s) into {}",

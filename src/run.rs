@@ -27,6 +27,9 @@ use crate::sim::{Simulation, TickReport, health};
 pub enum RunError {
     #[error(transparent)]
     Scene(#[from] SceneError),
+    /// The agents in their own processes could not be started.
+    #[error(transparent)]
+    Agents(#[from] crate::sim::host::HostError),
     #[error(transparent)]
     Record(#[from] RecordError),
     /// (The source is part of the message, not a chained cause, so it is printed once.)
@@ -46,6 +49,34 @@ pub struct RunOptions {
     /// Evaluate the analytic (Udwadia–Kalaba) grasp wrenches at every tick and compare
     /// (`comanip compare`).
     pub compare: bool,
+    /// Where the agents run.
+    pub agents: AgentsAt,
+}
+
+/// Where the agents run (`--agents`).
+#[derive(Clone, Debug, Default)]
+pub enum AgentsAt {
+    /// Beside the world, stepped in turn, the in-memory bus between them.
+    #[default]
+    InProcess,
+    /// Each in its own process over Zenoh (`processes` or `external`).
+    Processes(crate::deploy::plant::PlantOptions),
+}
+
+/// The scene's simulation with its agents where `opts` says.
+fn simulation(scene: &Scene, opts: &RunOptions) -> Result<Simulation, RunError> {
+    match &opts.agents {
+        AgentsAt::InProcess => Ok(Simulation::new(scene, opts.compare)?),
+        AgentsAt::Processes(plant) => Simulation::with_host(scene, opts.compare, |agents, _bus| {
+            let telemetry = agents.iter().map(|a| a.telemetry()).collect();
+            let host = crate::deploy::plant::ProcessHost::start(scene, plant, telemetry)?;
+            Ok(Box::new(host) as Box<dyn crate::sim::host::AgentHost>)
+        })
+        .map_err(|e| match e {
+            crate::sim::SimError::Scene(e) => RunError::Scene(e),
+            crate::sim::SimError::Host(e) => RunError::Agents(e),
+        }),
+    }
 }
 
 fn io_error(p: &Path) -> impl FnOnce(std::io::Error) -> RunError {
@@ -253,7 +284,7 @@ pub fn run_with_sinks(
     opts: &RunOptions,
     extra: Vec<Box<dyn Sink>>,
 ) -> Result<Summary, RunError> {
-    let mut sim = Simulation::new(scene, opts.compare)?;
+    let mut sim = simulation(scene, opts)?;
     let mut recorder = Recorder::new(scene, &sim, outputs, extra)?;
     let mut summary = SummaryBuilder::new(scene, &sim.world);
     let ticks = scene.ticks();
@@ -310,6 +341,7 @@ pub fn run_with_sinks(
     }
     bar.finish_and_clear();
     let wall_time_s = wall0.elapsed().as_secs_f64();
+    sim.host.finish();
     recorder.close(&mut end);
     let ending = Ending {
         status: end.status,

@@ -94,7 +94,9 @@ mod tests {
             .collect();
         assert!(forward.iter().eq(backward.iter().rev()));
         for (from, to) in [(1, 2), (2, 1), (0, 3)] {
-            let lost = (0..10_000).filter(|&k| message_lost(5, from, to, k, p)).count();
+            let lost = (0..10_000)
+                .filter(|&k| message_lost(5, from, to, k, p))
+                .count();
             let f = lost as f64 / 1e4;
             println!("{from} → {to}: {f:.4} lost (p = {p})");
             assert!((f - p).abs() < 0.02);

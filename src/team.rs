@@ -12,7 +12,9 @@ use crate::math::{Iso3, Mat3, Vec3, Vec6, stack};
 use crate::model::Model;
 
 /// Index of a robot in the team (0-based; the paper's robot `id.0 + 1`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub struct RobotId(pub usize);
 
 /// A plain index is a robot's id (tests and loops over `0..n`).
@@ -26,7 +28,7 @@ impl From<usize> for RobotId {
 pub type Chi = [Vec6; 3];
 
 /// A robot's own measurements at one tick.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct LocalSensors {
     pub tick: u64,
     /// Time of the tick [s].
@@ -42,7 +44,7 @@ pub struct LocalSensors {
 
 /// One broadcast: exactly what the paper exchanges (DESIGN.md §4). Fields a controller does
 /// not produce stay `None`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Message {
     /// The sender: the bus stamps it (`control::Bus::exchange`), so
     /// what an agent writes here is not trusted.

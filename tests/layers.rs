@@ -9,7 +9,7 @@ mod common;
 
 /// The layers, lowest first: a module may use only modules of lower layers (and its own
 /// folder). Siblings in one layer do not use each other.
-const LAYERS: [&[&str]; 10] = [
+const LAYERS: [&[&str]; 11] = [
     &["math", "choice", "seeds"],
     &["model"],
     &["team"],
@@ -17,6 +17,7 @@ const LAYERS: [&[&str]; 10] = [
     &["scene"],
     &["setup"],
     &["sim"],
+    &["deploy"],
     &["record"],
     &["run"],
     &["bench", "sweep"],

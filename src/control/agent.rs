@@ -21,7 +21,7 @@ pub struct AgentOutput {
 }
 
 /// What an agent estimated at its last step, for plots and tests only (never fed back).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Telemetry {
     /// ^iĥ_h at Σ_h [N; N·m].
     pub human_wrench: Option<Vec6>,
@@ -42,7 +42,7 @@ pub struct Telemetry {
 /// The task-space terms of the adaptive law (45)–(46) at one tick, world, at Σ_h; wrenches
 /// [N; N·m], velocities [m/s; rad/s]. Recorded so that a misbehaving loop can be read term by
 /// term.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct LawTerms {
     /// s_i = ρ_i − ẋ_i (43).
     pub s: Vec6,

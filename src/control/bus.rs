@@ -7,8 +7,8 @@
 use std::collections::VecDeque;
 
 use super::agent::Message;
-use crate::seeds::message_lost;
 use super::graph::{Graph, RobotId};
+use crate::seeds::message_lost;
 
 pub struct Bus {
     graph: Graph,

@@ -137,7 +137,7 @@ impl SharedControlGains {
 }
 
 /// What the layer exposes for plots.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SharedControlTelemetry {
     /// π̂_h and the human regressor's a-priori error ‖e‖ [N].
     pub pi_hat: [f64; 9],

@@ -88,6 +88,10 @@ pub struct Scene {
     /// The file the scene came from, for messages (not a TOML key).
     #[serde(skip)]
     pub source: String,
+    /// The `--set` overrides it was read with, in order (not a TOML key): an agent in its own
+    /// process reads the same file with the same overrides.
+    #[serde(skip)]
+    pub overrides: Vec<String>,
 }
 
 impl Default for Scene {
@@ -106,6 +110,7 @@ impl Default for Scene {
             trajectory: TrajectorySpec::default(),
             base_dir: PathBuf::from("."),
             source: "<defaults>".into(),
+            overrides: vec![],
         }
     }
 }
@@ -453,6 +458,7 @@ impl Scene {
             })?;
         scene.base_dir = base_dir;
         scene.source = file.to_owned();
+        scene.overrides = overrides.to_vec();
         scene.gains.leader.apply_shorthands();
         validate::validate(&scene)?;
         Ok(scene)

@@ -71,6 +71,31 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
     })
 }
 
+/// Robot `robot`'s agent and belief alone, exactly as [`build`] makes them for the whole team
+/// (an agent in its own process builds itself with this; no world is built).
+pub fn agent_of(
+    scene: &Scene,
+    robot: RobotId,
+) -> Result<(Box<dyn Agent>, crate::control::agent::Belief), SceneError> {
+    if robot.0 >= scene.team.n {
+        return Err(SceneError::new(
+            &scene.source,
+            "team.n",
+            format!("robot {} is not in a team of {}", robot.0 + 1, scene.team.n),
+        ));
+    }
+    let (team, initial) = team(scene)?;
+    let leader = scene.leader();
+    let graph = graph(scene, leader)?;
+    let belief = belief::beliefs(scene, &team, &initial, &graph, leader).swap_remove(robot.0);
+    let agent = belief::agent(
+        &belief::agent_params(scene),
+        belief.clone(),
+        belief::oracle(scene),
+    );
+    Ok((agent, belief))
+}
+
 /// Every refusal [`build`] can give, without building the world and the agents: the URDF
 /// fits the scene, every grasp is reachable, the graph is connected and its observer stable.
 pub fn check(scene: &Scene) -> Result<(), SceneError> {

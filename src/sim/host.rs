@@ -29,8 +29,58 @@ pub trait AgentHost: Send {
     /// Messages delivered along the graph so far, and lost (`graph.loss_probability`).
     fn message_counts(&self) -> (u64, u64);
 
+    /// Per robot, how its link to the plant and its neighbours went (agents in their own
+    /// processes only).
+    fn transport(&self) -> Option<Vec<TransportStats>> {
+        None
+    }
+
     /// The run is over (completed, failed or interrupted): let the agents go.
     fn finish(&mut self) {}
+}
+
+/// One robot's link, over a run with agents in their own processes (`summary.json`'s
+/// `transport`).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct TransportStats {
+    /// The robot, 1-based.
+    pub robot: usize,
+    /// Time from the plant publishing a tick's sensors to its receiving the robot's torques
+    /// for that tick [µs]: median, 99th percentile, maximum.
+    pub torque_latency_p50_us: f64,
+    pub torque_latency_p99_us: f64,
+    pub torque_latency_max_us: f64,
+    /// Real time: ticks at which its torques were not in within half a tick, so the last
+    /// ones were applied again (zero-order hold).
+    pub ticks_held: u64,
+    /// Neighbour messages it stepped on; dropped by the loss draw; (real time) not yet
+    /// arrived when the in-process bus would have delivered them; refused (not parsing, or
+    /// claiming another sender than their key's robot).
+    pub messages_delivered: u64,
+    pub messages_lost: u64,
+    pub messages_late: u64,
+    pub messages_refused: u64,
+    /// Replies to the plant that did not parse.
+    pub replies_refused: u64,
+}
+
+impl TransportStats {
+    /// The latency figures of `samples_us` (the rest zero).
+    pub fn latencies(samples_us: &[f64]) -> TransportStats {
+        let mut v = samples_us.to_vec();
+        v.sort_by(f64::total_cmp);
+        let pct = |p: f64| {
+            v.get(((v.len() as f64 - 1.0) * p).round() as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        TransportStats {
+            torque_latency_p50_us: pct(0.5),
+            torque_latency_p99_us: pct(0.99),
+            torque_latency_max_us: v.last().copied().unwrap_or(0.0),
+            ..TransportStats::default()
+        }
+    }
 }
 
 /// The agents in this process, with the bus between them.

@@ -28,7 +28,6 @@ use nalgebra::DVector;
 
 use crate::analytic::integrator::AnalyticSim;
 use crate::control::agent::{Agent, LawTerms, Telemetry};
-use host::{AgentHost, HostError, InProcess};
 use crate::control::bus::Bus;
 use crate::control::trajectory_observer::chi_error;
 use crate::math::{Vec3, Vec6};
@@ -37,6 +36,7 @@ use crate::setup;
 use crate::team::RobotId;
 use crate::world::World;
 use compare::{CompareTick, Comparison};
+use host::{AgentHost, HostError, InProcess};
 
 /// The tick's phases, in order, each timed (`summary.json`'s `phase_us_per_tick`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

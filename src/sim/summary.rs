@@ -99,6 +99,8 @@ pub struct Summary {
     /// Messages the bus delivered along the graph, and lost (`graph.loss_probability`).
     pub messages_delivered: u64,
     pub messages_lost: u64,
+    /// Agents in their own processes (`--agents processes` or `external`): each robot's link.
+    pub transport: Option<Vec<crate::sim::host::TransportStats>>,
     /// Worst robot, mean of ‖^iĥ_h − h_h‖ over the last simulated second [N].
     pub human_wrench_est_error_final_N: Option<f64>,
     /// First time after which every robot's ‖^iĥ_h − h_h‖ stays within the band (null: never).
@@ -553,6 +555,7 @@ impl SummaryBuilder {
             velocity_limit_ticks: self.velocity_limit_ticks.clone(),
             messages_delivered: sim.host.message_counts().0,
             messages_lost: sim.host.message_counts().1,
+            transport: sim.host.transport(),
             human_wrench_est_error_final_N: est.final_worst(0),
             human_wrench_est_settle_s: match est.last_violation {
                 None => Some(0.0),

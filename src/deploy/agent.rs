@@ -1,0 +1,288 @@
+//! One robot's controller as a process (`comanip agent`): it builds exactly the agent the
+//! in-process run builds for its robot (same belief, same seeds, `setup::agent_of`), hears its
+//! own sensors and its graph neighbours' messages only, and answers each tick with its torques.
+//!
+//! Lock-step (the default): it steps tick k once it has every neighbour message that the
+//! in-process bus would deliver at tick k — those sent at k − 1 − `graph.delay_ticks`, but for
+//! the ones the loss draw drops ([`message_lost`]) — in sender order, so that the run is the
+//! in-process run exactly. Real time (`--realtime`): it steps as soon as its sensors arrive,
+//! on whatever messages have come in since its last step (aged by their send tick in the law).
+
+use std::collections::BTreeMap;
+use std::sync::mpsc::{RecvTimeoutError, channel};
+use std::time::Duration;
+
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use super::{Keys, LinkCounts, Reply, ToAgent, config, decode, encode, fingerprint};
+use crate::scene::Scene;
+use crate::seeds::message_lost;
+use crate::team::{LocalSensors, Message, RobotId};
+
+/// The agent process's settings.
+#[derive(Clone, Debug)]
+pub struct AgentOptions {
+    pub run_id: String,
+    /// The plant's (or a router's) endpoints.
+    pub connect: Vec<String>,
+    /// Endpoints this agent listens on (none by default: it reaches the others through them).
+    pub listen: Vec<String>,
+    pub realtime: bool,
+    /// How long it waits for the plant's first sensors (the plant starts the run once every
+    /// robot's agent has joined).
+    pub wait_plant: Duration,
+    /// How long it waits for the plant between two ticks.
+    pub plant_timeout: Duration,
+}
+
+enum Event {
+    ToAgent(Result<ToAgent, String>),
+    Message(RobotId, Box<Result<Message, String>>),
+    PlantLeft,
+}
+
+/// An agent process's failure, for its exit message.
+#[derive(Debug, thiserror::Error)]
+#[error("robot {robot}'s agent: {message}")]
+pub struct AgentError {
+    pub robot: usize,
+    pub message: String,
+}
+
+/// Runs robot `robot`'s agent until the plant ends the run (`Ok`) or goes away (`Err`).
+pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(), AgentError> {
+    let fail = |message: String| AgentError {
+        robot: robot.0 + 1,
+        message,
+    };
+    let zerr = |what: &'static str| move |e: zenoh::Error| fail(format!("zenoh: {what}: {e}"));
+    let (mut agent, belief) =
+        crate::setup::agent_of(scene, robot).map_err(|e| fail(e.to_string()))?;
+    let keys = Keys {
+        run: opts.run_id.clone(),
+    };
+    let session = zenoh::open(config("client", &opts.listen, &opts.connect).map_err(fail)?)
+        .wait()
+        .map_err(zerr("connecting to the plant"))?;
+    let (tx, rx) = channel();
+    let mut subscribers = vec![];
+    let t = tx.clone();
+    subscribers.push(
+        session
+            .declare_subscriber(keys.sensors(robot))
+            .callback(move |s| {
+                let _ = t.send(Event::ToAgent(decode(&s.payload().to_bytes(), "sensors")));
+            })
+            .wait()
+            .map_err(zerr("subscribing to its sensors"))?,
+    );
+    for &j in &belief.neighbours {
+        let t = tx.clone();
+        subscribers.push(
+            session
+                .declare_subscriber(keys.message(j))
+                .callback(move |s| {
+                    let m = decode(&s.payload().to_bytes(), "message");
+                    let _ = t.send(Event::Message(j, Box::new(m)));
+                })
+                .wait()
+                .map_err(zerr("subscribing to a neighbour"))?,
+        );
+    }
+    subscribers.push(
+        session
+            .liveliness()
+            .declare_subscriber(keys.plant())
+            .callback(move |s| {
+                if s.kind() == SampleKind::Delete {
+                    let _ = tx.send(Event::PlantLeft);
+                }
+            })
+            .wait()
+            .map_err(zerr("watching the plant"))?,
+    );
+    let publisher = |key: String| {
+        session
+            .declare_publisher(key)
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait()
+    };
+    let torques = publisher(keys.torques(robot)).map_err(zerr("publishing its torques"))?;
+    let message = publisher(keys.message(robot)).map_err(zerr("publishing its message"))?;
+    // Declared last: when the plant sees it, every subscription above is in place.
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(robot))
+        .wait()
+        .map_err(zerr("declaring itself"))?;
+    let mut inbox = Inbox::new(scene, robot, &belief.neighbours, opts.realtime);
+    let fp = fingerprint(scene);
+    let mut pending: Option<LocalSensors> = None;
+    let mut started = false;
+    loop {
+        let wait = if started {
+            opts.plant_timeout
+        } else {
+            opts.wait_plant
+        };
+        let event = match rx.recv_timeout(wait) {
+            Ok(e) => e,
+            Err(RecvTimeoutError::Timeout) => {
+                return Err(fail(format!(
+                    "no word from the plant of run `{}` for {:.0} s; exiting",
+                    keys.run,
+                    wait.as_secs_f64()
+                )));
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(fail("its subscribers closed".into()));
+            }
+        };
+        match event {
+            Event::ToAgent(Ok(ToAgent::Sensors(s))) => {
+                started = true;
+                pending = Some(s);
+            }
+            Event::ToAgent(Ok(ToAgent::End)) => return Ok(()),
+            Event::ToAgent(Err(e)) => tracing::warn!("robot {}: refused {e}", robot.0 + 1),
+            Event::Message(j, m) => inbox.receive(j, *m),
+            Event::PlantLeft => {
+                return Err(fail(format!(
+                    "the plant of run `{}` left; exiting",
+                    keys.run
+                )));
+            }
+        }
+        let Some(s) = pending.as_ref() else {
+            continue;
+        };
+        let Some(messages) = inbox.take_for(s.tick) else {
+            continue; // a neighbour's message of this tick is still on its way
+        };
+        let out = agent.step(s, &messages);
+        message
+            .put(encode(&out.message))
+            .wait()
+            .map_err(zerr("sending its message"))?;
+        let reply = Reply {
+            tick: s.tick,
+            torques: out.torques.as_slice().to_vec(),
+            telemetry: agent.telemetry(),
+            counts: inbox.counts,
+            fingerprint: fp,
+        };
+        torques
+            .put(encode(&reply))
+            .wait()
+            .map_err(zerr("sending its torques"))?;
+        pending = None;
+    }
+}
+
+/// The neighbours' messages, kept until the tick that reads them.
+struct Inbox {
+    me: RobotId,
+    /// Sorted: the in-process bus delivers in sender order.
+    neighbours: Vec<RobotId>,
+    delay: u64,
+    loss: f64,
+    seed: u64,
+    realtime: bool,
+    /// (sent tick, sender) → message.
+    held: BTreeMap<(u64, RobotId), Message>,
+    /// The newest sending tick heard from each neighbour (real time: what is late).
+    newest: BTreeMap<RobotId, u64>,
+    counts: LinkCounts,
+}
+
+impl Inbox {
+    fn new(scene: &Scene, me: RobotId, neighbours: &[RobotId], realtime: bool) -> Inbox {
+        let mut neighbours = neighbours.to_vec();
+        neighbours.sort();
+        Inbox {
+            me,
+            neighbours,
+            delay: scene.graph.delay_ticks as u64,
+            loss: scene.graph.loss_probability,
+            seed: scene.seed,
+            realtime,
+            held: BTreeMap::new(),
+            newest: BTreeMap::new(),
+            counts: LinkCounts::default(),
+        }
+    }
+
+    /// A message from neighbour `from`: refused if it does not parse or names another sender,
+    /// dropped if the loss draw says so.
+    fn receive(&mut self, from: RobotId, m: Result<Message, String>) {
+        match m {
+            Ok(m) if m.from == from => {
+                let newest = self.newest.entry(from).or_insert(m.sent_tick);
+                *newest = (*newest).max(m.sent_tick);
+                if message_lost(self.seed, from.0, self.me.0, m.sent_tick, self.loss) {
+                    self.counts.lost += 1;
+                } else {
+                    self.held.insert((m.sent_tick, from), m);
+                }
+            }
+            Ok(m) => {
+                self.counts.refused += 1;
+                tracing::warn!(
+                    "robot {}: refused a message on robot {}'s key that claims to come from robot {}",
+                    self.me.0 + 1,
+                    from.0 + 1,
+                    m.from.0 + 1
+                );
+            }
+            Err(e) => {
+                self.counts.refused += 1;
+                tracing::warn!(
+                    "robot {}: refused {e} from robot {}",
+                    self.me.0 + 1,
+                    from.0 + 1
+                );
+            }
+        }
+    }
+
+    /// The inbox of `tick`, or `None` (lock-step) while one of its messages is missing.
+    fn take_for(&mut self, tick: u64) -> Option<Vec<Message>> {
+        // What the in-process bus delivers at `tick`: the messages sent at tick − 1 − delay.
+        let due = tick.checked_sub(1 + self.delay);
+        if self.realtime {
+            if let Some(t) = due {
+                let late = self.neighbours.iter().filter(|&&j| {
+                    self.newest.get(&j).is_none_or(|&s| s < t)
+                        && !message_lost(self.seed, j.0, self.me.0, t, self.loss)
+                });
+                self.counts.late += late.count() as u64;
+            }
+            let all: Vec<Message> = std::mem::take(&mut self.held).into_values().collect();
+            self.counts.delivered += all.len() as u64;
+            return Some(all);
+        }
+        let Some(t) = due else {
+            return Some(vec![]);
+        };
+        let expected = |j: &RobotId| !message_lost(self.seed, j.0, self.me.0, t, self.loss);
+        if !self
+            .neighbours
+            .iter()
+            .filter(|j| expected(j))
+            .all(|&j| self.held.contains_key(&(t, j)))
+        {
+            return None;
+        }
+        let messages: Vec<Message> = self
+            .neighbours
+            .iter()
+            .filter_map(|&j| self.held.remove(&(t, j)))
+            .collect();
+        self.held.retain(|&(s, _), _| s > t);
+        self.counts.delivered += messages.len() as u64;
+        Some(messages)
+    }
+}
