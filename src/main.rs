@@ -62,6 +62,9 @@ enum Command {
         /// Exit when the plant is silent this long between two ticks [s].
         #[arg(long, default_value_t = 10.0)]
         plant_timeout_s: f64,
+        /// Set by `run --agents processes`: the plant's process id (exit when it is gone).
+        #[arg(long, hide = true)]
+        parent_pid: Option<u32>,
     },
     /// Run a scene in rapier and compare, every tick, its grasp wrenches with the analytic
     /// (Udwadia–Kalaba) ones at the same state and torques.
@@ -248,6 +251,7 @@ fn real_main() -> anyhow::Result<()> {
             realtime,
             wait_plant_s,
             plant_timeout_s,
+            parent_pid,
         } => {
             let scene = Scene::load(&scene, &set)?;
             let opts = comanip::deploy::agent::AgentOptions {
@@ -257,6 +261,7 @@ fn real_main() -> anyhow::Result<()> {
                 realtime,
                 wait_plant: std::time::Duration::from_secs_f64(wait_plant_s.max(0.0)),
                 plant_timeout: std::time::Duration::from_secs_f64(plant_timeout_s.max(0.0)),
+                parent: parent_pid,
             };
             if robot == 0 {
                 bail!("--robot is 1-based: 1 to {}", scene.team.n);

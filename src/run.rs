@@ -199,6 +199,14 @@ fn record(
     names: &[String],
 ) -> Result<(), String> {
     let world = &sim.world;
+    if row.values.len() != names.len() {
+        return Err(format!(
+            "internal: {} signals at tick {} for {} columns",
+            row.values.len(),
+            world.tick,
+            names.len()
+        ));
+    }
     if let Some(k) = row.values.iter().position(|v| !v.is_finite()) {
         return Err(match &report.step_error {
             Some(e) => e.clone(),

@@ -35,6 +35,9 @@ pub struct AgentOptions {
     pub wait_plant: Duration,
     /// How long it waits for the plant between two ticks.
     pub plant_timeout: Duration,
+    /// Spawned by the plant (`run --agents processes`): the plant's process id; the agent
+    /// exits as soon as it is no longer its parent.
+    pub parent: Option<u32>,
 }
 
 enum Event {
@@ -128,18 +131,19 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
         } else {
             opts.wait_plant
         };
-        let event = match rx.recv_timeout(wait) {
+        let event = match next_event(&rx, wait, opts.parent) {
             Ok(e) => e,
-            Err(RecvTimeoutError::Timeout) => {
+            Err(Silence::Timeout) => {
                 return Err(fail(format!(
                     "no word from the plant of run `{}` for {:.0} s; exiting",
                     keys.run,
                     wait.as_secs_f64()
                 )));
             }
-            Err(RecvTimeoutError::Disconnected) => {
-                return Err(fail("its subscribers closed".into()));
+            Err(Silence::Orphaned(p)) => {
+                return Err(fail(format!("its plant (process {p}) is gone; exiting")));
             }
+            Err(Silence::Closed) => return Err(fail("its subscribers closed".into())),
         };
         match event {
             Event::ToAgent(Ok(ToAgent::Sensors(s))) => {
@@ -179,6 +183,40 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
             .wait()
             .map_err(zerr("sending its torques"))?;
         pending = None;
+    }
+}
+
+/// Why no event came.
+enum Silence {
+    Timeout,
+    /// The plant that spawned it is no longer its parent (it died).
+    Orphaned(u32),
+    Closed,
+}
+
+/// The next event within `wait`, checking every 50 ms that the plant that spawned this agent
+/// is still its parent.
+fn next_event(
+    rx: &std::sync::mpsc::Receiver<Event>,
+    wait: Duration,
+    parent: Option<u32>,
+) -> Result<Event, Silence> {
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(p) = parent
+            && std::os::unix::process::parent_id() != p
+        {
+            return Err(Silence::Orphaned(p));
+        }
+        let left = wait.saturating_sub(start.elapsed());
+        if left.is_zero() {
+            return Err(Silence::Timeout);
+        }
+        match rx.recv_timeout(left.min(Duration::from_millis(50))) {
+            Ok(e) => return Ok(e),
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => return Err(Silence::Closed),
+        }
     }
 }
 

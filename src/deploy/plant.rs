@@ -237,7 +237,8 @@ impl ProcessHost {
                 .arg(&scene.source)
                 .args(["--robot", &(i + 1).to_string()])
                 .args(["--run-id", &self.keys.run])
-                .args(["--connect", endpoint]);
+                .args(["--connect", endpoint])
+                .args(["--parent-pid", &std::process::id().to_string()]);
             for o in &scene.overrides {
                 cmd.arg("--set").arg(o);
             }
@@ -456,7 +457,7 @@ impl AgentHost for ProcessHost {
         for p in &self.sensors {
             let _ = p.put(encode(&ToAgent::End)).wait();
         }
-        let deadline = Instant::now() + Duration::from_secs(2);
+        let deadline = Instant::now() + Duration::from_millis(300);
         while Instant::now() < deadline
             && self
                 .children

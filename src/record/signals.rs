@@ -41,7 +41,13 @@ impl TickExtras {
         self.human_est.clone_from(&e.human_est);
         self.internal_true.clone_from(&e.internal_true);
         self.chi_est_parts.clone_from(&e.chi_parts);
-        self.law.clone_from(&e.law);
+        // The columns are fixed at the start: a robot that has not answered yet (an agent in
+        // its own process, in real time) keeps its previous terms.
+        for (old, new) in self.law.iter_mut().zip(&e.law) {
+            if new.is_some() {
+                *old = *new;
+            }
+        }
         if let (Some(l), Some(chi)) = (&e.leader.leader, e.leader.chi_v) {
             self.leader = Some((l.clone(), r.seen.pi_true, chi[0]));
         }
