@@ -66,9 +66,10 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
     let keys = Keys {
         run: opts.run_id.clone(),
     };
-    let session = zenoh::open(config("client", &opts.listen, &opts.connect).map_err(fail)?)
-        .wait()
-        .map_err(zerr("connecting to the plant"))?;
+    let session =
+        zenoh::open(config("client", &opts.listen, &opts.connect, opts.wait_plant).map_err(fail)?)
+            .wait()
+            .map_err(zerr("connecting to the plant"))?;
     let (tx, rx) = channel();
     let mut subscribers = vec![];
     let t = tx.clone();
@@ -322,5 +323,98 @@ impl Inbox {
         self.held.retain(|&(s, _), _| s > t);
         self.counts.delivered += messages.len() as u64;
         Some(messages)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Iso3, Vec6};
+
+    fn msg(from: usize, tick: u64) -> Message {
+        Message {
+            from: RobotId(from),
+            sent_tick: tick,
+            pose: Iso3::identity(),
+            twist: Vec6::zeros(),
+            human_wrench: None,
+            chi_v: None,
+            chi_valid_tick: tick,
+        }
+    }
+
+    fn inbox(delay: usize, loss: f64, realtime: bool) -> Inbox {
+        let mut scene = Scene::default();
+        scene.graph.delay_ticks = delay;
+        scene.graph.loss_probability = loss;
+        Inbox::new(&scene, RobotId(1), &[RobotId(2), RobotId(0)], realtime)
+    }
+
+    /// A message that does not parse, or that names another sender than its key's robot, is
+    /// refused and counted; the tick it was for still waits for the real one.
+    #[test]
+    fn forged_and_garbled_messages_are_refused() {
+        let mut b = inbox(0, 0.0, false);
+        b.receive(RobotId(0), Ok(msg(2, 0))); // on robot 1's key, claiming robot 3
+        b.receive(RobotId(2), Err("a message that does not parse".into()));
+        assert_eq!(b.counts.refused, 2);
+        assert!(
+            b.take_for(1).is_none(),
+            "tick 1 still needs both neighbours' tick-0 messages"
+        );
+        b.receive(RobotId(2), Ok(msg(2, 0)));
+        b.receive(RobotId(0), Ok(msg(0, 0)));
+        let got = b.take_for(1).expect("both are in");
+        let from: Vec<usize> = got.iter().map(|m| m.from.0).collect();
+        assert_eq!(from, vec![0, 2], "in sender order, as the bus delivers");
+        assert_eq!(b.counts.delivered, 2);
+    }
+
+    /// Lock-step with a delay: tick k reads the messages sent at k − 1 − d, and nothing before
+    /// tick 1 + d; a message the loss draw drops is not waited for.
+    #[test]
+    fn lock_step_reads_the_messages_the_bus_would_deliver() {
+        let mut b = inbox(2, 0.0, false);
+        assert_eq!(b.take_for(0).map(|v| v.len()), Some(0));
+        assert_eq!(b.take_for(2).map(|v| v.len()), Some(0));
+        b.receive(RobotId(0), Ok(msg(0, 0)));
+        assert!(b.take_for(3).is_none());
+        b.receive(RobotId(2), Ok(msg(2, 0)));
+        assert_eq!(b.take_for(3).map(|v| v.len()), Some(2));
+        // With losses: the ticks at which robot 1's message to robot 2 is dropped need only
+        // robot 3's.
+        let mut b = inbox(0, 0.5, false);
+        let t = (0..100)
+            .find(|&t| message_lost(b.seed, 0, 1, t, 0.5) && !message_lost(b.seed, 2, 1, t, 0.5))
+            .unwrap();
+        b.receive(RobotId(0), Ok(msg(0, t)));
+        assert_eq!(b.counts.lost, 1);
+        b.receive(RobotId(2), Ok(msg(2, t)));
+        assert_eq!(b.take_for(t + 1).map(|v| v.len()), Some(1));
+    }
+
+    /// Real time: the agent steps on whatever came in, and counts a neighbour whose due
+    /// message had not arrived as late.
+    #[test]
+    fn real_time_takes_what_came_and_counts_the_late() {
+        let mut b = inbox(0, 0.0, true);
+        b.receive(RobotId(0), Ok(msg(0, 4)));
+        let got = b.take_for(5).unwrap();
+        assert_eq!(got.len(), 1);
+        assert_eq!(
+            b.counts.late, 1,
+            "robot 3's tick-4 message was due at tick 5"
+        );
+        assert_eq!(b.take_for(6).unwrap().len(), 0);
+        assert_eq!(b.counts.late, 3);
+    }
+
+    #[test]
+    fn keys_name_their_robot() {
+        let k = Keys { run: "r1".into() };
+        assert_eq!(k.torques(RobotId(2)), "comanip/r1/robot/3/torques");
+        assert_eq!(k.robot_of(&k.message(RobotId(0))), Some(RobotId(0)));
+        assert_eq!(k.robot_of("comanip/r2/robot/1/message"), None);
+        assert_eq!(k.robot_of("comanip/r1/robot/0/message"), None);
     }
 }

@@ -101,15 +101,30 @@ impl Keys {
 
 /// A Zenoh session's configuration: `mode` (`router` for the plant, `client` for an agent),
 /// its listen and connect endpoints, no multicast scouting (only the endpoints given are
-/// used: nothing leaves the machine unless an endpoint says so).
-pub fn config(mode: &str, listen: &[String], connect: &[String]) -> Result<zenoh::Config, String> {
+/// used: nothing leaves the machine unless an endpoint says so). A client keeps trying its
+/// endpoints for `connect_wait` (an agent may start before its plant).
+pub fn config(
+    mode: &str,
+    listen: &[String],
+    connect: &[String],
+    connect_wait: std::time::Duration,
+) -> Result<zenoh::Config, String> {
     let mut c = zenoh::Config::default();
     let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+    let wait_ms = connect_wait.as_millis().min(i64::MAX as u128);
     for (key, value) in [
         ("mode", format!("\"{mode}\"")),
         ("scouting/multicast/enabled", "false".into()),
         ("listen/endpoints", json(listen)),
         ("connect/endpoints", json(connect)),
+        (
+            "connect/timeout_ms",
+            format!("{{ router: -1, peer: -1, client: {wait_ms} }}"),
+        ),
+        (
+            "connect/retry",
+            "{ period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2 }".into(),
+        ),
     ] {
         c.insert_json5(key, &value)
             .map_err(|e| format!("zenoh configuration `{key}` = {value}: {e}"))?;

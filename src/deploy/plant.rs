@@ -126,9 +126,11 @@ impl ProcessHost {
             }
             Launch::External { .. } => (None, opts.listen.clone()),
         };
-        let session = zenoh::open(config("router", &listen, &opts.connect).map_err(HostError)?)
-            .wait()
-            .map_err(zenoh_error("opening the plant's router"))?;
+        let session = zenoh::open(
+            config("router", &listen, &opts.connect, Duration::ZERO).map_err(HostError)?,
+        )
+        .wait()
+        .map_err(zenoh_error("opening the plant's router"))?;
         let (tx, events) = channel();
         let mut subscribers = vec![];
         let (k, t) = (keys.clone(), tx.clone());
