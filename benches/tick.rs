@@ -3,5 +3,12 @@
 
 fn main() -> anyhow::Result<()> {
     let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper.toml");
-    comanip::bench::run_bench(&scene, 5.0, &[3, 6, 12], true, &[])
+    comanip::bench::run_bench(
+        &scene,
+        5.0,
+        &[3, 6, 12],
+        true,
+        &[],
+        comanip::bench::BenchAgents::InProcess,
+    )
 }

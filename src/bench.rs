@@ -8,13 +8,28 @@ use crate::record::Outputs;
 use crate::run::{RunOptions, run};
 use crate::scene::Scene;
 
+/// What `bench` measures the closed loop with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BenchAgents {
+    /// All agents in this process (the phases' table).
+    #[default]
+    InProcess,
+    /// One `comanip agent` process per robot over Zenoh, lock-step (ticks per second and the
+    /// transport's share of the tick).
+    Processes,
+}
+
 pub fn run_bench(
     scene: &Path,
     seconds: f64,
     teams: &[usize],
     record: bool,
     set: &[String],
+    agents: BenchAgents,
 ) -> anyhow::Result<()> {
+    if agents == BenchAgents::Processes {
+        return bench_processes(scene, seconds, teams, record, set);
+    }
     crate::outln!(
         "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9}",
         "N",
@@ -31,31 +46,10 @@ pub fn run_bench(
         "rrd MB"
     );
     for &n in teams {
-        let mut s = set.to_vec();
-        s.push(format!("team.n={n}"));
-        // NOTE: the 5 kg object is scaled to 5·N/3 kg for N > 3 (the probe's setting): with a
-        // light object and many grasps rapier's PGS diverges (docs/limits.md).
-        // NOTE: and the graph is complete: the study's gains (tuned on the paper's line of 3)
-        // diverge within 0.7 s on a line of 6 or 12 robots, where the consensus and the relay
-        // take 5–11 hops (measured; docs/limits.md), and a bench must run to its end.
-        if n > 3 {
-            s.push(format!("object.mass_kg={}", 5.0 * n as f64 / 3.0));
-            s.push("graph.topology=\"complete\"".into());
-        }
-        s.push(format!("duration_s={seconds}"));
-        s.push(format!("record.rrd={record}"));
-        s.push(format!("record.metrics={record}"));
-        let scene = Scene::load(scene, &s)?;
+        let scene = bench_scene(scene, n, seconds, record, set)?;
         let dir = tempdir(n)?;
         let outputs = Outputs::new(&dir, record, record);
-        let summary = run(&scene, &outputs, &RunOptions::default())?;
-        if summary.status != crate::run::RunStatus::Completed {
-            anyhow::bail!(
-                "N = {n}: run {}: {}",
-                summary.status,
-                summary.error.unwrap_or_default()
-            );
-        }
+        let summary = completed(n, run(&scene, &outputs, &RunOptions::default())?)?;
         let p = &summary.phase_us_per_tick;
         let rrd_mb = outputs
             .rrd
@@ -83,6 +77,106 @@ pub fn run_bench(
         "(µs per tick by phase, one core; RTF = simulated / wall time; rrd MB for {seconds} s; for N > 3 the object is 5·N/3 kg and the graph complete)"
     );
     bench_care();
+    Ok(())
+}
+
+/// The bench's scene for a team of `n`.
+fn bench_scene(
+    scene: &Path,
+    n: usize,
+    seconds: f64,
+    record: bool,
+    set: &[String],
+) -> anyhow::Result<Scene> {
+    let mut s = set.to_vec();
+    s.push(format!("team.n={n}"));
+    // NOTE: the 5 kg object is scaled to 5·N/3 kg for N > 3 (the probe's setting): with a
+    // light object and many grasps rapier's PGS diverges (docs/limits.md).
+    // NOTE: and the graph is complete: the study's gains (tuned on the paper's line of 3)
+    // diverge within 0.7 s on a line of 6 or 12 robots, where the consensus and the relay
+    // take 5–11 hops (measured; docs/limits.md), and a bench must run to its end.
+    if n > 3 {
+        s.push(format!("object.mass_kg={}", 5.0 * n as f64 / 3.0));
+        s.push("graph.topology=\"complete\"".into());
+    }
+    s.push(format!("duration_s={seconds}"));
+    s.push(format!("record.rrd={record}"));
+    s.push(format!("record.metrics={record}"));
+    Ok(Scene::load(scene, &s)?)
+}
+
+/// The summary of a bench run that must have completed.
+fn completed(n: usize, summary: crate::run::Summary) -> anyhow::Result<crate::run::Summary> {
+    if summary.status != crate::run::RunStatus::Completed {
+        anyhow::bail!(
+            "N = {n}: run {}: {}",
+            summary.status,
+            summary.error.unwrap_or_default()
+        );
+    }
+    Ok(summary)
+}
+
+/// `bench --agents processes`: the same closed loop with one agent process per robot in
+/// lock-step; ticks per second, the agents' phase (their step and the round trip), the
+/// slowest agent's own step, and the rest of the agents' phase: the transport.
+fn bench_processes(
+    scene: &Path,
+    seconds: f64,
+    teams: &[usize],
+    record: bool,
+    set: &[String],
+) -> anyhow::Result<()> {
+    crate::outln!(
+        "{:>3} {:>10} {:>9} {:>11} {:>11} {:>11} {:>10} {:>8}",
+        "N",
+        "ticks/s",
+        "µs/tick",
+        "agents µs",
+        "step µs",
+        "transport",
+        "share",
+        "RTF"
+    );
+    for &n in teams {
+        let scene = bench_scene(scene, n, seconds, record, set)?;
+        let dir = tempdir(n)?;
+        let outputs = Outputs::new(&dir, record, record);
+        let mut plant = crate::deploy::plant::PlantOptions::processes();
+        // A bench measures, it does not judge: a slow tick on a loaded machine is a number.
+        plant.timeout = std::time::Duration::from_secs(30);
+        let opts = RunOptions {
+            agents: crate::run::AgentsAt::Processes(plant),
+            ..RunOptions::default()
+        };
+        let summary = completed(n, run(&scene, &outputs, &opts)?)?;
+        let per_tick = summary.wall_time_s * 1e6 / summary.ticks.max(1) as f64;
+        let agents = summary.phase_us_per_tick.agents_us;
+        let step = summary
+            .transport
+            .iter()
+            .flatten()
+            .map(|t| t.agent_step_mean_us)
+            .fold(0.0, f64::max);
+        let transport = (agents - step).max(0.0);
+        crate::outln!(
+            "{:>3} {:>10.0} {:>9.1} {:>11.1} {:>11.1} {:>11.1} {:>9.0}% {:>8.2}",
+            n,
+            1e6 / per_tick,
+            per_tick,
+            agents,
+            step,
+            transport,
+            100.0 * transport / per_tick,
+            summary.real_time_factor
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    crate::outln!(
+        "(lock-step, one `comanip agent` process per robot over Zenoh on a Unix socket; agents µs \
+         = the tick's wait for every robot's torques, step µs = the slowest agent's own mean \
+         step, transport = the rest; share = transport / µs per tick)"
+    );
     Ok(())
 }
 

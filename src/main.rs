@@ -126,6 +126,10 @@ enum Command {
         record: bool,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// `in_process` (the phases' table) or `processes` (one agent process per robot over
+        /// Zenoh, lock-step: ticks per second and the transport's share).
+        #[arg(long, value_enum, default_value_t = AgentsArg::InProcess)]
+        agents: AgentsArg,
     },
 }
 
@@ -304,7 +308,15 @@ fn real_main() -> anyhow::Result<()> {
             teams,
             record,
             set,
-        } => comanip::bench::run_bench(&scene, seconds, &teams, record, &set),
+            agents,
+        } => {
+            let agents = match agents {
+                AgentsArg::InProcess => comanip::bench::BenchAgents::InProcess,
+                AgentsArg::Processes => comanip::bench::BenchAgents::Processes,
+                AgentsArg::External => bail!("bench --agents: in_process or processes"),
+            };
+            comanip::bench::run_bench(&scene, seconds, &teams, record, &set, agents)
+        }
     }
 }
 

@@ -167,7 +167,9 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
         let Some(messages) = inbox.take_for(s.tick) else {
             continue; // a neighbour's message of this tick is still on its way
         };
+        let t0 = std::time::Instant::now();
         let out = agent.step(s, &messages);
+        let step_us = t0.elapsed().as_secs_f64() * 1e6;
         message
             .put(encode(&out.message))
             .wait()
@@ -178,6 +180,7 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
             telemetry: agent.telemetry(),
             counts: inbox.counts,
             fingerprint: fp,
+            step_us,
         };
         torques
             .put(encode(&reply))

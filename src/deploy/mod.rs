@@ -45,6 +45,8 @@ pub struct Reply {
     pub counts: LinkCounts,
     /// [`fingerprint`] of the scene the agent was built from.
     pub fingerprint: u64,
+    /// Wall time of its step for this tick [µs] (the rest of the round trip is transport).
+    pub step_us: f64,
 }
 
 /// One agent's messages so far.

@@ -98,6 +98,8 @@ pub struct ProcessHost {
     /// When each recent tick's sensors went out (for the latency of late replies).
     sent: VecDeque<(u64, Instant)>,
     latency_us: Vec<Vec<f64>>,
+    /// Sum of each robot's own step times [µs] (their mean is in the summary).
+    step_us: Vec<f64>,
     held: Vec<u64>,
     replies_refused: Vec<u64>,
 }
@@ -196,6 +198,7 @@ impl ProcessHost {
             torques: vec![None; n],
             sent: VecDeque::new(),
             latency_us: vec![vec![]; n],
+            step_us: vec![0.0; n],
             held: vec![0; n],
             replies_refused: vec![0; n],
         };
@@ -339,6 +342,7 @@ impl ProcessHost {
         }
         if let Some(&(_, sent)) = self.sent.iter().find(|(t, _)| *t == r.tick) {
             self.latency_us[i.0].push((at - sent).as_secs_f64() * 1e6);
+            self.step_us[i.0] += r.step_us;
         }
         if self.torques[i.0].as_ref().is_none_or(|(t, _)| r.tick > *t) {
             self.torques[i.0] = Some((r.tick, DVector::from_vec(r.torques)));
@@ -449,6 +453,7 @@ impl AgentHost for ProcessHost {
                     messages_late: self.counts[i].late,
                     messages_refused: self.counts[i].refused,
                     replies_refused: self.replies_refused[i],
+                    agent_step_mean_us: self.step_us[i] / self.latency_us[i].len().max(1) as f64,
                     ..TransportStats::latencies(&self.latency_us[i])
                 })
                 .collect(),

@@ -50,6 +50,8 @@ pub struct TransportStats {
     pub torque_latency_p50_us: f64,
     pub torque_latency_p99_us: f64,
     pub torque_latency_max_us: f64,
+    /// The agent's own step, mean over the ticks [µs]: the latency's rest is transport.
+    pub agent_step_mean_us: f64,
     /// Real time: ticks at which its torques were not in within half a tick, so the last
     /// ones were applied again (zero-order hold).
     pub ticks_held: u64,
