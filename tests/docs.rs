@@ -232,9 +232,11 @@ fn outputs_reference() -> (String, usize) {
     let repo = common::repo();
     let summary = structs(&std::fs::read_to_string(repo.join("src/sim/summary.rs")).unwrap());
     let compare = structs(&std::fs::read_to_string(repo.join("src/sim/compare.rs")).unwrap());
+    let host = structs(&std::fs::read_to_string(repo.join("src/sim/host.rs")).unwrap());
     let mut md = String::from(
         "# Outputs reference\n\n\
-         Generated from the doc comments of `src/sim/summary.rs`, `src/sim/compare.rs` and\n\
+         Generated from the doc comments of `src/sim/summary.rs`, `src/sim/compare.rs`,\n\
+         `src/sim/host.rs` and\n\
          `src/record/names.rs` by `tests/docs.rs` (`COMANIP_BLESS=1 cargo test --release --test\n\
          docs` rewrites it; the test fails when it drifts).\n\n\
          A run writes into its folder (default `runs/<scene name>`):\n\n\
@@ -285,6 +287,19 @@ fn outputs_reference() -> (String, usize) {
                         format!("{field}.{f}"),
                         &format!("`--realtime` only: {d}"),
                     );
+                }
+            }
+            "Option<Vec<crate::sim::host::TransportStats>>" => {
+                push(
+                    &mut md,
+                    field.clone(),
+                    &format!("{doc} Null in process; then one entry per robot:"),
+                );
+                let mut last = String::new();
+                for (f, _, d) in &host["TransportStats"] {
+                    let d = if d.is_empty() { &last } else { d };
+                    push(&mut md, format!("{field}[].{f}"), d);
+                    last = d.clone();
                 }
             }
             "flatten Option<crate::sim::compare::CompareSummary>" => {
