@@ -219,3 +219,96 @@ fn analytic_engine_runs_the_scene_like_rapier() {
     assert!(eh_a < 3.0 && (eh_a - eh_r).abs() < 0.5);
     assert!(m.rows.iter().all(|row| row.iter().all(|v| v.is_finite())));
 }
+
+/// Issue 13, item 5: the structured solve (per-robot blocks, Woodbury through the object's
+/// 6 × 6 block) solves the constrained equations — A ν̇ = b and M_i q̈_i = Q_i + J_iᵀλ_i, checked
+/// by [`residuals`] — to rounding, and is the dense pseudo-inverse solution, at random states,
+/// torques and human forces (with and without Baumgarte's terms), for N = 3, 6 and 12. The
+/// dense route is itself the less exact of the two at N = 12 (its λ = ((A L⁻ᵀ)ᵀ)⁺ y leaves a
+/// dynamics residual of up to 5e-6 of the largest grasp force), so agreement is asked to
+/// 1e-5 there and to 1e-9 for N ≤ 6. At a singular configuration the structured solve falls
+/// back to the dense route, which reports the rank deficit.
+#[test]
+fn the_structured_solve_is_the_dense_one() {
+    use comanip::analytic::{UkSolution, residuals, solve_dense};
+    use comanip::math::Vec3;
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+    for n in [3usize, 6, 12] {
+        let scene = common::run_paper_scene(&[
+            &format!("team.n={n}"),
+            "graph.topology=\"complete\"",
+            &format!("object.mass_kg={}", 5.0 * n as f64 / 3.0),
+        ]);
+        let (team, initial) = comanip::setup::team(&scene).expect("team");
+        let (mut worst_diff, mut worst_res, mut worst_dense_res) = (0.0f64, 0.0f64, 0.0f64);
+        for trial in 0..20 {
+            let mut state = initial.clone();
+            for i in 0..n {
+                for k in 0..state.q[i].len() {
+                    state.q[i][k] += rng.random_range(-0.05..0.05);
+                    state.qd[i][k] = rng.random_range(-0.5..0.5);
+                }
+            }
+            state.v_o = Vec3::from_fn(|_, _| rng.random_range(-0.3..0.3));
+            state.w_o = Vec3::from_fn(|_, _| rng.random_range(-0.3..0.3));
+            let tau: Vec<_> = (0..n)
+                .map(|_| nalgebra::DVector::from_fn(8, |_, _| rng.random_range(-200.0..200.0)))
+                .collect();
+            let f_h = Vec3::from_fn(|_, _| rng.random_range(-30.0..30.0));
+            let stab = (trial % 2 == 0).then_some(comanip::analytic::Baumgarte {
+                omega: 200.0,
+                zeta: 1.0,
+            });
+            let a = solve(&team, &state, &tau, &f_h, stab);
+            let b = solve_dense(&team, &state, &tau, &f_h, stab);
+            assert_eq!(b.rank, b.rows, "a regular configuration");
+            let scale_q = b.qdd.iter().map(|q| q.amax()).fold(1.0, f64::max);
+            let scale_f = b.grasp.iter().map(|g| g.force.amax()).fold(1.0, f64::max);
+            let mut e = (a.a_o - b.a_o).amax().max((a.alpha_o - b.alpha_o).amax()) / scale_q;
+            for i in 0..n {
+                e = e.max((&a.qdd[i] - &b.qdd[i]).amax() / scale_q);
+                e = e.max((a.grasp[i].force - b.grasp[i].force).amax() / scale_f);
+                e = e.max((a.grasp[i].couple - b.grasp[i].couple).amax() / scale_f);
+            }
+            let rel = |s: &UkSolution| {
+                let (c, d) = residuals(&team, &state, &tau, stab, s);
+                (c / scale_q).max(d / scale_f)
+            };
+            worst_diff = worst_diff.max(e);
+            worst_res = worst_res.max(rel(&a));
+            worst_dense_res = worst_dense_res.max(rel(&b));
+        }
+        let limit = if n <= 6 { 1e-9 } else { 1e-5 };
+        println!(
+            "N = {n}: structured vs dense {worst_diff:.2e} (limit {limit:.0e}); residuals \
+             relative to the largest q̈ and grasp force: structured {worst_res:.2e} (limit \
+             1e-10), dense {worst_dense_res:.2e}"
+        );
+        assert!(
+            worst_res < 1e-10,
+            "N = {n}: structured residual {worst_res:.2e}"
+        );
+        assert!(
+            worst_diff < limit,
+            "N = {n}: structured vs dense {worst_diff:.2e}"
+        );
+    }
+    // A singular chain: grasps on the first body of every robot (the carriage, moved by the
+    // base's x joint alone), so every J_i has rank 1 and no D_i is invertible.
+    let scene = common::run_paper_scene(&[]);
+    let (mut team, state) = comanip::setup::team(&scene).expect("team");
+    team.ee_body = 0;
+    let tau = vec![nalgebra::DVector::zeros(8); 3];
+    let a = solve(&team, &state, &tau, &Vec3::zeros(), None);
+    let b = solve_dense(&team, &state, &tau, &Vec3::zeros(), None);
+    println!(
+        "grasps on the carriage: rank {}/{} (dense {}/{})",
+        a.rank, a.rows, b.rank, b.rows
+    );
+    assert!(b.singular(), "a chain of rank-1 grasps is singular");
+    assert_eq!(
+        a.rank, b.rank,
+        "the structured solve fell back to the dense route"
+    );
+}

@@ -8,13 +8,14 @@
 //! i's chain moves with the object's grasp frame, differentiated twice:
 //! J_g,i q̈_i − [a_c + α × r_i + ω × (ω × r_i); α] = −J̇_g,i q̇_i  (r_i = p_g,i − c), i.e.
 //! A ν̇ = b. The solution is q̈ = a + L⁻ᵀ(A L⁻ᵀ)⁺(b − A a), a = M⁻¹Q, M = L Lᵀ (Cholesky; any
-//! square root of M gives the same UK solution), the pseudo-inverse by SVD with its rank
-//! reported. The constraint force is M(q̈ − a) = Aᵀλ; the grasp joint applies −λ_i on the
+//! square root of M gives the same UK solution). [`solve`] uses the chain's block structure
+//! (linear in N; where A has full row rank the pseudo-inverse is the inverse of
+//! S = A M⁻¹ Aᵀ); [`solve_dense`] the SVD of the whole A L⁻ᵀ with its rank reported. The constraint force is M(q̈ − a) = Aᵀλ; the grasp joint applies −λ_i on the
 //! object (force at the grasp point, couple) and J_gᵀλ_i on the robot.
 
 pub mod integrator;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix6};
 
 use crate::math::{Iso3, Mat3, Vec3, Vec6, orientation_error, skew, stack, transport_wrench};
 use crate::model::dynamics::{crba_from, rnea_from};
@@ -43,7 +44,8 @@ pub struct UkSolution {
     /// Rank of A L⁻ᵀ and its number of rows (6N).
     pub rank: usize,
     pub rows: usize,
-    /// Smallest and largest singular value of A L⁻ᵀ.
+    /// Smallest and largest singular value of A L⁻ᵀ (the dense route only; NaN from the
+    /// structured one, whose rank is full by construction).
     pub sigma_min: f64,
     pub sigma_max: f64,
     /// Position [m] and angle [rad] of the worst grasp separation at this state.
@@ -90,56 +92,51 @@ fn grasp_poses(cm: &TeamModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3, 
     (k.x_wb[cm.ee_body] * x_eg, x_wo * x_og)
 }
 
-/// The constrained system M q̈ = Q + Aᵀλ, A q̈ = b of the whole chain (robots' joints, then
-/// the object's acceleration at its COM), and the grasps' largest separation and rotation.
-struct System {
+/// Robot i's part of the constrained system: its mass matrix and forces, and grasp i's six
+/// constraint rows J_i q̈_i + C_i ν̇_o = b_i (C_i the object's columns).
+struct RobotBlock {
+    /// M_i (n × n) and Q_i = τ_i − C q̇ − g − η q̇ (n).
     m: DMatrix<f64>,
     q: DVector<f64>,
-    a: DMatrix<f64>,
-    b: DVector<f64>,
-    max_sep: (f64, f64),
+    /// J_g,i (6 × n), C_i (6 × 6), b_i.
+    j: DMatrix<f64>,
+    c: Matrix6<f64>,
+    b: Vec6,
+    /// The grasp point on the object, world [m].
+    point: Vec3,
+    /// Separation [m] and rotation [rad] of the grasp at this state.
+    separation: (f64, f64),
 }
 
-/// Robot `i`'s block: its mass matrix and forces, and grasp i's six constraint rows (with
-/// Baumgarte's terms when `stab`).
+/// Robot `i`'s block (with Baumgarte's terms in b_i when `stab`).
 fn robot_block(
     cm: &TeamModel,
     state: &TeamState,
     tau: &[DVector<f64>],
     stab: Option<Baumgarte>,
     i: usize,
-    sys: &mut System,
-) {
+) -> RobotBlock {
     let n = cm.model.ndof();
-    let nr = cm.robots();
     let c = state.x_wo.translation.vector;
     let w = state.w_o;
     let zero = vec![0.0; n];
     let qi = state.q[i].as_slice();
     let qdi = state.qd[i].as_slice();
     let k = Kinematics::new(&cm.model, &cm.placements[i], qi, qdi, &zero);
-    let off = i * n;
-    sys.m
-        .view_mut((off, off), (n, n))
-        .copy_from(&crba_from(&cm.model, &k));
+    let m = crba_from(&cm.model, &k);
     let bias = rnea_from(&cm.model, &k);
-    let qi_force = &tau[i] - bias - &state.qd[i] * cm.joint_friction;
-    sys.q.rows_mut(off, n).copy_from(&qi_force);
-    // Constraint rows of grasp i.
+    let q = &tau[i] - bias - &state.qd[i] * cm.joint_friction;
     let (x_r, x_o) = grasp_poses(cm, &k, &state.x_wo, i);
     let p = x_r.translation.vector;
     let jac = k.point_jacobian(&cm.model, Some(cm.ee_body), &p);
     let jdqd = k.point_acceleration(Some(cm.ee_body), &p);
     let r = x_o.translation.vector - c;
-    let row = 6 * i;
-    sys.a.view_mut((row, off), (6, n)).copy_from(&jac);
-    let obj = nr * n;
-    sys.a
-        .view_mut((row, obj), (3, 3))
+    // −[a_c + α × r; α] = −[I, −[r]×; 0, I] ν̇_o.
+    let mut c_i = Matrix6::zeros();
+    c_i.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&(-Mat3::identity()));
-    sys.a.view_mut((row, obj + 3), (3, 3)).copy_from(&skew(&r));
-    sys.a
-        .view_mut((row + 3, obj + 3), (3, 3))
+    c_i.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&r));
+    c_i.fixed_view_mut::<3, 3>(3, 3)
         .copy_from(&(-Mat3::identity()));
     let mut bi = -jdqd + stack(&w.cross(&w.cross(&r)), &Vec3::zeros());
     if let Some(st) = stab {
@@ -148,42 +145,53 @@ fn robot_block(
             &(p - x_o.translation.vector),
             &orientation_error(&x_r.rotation, &x_o.rotation),
         );
-        let twist_r = jac * &state.qd[i];
+        let twist_r = &jac * &state.qd[i];
         let twist_o = stack(&(state.v_o + w.cross(&r)), &w);
         let ed = Vec6::from_column_slice(twist_r.as_slice()) - twist_o;
         bi -= 2.0 * st.zeta * st.omega * ed + st.omega * st.omega * e;
     }
-    sys.b.rows_mut(row, 6).copy_from(&bi);
-    let sep = (p - x_o.translation.vector).norm();
-    let ang = x_r.rotation.angle_to(&x_o.rotation);
-    sys.max_sep = (sys.max_sep.0.max(sep), sys.max_sep.1.max(ang));
+    RobotBlock {
+        m,
+        q,
+        j: jac,
+        c: c_i,
+        b: bi,
+        point: x_o.translation.vector,
+        separation: (
+            (p - x_o.translation.vector).norm(),
+            x_r.rotation.angle_to(&x_o.rotation),
+        ),
+    }
 }
 
-/// The object's block at its COM: its mass and world inertia, gravity, the human force and
-/// the gyroscopic term.
-fn object_block(cm: &TeamModel, state: &TeamState, f_h: &Vec3, sys: &mut System) {
+/// The object's block at its COM: M_o = blockdiag(m_o I, I_w) and Q_o = [m_o g + f_h;
+/// (p_h − c) × f_h − ω × I_w ω].
+fn object_block(cm: &TeamModel, state: &TeamState, f_h: &Vec3) -> (Matrix6<f64>, Vec6) {
     let c = state.x_wo.translation.vector;
     let w = state.w_o;
     let o = &cm.object;
     let rm = state.x_wo.rotation.to_rotation_matrix().into_inner();
     let i_w = rm * o.inertia * rm.transpose();
-    let obj = cm.robots() * cm.model.ndof();
-    sys.m
-        .view_mut((obj, obj), (3, 3))
+    let mut m = Matrix6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&(o.mass_kg * Mat3::identity()));
-    sys.m.view_mut((obj + 3, obj + 3), (3, 3)).copy_from(&i_w);
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&i_w);
     let p_h = state.x_wo * nalgebra::Point3::from(o.human_point);
     let human_com = transport_wrench(&stack(f_h, &Vec3::zeros()), &p_h.coords, &c);
-    sys.q
-        .rows_mut(obj, 3)
-        .copy_from(&(o.mass_kg * cm.gravity + human_com.fixed_rows::<3>(0)));
-    sys.q
-        .rows_mut(obj + 3, 3)
-        .copy_from(&(human_com.fixed_rows::<3>(3) - w.cross(&(i_w * w))));
+    let q = stack(
+        &(o.mass_kg * cm.gravity + human_com.fixed_rows::<3>(0)),
+        &(human_com.fixed_rows::<3>(3) - w.cross(&(i_w * w))),
+    );
+    (m, q)
 }
 
 /// Solves the Udwadia–Kalaba equation at `state` with joint torques `tau` (per robot) and the
-/// human force `f_h` at the human grasp point.
+/// human force `f_h` at the human grasp point, with the chain's structure: per robot the
+/// Cholesky factor of M_i and the 6 × 6 block D_i = J_i M_i⁻¹ J_iᵀ, then the constraint
+/// system S λ = b − A a, S = blockdiag(D_i) + C M_o⁻¹ Cᵀ, by the Woodbury identity through the
+/// object's 6 × 6 block K = M_o + Σ C_iᵀ D_i⁻¹ C_i — linear in N. A grasp whose D_i is
+/// (numerically) singular, a robot at a singular configuration, falls back to the dense
+/// pseudo-inverse of [`solve_dense`], which reports the rank.
 pub fn solve(
     cm: &TeamModel,
     state: &TeamState,
@@ -191,30 +199,147 @@ pub fn solve(
     f_h: &Vec3,
     stab: Option<Baumgarte>,
 ) -> UkSolution {
-    let nr = cm.robots();
-    let n = cm.model.ndof();
+    let blocks: Vec<RobotBlock> = (0..cm.robots())
+        .map(|i| robot_block(cm, state, tau, stab, i))
+        .collect();
+    let object = object_block(cm, state, f_h);
+    structured(&blocks, &object).unwrap_or_else(|| dense(&blocks, &object, cm.model.ndof()))
+}
+
+/// Ratio of the smallest to the largest squared Cholesky pivot of D_i (≈ its inverse condition
+/// number) below which the structured solve leaves the grasp to the dense route: D_i⁻¹ would
+/// amplify rounding by more than 1e8 (measured: a robot near a wrist singularity inside a
+/// well-conditioned team of 12 gave 5e-6 relative error at 1e-16).
+const SINGULAR_PIVOT: f64 = 1e-8;
+
+/// The structured solve, or `None` when a block is not safely positive definite.
+fn structured(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6)) -> Option<UkSolution> {
+    let chol_o = m_o.cholesky()?;
+    let a_o = chol_o.solve(q_o);
+    let mut per_robot = Vec::with_capacity(blocks.len());
+    let mut k = *m_o;
+    let mut ctu = Vec6::zeros();
+    for bl in blocks {
+        let chol = bl.m.clone().cholesky()?;
+        let a = chol.solve(&bl.q);
+        let minv_jt = chol.solve(&bl.j.transpose());
+        let d = Matrix6::from_iterator((&bl.j * &minv_jt).iter().copied());
+        let chol_d = d.cholesky()?;
+        let l = chol_d.l();
+        let (lo, hi) = (0..6).fold((f64::MAX, 0.0f64), |(lo, hi), k| {
+            let p = l[(k, k)] * l[(k, k)];
+            (lo.min(p), hi.max(p))
+        });
+        if !(lo > SINGULAR_PIVOT * hi) {
+            return None;
+        }
+        let r = bl.b - Vec6::from_column_slice((&bl.j * &a).as_slice()) - bl.c * a_o;
+        let u = chol_d.solve(&r);
+        let e = chol_d.solve(&bl.c);
+        k += bl.c.transpose() * e;
+        ctu += bl.c.transpose() * u;
+        per_robot.push((a, minv_jt, u, e));
+    }
+    let w = k.cholesky()?.solve(&ctu);
+    let mut qdd = Vec::with_capacity(blocks.len());
+    let mut grasp = Vec::with_capacity(blocks.len());
+    let mut object_force = Vec6::zeros();
+    for (bl, (a, minv_jt, u, e)) in blocks.iter().zip(per_robot) {
+        let lambda = u - e * w;
+        qdd.push(a + minv_jt * DVector::from_column_slice(lambda.as_slice()));
+        object_force += bl.c.transpose() * lambda;
+        grasp.push(JointWrench {
+            force: -lambda.fixed_rows::<3>(0).into_owned(),
+            couple: -lambda.fixed_rows::<3>(3).into_owned(),
+            point: bl.point,
+        });
+    }
+    let acc_o = a_o + chol_o.solve(&object_force);
+    let rows = 6 * blocks.len();
+    let sol = UkSolution {
+        qdd,
+        a_o: acc_o.fixed_rows::<3>(0).into_owned(),
+        alpha_o: acc_o.fixed_rows::<3>(3).into_owned(),
+        grasp,
+        rank: rows,
+        rows,
+        sigma_min: f64::NAN,
+        sigma_max: f64::NAN,
+        max_separation: max_separation(blocks),
+    };
+    let finite = sol.qdd.iter().all(|q| q.iter().all(|x| x.is_finite()))
+        && sol
+            .a_o
+            .iter()
+            .chain(sol.alpha_o.iter())
+            .all(|x| x.is_finite());
+    finite.then_some(sol)
+}
+
+fn max_separation(blocks: &[RobotBlock]) -> (f64, f64) {
+    blocks.iter().fold((0.0, 0.0), |(d, a), b| {
+        (d.max(b.separation.0), a.max(b.separation.1))
+    })
+}
+
+/// How far a solution is from the constrained equations at `state`: the largest entry of
+/// A ν̇ − b [m/s², rad/s²] and of M_i q̈_i − Q_i − J_iᵀλ_i [N, N·m] over the robots (λ_i = −the
+/// grasp's wrench on the object). The tests' independent check of either solve.
+pub fn residuals(
+    cm: &TeamModel,
+    state: &TeamState,
+    tau: &[DVector<f64>],
+    stab: Option<Baumgarte>,
+    sol: &UkSolution,
+) -> (f64, f64) {
+    let nu_o = stack(&sol.a_o, &sol.alpha_o);
+    (0..cm.robots()).fold((0.0, 0.0), |(rc, rd), i| {
+        let bl = robot_block(cm, state, tau, stab, i);
+        let g = &sol.grasp[i];
+        let lambda = -stack(&g.force, &g.couple);
+        let c = &bl.j * &sol.qdd[i] + DVector::from_column_slice((bl.c * nu_o - bl.b).as_slice());
+        let lam = DVector::from_column_slice(lambda.as_slice());
+        let d = &bl.m * &sol.qdd[i] - &bl.q - bl.j.transpose() * lam;
+        (rc.max(c.amax()), rd.max(d.amax()))
+    })
+}
+
+/// [`solve`] by the dense route: the whole chain's M = L Lᵀ, the SVD of A L⁻ᵀ (its rank and
+/// singular values reported), the pseudo-inverse. The reference the structured solve is
+/// tested against, and its fallback at singular configurations.
+pub fn solve_dense(
+    cm: &TeamModel,
+    state: &TeamState,
+    tau: &[DVector<f64>],
+    f_h: &Vec3,
+    stab: Option<Baumgarte>,
+) -> UkSolution {
+    let blocks: Vec<RobotBlock> = (0..cm.robots())
+        .map(|i| robot_block(cm, state, tau, stab, i))
+        .collect();
+    dense(&blocks, &object_block(cm, state, f_h), cm.model.ndof())
+}
+
+fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> UkSolution {
+    let nr = blocks.len();
     let dim = nr * n + 6;
     let rows = 6 * nr;
-    let mut sys = System {
-        m: DMatrix::zeros(dim, dim),
-        q: DVector::zeros(dim),
-        a: DMatrix::zeros(rows, dim),
-        b: DVector::zeros(rows),
-        max_sep: (0.0, 0.0),
-    };
-    for i in 0..nr {
-        robot_block(cm, state, tau, stab, i, &mut sys);
-    }
-    object_block(cm, state, f_h, &mut sys);
-    let System {
-        m,
-        q,
-        a: a_mat,
-        b,
-        max_sep,
-    } = sys;
     let obj = nr * n;
-
+    let mut m = DMatrix::zeros(dim, dim);
+    let mut q = DVector::zeros(dim);
+    let mut a_mat = DMatrix::zeros(rows, dim);
+    let mut b = DVector::zeros(rows);
+    for (i, bl) in blocks.iter().enumerate() {
+        let off = i * n;
+        m.view_mut((off, off), (n, n)).copy_from(&bl.m);
+        q.rows_mut(off, n).copy_from(&bl.q);
+        a_mat.view_mut((6 * i, off), (6, n)).copy_from(&bl.j);
+        a_mat.view_mut((6 * i, obj), (6, 6)).copy_from(&bl.c);
+        b.rows_mut(6 * i, 6).copy_from(&bl.b);
+    }
+    m.view_mut((obj, obj), (6, 6)).copy_from(m_o);
+    q.rows_mut(obj, 6).copy_from(q_o);
+    let max_sep = max_separation(blocks);
     // A mass matrix that is not positive definite (a state gone non-finite, an unphysical
     // model) has no solution: the result is then non-finite, and the engine's finite check
     // stops the run naming the tick, instead of a panic here.
@@ -234,27 +359,23 @@ pub fn solve(
     let rank = svd.singular_values.iter().filter(|&&s| s > tol).count();
     let smin = svd.singular_values.min();
     let rhs = &b - &a_mat * &a_free;
-    let y = svd.solve(&rhs, tol).expect("SVD with U and V");
+    let (Ok(y), Ok(pinv)) = (svd.solve(&rhs, tol), svd.pseudo_inverse(tol)) else {
+        return UkSolution::non_finite(nr, n, rows, max_sep);
+    };
     // q̈ = a + L⁻ᵀ y.
-    let corr = l
-        .transpose()
-        .solve_upper_triangular(&y)
-        .expect("Lᵀ is invertible");
+    let Some(corr) = l.transpose().solve_upper_triangular(&y) else {
+        return UkSolution::non_finite(nr, n, rows, max_sep);
+    };
     let acc = &a_free + &corr;
-    // Constraint force M(q̈ − a) = Aᵀλ = L L⁻ᵀ... : λ from (A L⁻ᵀ)ᵀ λ = L⁻¹ M (q̈ − a) = L corr'.
     // With y = (A L⁻ᵀ)⁺ rhs, Aᵀλ = L y, so λ = ((A L⁻ᵀ)ᵀ)⁺ y.
-    let lambda = svd.pseudo_inverse(tol).expect("pseudo-inverse").transpose() * &y;
-    let grasp = (0..nr)
-        .map(|i| {
-            let lf = Vec3::new(lambda[6 * i], lambda[6 * i + 1], lambda[6 * i + 2]);
-            let lm = Vec3::new(lambda[6 * i + 3], lambda[6 * i + 4], lambda[6 * i + 5]);
-            let k = Kinematics::at_rest(&cm.model, &cm.placements[i], state.q[i].as_slice());
-            let (_, x_o) = grasp_poses(cm, &k, &state.x_wo, i);
-            JointWrench {
-                force: -lf,
-                couple: -lm,
-                point: x_o.translation.vector,
-            }
+    let lambda = pinv.transpose() * &y;
+    let grasp = blocks
+        .iter()
+        .enumerate()
+        .map(|(i, bl)| JointWrench {
+            force: -Vec3::new(lambda[6 * i], lambda[6 * i + 1], lambda[6 * i + 2]),
+            couple: -Vec3::new(lambda[6 * i + 3], lambda[6 * i + 4], lambda[6 * i + 5]),
+            point: bl.point,
         })
         .collect();
     UkSolution {
