@@ -230,7 +230,8 @@ fn structured(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6)) -> Optio
             let p = l[(k, k)] * l[(k, k)];
             (lo.min(p), hi.max(p))
         });
-        if !(lo > SINGULAR_PIVOT * hi) {
+        // (NaN pivots fail this too.)
+        if lo.is_nan() || lo <= SINGULAR_PIVOT * hi {
             return None;
         }
         let r = bl.b - Vec6::from_column_slice((&bl.j * &a).as_slice()) - bl.c * a_o;
