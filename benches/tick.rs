@@ -5,10 +5,13 @@ fn main() -> anyhow::Result<()> {
     let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper.toml");
     comanip::bench::run_bench(
         &scene,
-        5.0,
-        &[3, 6, 12],
-        true,
-        &[],
-        comanip::bench::BenchAgents::InProcess,
+        &comanip::bench::BenchOptions {
+            seconds: 5.0,
+            teams: vec![3, 6, 12],
+            record: true,
+            set: vec![],
+            agents: comanip::bench::BenchAgents::InProcess,
+            json: None,
+        },
     )
 }

@@ -19,17 +19,48 @@ pub enum BenchAgents {
     Processes,
 }
 
-pub fn run_bench(
-    scene: &Path,
-    seconds: f64,
-    teams: &[usize],
-    record: bool,
-    set: &[String],
-    agents: BenchAgents,
-) -> anyhow::Result<()> {
-    if agents == BenchAgents::Processes {
-        return bench_processes(scene, seconds, teams, record, set);
+/// What `bench` runs.
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    /// Simulated seconds per team size.
+    pub seconds: f64,
+    pub teams: Vec<usize>,
+    /// Recording on (as a normal run).
+    pub record: bool,
+    /// Overrides common to every team size.
+    pub set: Vec<String>,
+    pub agents: BenchAgents,
+    /// Also write the table here as JSON (one object per team size), for scripts that
+    /// compare two commits.
+    pub json: Option<std::path::PathBuf>,
+}
+
+/// Runs the bench and prints its table (and writes it as JSON when asked).
+pub fn run_bench(scene: &Path, opts: &BenchOptions) -> anyhow::Result<()> {
+    let rows = match opts.agents {
+        BenchAgents::Processes => bench_processes(scene, opts)?,
+        BenchAgents::InProcess => bench_in_process(scene, opts)?,
+    };
+    if let Some(path) = &opts.json {
+        let doc = serde_json::json!({
+            "scene": scene.display().to_string(),
+            "seconds": opts.seconds,
+            "record": opts.record,
+            "set": opts.set,
+            "agents": format!("{:?}", opts.agents),
+            "rows": rows,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        crate::outln!("wrote {}", path.display());
     }
+    Ok(())
+}
+
+/// The phases' table, in process; one JSON row per team size.
+fn bench_in_process(scene: &Path, opts: &BenchOptions) -> anyhow::Result<Vec<serde_json::Value>> {
+    let (seconds, record, set) = (opts.seconds, opts.record, &opts.set);
+    let mut rows = vec![];
     crate::outln!(
         "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9}",
         "N",
@@ -45,7 +76,7 @@ pub fn run_bench(
         "RTF",
         "rrd MB"
     );
-    for &n in teams {
+    for &n in &opts.teams {
         let scene = bench_scene(scene, n, seconds, record, set)?;
         let dir = tempdir(n)?;
         let outputs = Outputs::new(&dir, record, record);
@@ -71,13 +102,21 @@ pub fn run_bench(
             summary.real_time_factor,
             rrd_mb
         );
+        rows.push(serde_json::json!({
+            "n": n,
+            "engine": scene.physics.engine.to_string(),
+            "phase_us_per_tick": p,
+            "us_per_tick": summary.wall_time_s * 1e6 / summary.ticks.max(1) as f64,
+            "real_time_factor": summary.real_time_factor,
+            "rrd_mb": rrd_mb,
+        }));
         let _ = std::fs::remove_dir_all(&dir);
     }
     crate::outln!(
         "(µs per tick by phase, one core; RTF = simulated / wall time; rrd MB for {seconds} s; for N > 3 the object is 5·N/3 kg and the graph complete)"
     );
     bench_care();
-    Ok(())
+    Ok(rows)
 }
 
 /// The bench's scene for a team of `n`.
@@ -120,13 +159,9 @@ fn completed(n: usize, summary: crate::run::Summary) -> anyhow::Result<crate::ru
 /// `bench --agents processes`: the same closed loop with one agent process per robot in
 /// lock-step; ticks per second, the agents' phase (their step and the round trip), the
 /// slowest agent's own step, and the rest of the agents' phase: the transport.
-fn bench_processes(
-    scene: &Path,
-    seconds: f64,
-    teams: &[usize],
-    record: bool,
-    set: &[String],
-) -> anyhow::Result<()> {
+fn bench_processes(scene: &Path, opts: &BenchOptions) -> anyhow::Result<Vec<serde_json::Value>> {
+    let (seconds, record, set) = (opts.seconds, opts.record, &opts.set);
+    let mut rows = vec![];
     crate::outln!(
         "{:>3} {:>10} {:>9} {:>11} {:>11} {:>11} {:>10} {:>8}",
         "N",
@@ -138,7 +173,7 @@ fn bench_processes(
         "share",
         "RTF"
     );
-    for &n in teams {
+    for &n in &opts.teams {
         let scene = bench_scene(scene, n, seconds, record, set)?;
         let dir = tempdir(n)?;
         let outputs = Outputs::new(&dir, record, record);
@@ -170,6 +205,15 @@ fn bench_processes(
             100.0 * transport / per_tick,
             summary.real_time_factor
         );
+        rows.push(serde_json::json!({
+            "n": n,
+            "ticks_per_s": 1e6 / per_tick,
+            "us_per_tick": per_tick,
+            "agents_us": agents,
+            "agent_step_us": step,
+            "transport_us": transport,
+            "real_time_factor": summary.real_time_factor,
+        }));
         let _ = std::fs::remove_dir_all(&dir);
     }
     crate::outln!(
@@ -177,7 +221,7 @@ fn bench_processes(
          = the tick's wait for every robot's torques, step µs = the slowest agent's own mean \
          step, transport = the rest; share = transport / µs per tick)"
     );
-    Ok(())
+    Ok(rows)
 }
 
 fn tempdir(n: usize) -> anyhow::Result<std::path::PathBuf> {

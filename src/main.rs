@@ -130,6 +130,9 @@ enum Command {
         /// Zenoh, lock-step: ticks per second and the transport's share).
         #[arg(long, value_enum, default_value_t = AgentsArg::InProcess)]
         agents: AgentsArg,
+        /// Also write the table as JSON (to compare two commits with a script).
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
 }
 
@@ -309,13 +312,22 @@ fn real_main() -> anyhow::Result<()> {
             record,
             set,
             agents,
+            json,
         } => {
             let agents = match agents {
                 AgentsArg::InProcess => comanip::bench::BenchAgents::InProcess,
                 AgentsArg::Processes => comanip::bench::BenchAgents::Processes,
                 AgentsArg::External => bail!("bench --agents: in_process or processes"),
             };
-            comanip::bench::run_bench(&scene, seconds, &teams, record, &set, agents)
+            let opts = comanip::bench::BenchOptions {
+                seconds,
+                teams,
+                record,
+                set,
+                agents,
+                json,
+            };
+            comanip::bench::run_bench(&scene, &opts)
         }
     }
 }
