@@ -6,7 +6,7 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The deployment tests run one at a time: each is a plant and three agents on this machine's
@@ -59,17 +59,43 @@ fn agent_pid(run_id: &str, robot: usize) -> u32 {
     }
 }
 
-/// Waits for `child` at most `limit`, killing it (and failing) past that.
-fn wait_bounded(mut child: Child, limit: Duration) -> Output {
+/// A finished plant: its exit status and what it wrote to stderr.
+struct Ended {
+    status: std::process::ExitStatus,
+    stderr: String,
+}
+
+/// Waits for `plant` at most `limit`, killing it (and failing) past that.
+fn wait_bounded(plant: Plant, limit: Duration) -> Ended {
+    let Plant { mut child, log } = plant;
     let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
         if start.elapsed() > limit {
             let _ = child.kill();
             panic!("the plant did not end within {limit:?}");
         }
         std::thread::sleep(Duration::from_millis(10));
+    };
+    Ended {
+        status,
+        stderr: std::fs::read_to_string(log).unwrap_or_default(),
     }
-    child.wait_with_output().unwrap()
+}
+
+/// A plant process; its stdout and stderr (and its agents', which inherit them) go to a
+/// file, so that a chatty run can never block on a full pipe.
+struct Plant {
+    child: Child,
+    log: std::path::PathBuf,
+}
+
+impl Plant {
+    fn id(&self) -> u32 {
+        self.child.id()
+    }
 }
 
 /// Until no agent of `run_id` is left, at most `limit`; returns how long it took.
@@ -96,19 +122,23 @@ fn signal(pid: u32, sig: &str) {
     assert!(ok.success(), "kill {sig} {pid}");
 }
 
-/// A paper run into `dir` with the agents `how`, as the CLI runs it.
-fn paper_run(dir: &Path, seconds: f64, extra: &[&str]) -> Command {
-    let mut cmd = comanip();
-    cmd.arg("run")
+/// Starts a paper run into `dir` with `extra` arguments, as the CLI runs it.
+fn paper_run(dir: &Path, seconds: f64, extra: &[&str]) -> Plant {
+    let log = dir.with_extension("log");
+    let file = std::fs::File::create(&log).unwrap();
+    let child = comanip()
+        .arg("run")
         .arg(common::repo().join("scenes/paper.toml"))
         .args(["--duration", &seconds.to_string()])
         .arg("--out")
         .arg(dir)
         .arg("--force")
         .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    cmd
+        .stdout(Stdio::from(file.try_clone().unwrap()))
+        .stderr(Stdio::from(file))
+        .spawn()
+        .unwrap();
+    Plant { child, log }
 }
 
 fn summary(dir: &Path) -> serde_json::Value {
@@ -138,26 +168,15 @@ fn processes_in_lock_step_are_the_in_process_run_exactly() {
         let inproc = common::out_dir(&format!("deploy_{name}_in_process"));
         let procs = common::out_dir(&format!("deploy_{name}_processes"));
         let run_id = format!("test-identical-{name}-{}", std::process::id());
-        let out = paper_run(&inproc, seconds, &set).output().unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let out = wait_bounded(paper_run(&inproc, seconds, &set), Duration::from_secs(600));
+        assert!(out.status.success(), "{}", out.stderr);
         let mut args = set.clone();
         args.extend(["--agents", "processes", "--agent-timeout-ms", "20000"]);
         args.extend(["--run-id", &run_id]);
         let start = Instant::now();
-        let out = wait_bounded(
-            paper_run(&procs, seconds, &args).spawn().unwrap(),
-            Duration::from_secs(600),
-        );
+        let out = wait_bounded(paper_run(&procs, seconds, &args), Duration::from_secs(600));
         let wall = start.elapsed();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert!(out.status.success(), "{}", out.stderr);
         let a = std::fs::read(inproc.join("metrics.csv")).unwrap();
         let b = std::fs::read(procs.join("metrics.csv")).unwrap();
         let s = summary(&procs);
@@ -203,17 +222,14 @@ fn an_agent_that_dies_stops_the_run_naming_robot_and_tick() {
             "--agent-timeout-ms",
             "20000",
         ],
-    )
-    .spawn()
-    .unwrap();
+    );
     let pid = agent_pid(&run_id, 2);
     std::thread::sleep(Duration::from_millis(1500)); // well into the run
     let killed = Instant::now();
     signal(pid, "-KILL");
     let out = wait_bounded(plant, Duration::from_secs(30));
     println!("the plant ended {:?} after the kill", killed.elapsed());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(out.status.code(), Some(1), "{}", out.stderr);
     let s = summary(&dir);
     let e = s["error"].as_str().unwrap();
     println!("{e}");
@@ -234,9 +250,7 @@ fn an_agent_that_stops_answering_stops_the_run_at_its_timeout() {
     let _serial = serial();
     let dir = common::out_dir("deploy_agent_hangs");
     let run_id = format!("test-hangs-{}", std::process::id());
-    let plant = paper_run(&dir, 60.0, &["--agents", "processes", "--run-id", &run_id])
-        .spawn()
-        .unwrap();
+    let plant = paper_run(&dir, 60.0, &["--agents", "processes", "--run-id", &run_id]);
     let pid = agent_pid(&run_id, 3);
     std::thread::sleep(Duration::from_millis(1500));
     signal(pid, "-STOP");
@@ -260,13 +274,11 @@ fn agents_exit_when_their_plant_disappears() {
     let _serial = serial();
     let dir = common::out_dir("deploy_plant_dies");
     let run_id = format!("test-plant-dies-{}", std::process::id());
-    let mut plant = paper_run(&dir, 60.0, &["--agents", "processes", "--run-id", &run_id])
-        .spawn()
-        .unwrap();
+    let mut plant = paper_run(&dir, 60.0, &["--agents", "processes", "--run-id", &run_id]);
     agent_pid(&run_id, 3);
     std::thread::sleep(Duration::from_millis(1000));
-    plant.kill().unwrap();
-    plant.wait().unwrap();
+    plant.child.kill().unwrap();
+    plant.child.wait().unwrap();
     let took = no_agents_left(&run_id, Duration::from_secs(15));
     println!("the agents were gone {took:?} after the plant");
 }
@@ -277,9 +289,7 @@ fn interrupting_the_plant_ends_its_agents() {
     let _serial = serial();
     let dir = common::out_dir("deploy_interrupt");
     let run_id = format!("test-interrupt-{}", std::process::id());
-    let plant = paper_run(&dir, 60.0, &["--agents", "processes", "--run-id", &run_id])
-        .spawn()
-        .unwrap();
+    let plant = paper_run(&dir, 60.0, &["--agents", "processes", "--run-id", &run_id]);
     agent_pid(&run_id, 1);
     std::thread::sleep(Duration::from_millis(1000));
     signal(plant.id(), "-INT");
@@ -315,9 +325,7 @@ fn external_agents_join_the_plant_and_a_foreign_one_is_refused() {
                 "--agent-timeout-ms",
                 "20000",
             ],
-        )
-        .spawn()
-        .unwrap();
+        );
         let agents: Vec<Child> = (1..=3)
             .map(|i| {
                 let set = if i == 3 { robot3_set } else { "seed=1" };
@@ -337,11 +345,7 @@ fn external_agents_join_the_plant_and_a_foreign_one_is_refused() {
         let s = summary(&dir);
         println!("{name}: {} {}", s["status"], s["error"]);
         if name == "same" {
-            assert!(
-                out.status.success(),
-                "{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
+            assert!(out.status.success(), "{}", out.stderr);
             assert_eq!(s["ticks"], 500);
         } else {
             assert_eq!(s["status"], "failed");
@@ -370,16 +374,10 @@ fn real_time_holds_late_torques_and_reports_each_link() {
             &dir,
             1.0,
             &["--agents", "processes", "--realtime", "--run-id", &run_id],
-        )
-        .spawn()
-        .unwrap(),
+        ),
         Duration::from_secs(120),
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", out.stderr);
     let s = summary(&dir);
     let links = s["transport"].as_array().unwrap();
     assert_eq!(links.len(), 3);
