@@ -8,9 +8,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use crate::record::rrd::Frame;
 use crate::record::rrd::{RecordError, RrdWriter};
 use crate::record::signals::TickExtras;
-use crate::record::sink::{CsvSink, RrdSink, Sink};
+use crate::record::sink::{Background, CsvSink, RrdSink, Sample, Sink};
 use crate::record::{Outputs, Row};
 use crate::scene::{Scene, SceneError};
 pub use crate::sim::health::{
@@ -125,7 +126,7 @@ fn open_sinks(
     if let Some(p) = &outputs.rrd {
         let mut writer =
             RrdWriter::create(p, &sim.world, names.to_vec(), sim.leader, scene.duration_s)?;
-        writer.push_frame(0, &sim.world);
+        writer.push_frame(0, &Frame::of(&sim.world));
         let dt = scene.physics.dt_s;
         sinks.push(Box::new(RrdSink {
             writer,
@@ -218,8 +219,19 @@ fn record(
             ),
         });
     }
+    let frame = sinks
+        .iter()
+        .filter_map(|s| s.frame_every())
+        .any(|k| world.tick.is_multiple_of(k))
+        .then(|| Frame::of(world));
+    let sample = Sample {
+        tick: world.tick,
+        time_s: world.time_s(),
+        row: row.values.clone(),
+        frame,
+    };
     for s in sinks.iter_mut() {
-        s.record(world.tick, world, &row.values)?;
+        s.record(&sample)?;
     }
     Ok(())
 }
@@ -255,6 +267,12 @@ impl Recorder {
             s.start(&names);
             sinks.push(s);
         }
+        // The writers on their own thread, up to about a simulated second behind.
+        let background = Background::start(sinks, 32).map_err(|error| RunError::Io {
+            path: "<the recording thread>".into(),
+            error,
+        })?;
+        let sinks: Vec<Box<dyn Sink>> = vec![Box::new(background)];
         Ok(Recorder {
             extras,
             row: Row::new(),

@@ -50,6 +50,42 @@ fn transform(x: &Iso3) -> Transform3D {
     Transform3D::from_translation(p.t).with_quaternion(Quaternion::from_xyzw(p.q))
 }
 
+/// What one 3D frame of the recording shows, taken from the world on the tick thread (the
+/// writer may run on its own).
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Per robot: q (n) and its links' world poses (model order).
+    pub joints: Vec<nalgebra::DVector<f64>>,
+    pub links: Vec<Vec<Iso3>>,
+    pub object: Iso3,
+    /// Σ_h and the human force on it, world [m, N].
+    pub human_point: Vec3,
+    pub human_force: Vec3,
+    /// Per grasp: the object-side grasp point [m] and the grasp's force on the object [N].
+    pub grasps: Vec<(Vec3, Vec3)>,
+}
+
+impl Frame {
+    pub fn of(world: &World) -> Frame {
+        let n = world.robots.len();
+        let f = world.truth.human_wrench;
+        Frame {
+            joints: (0..n).map(|i| world.joint_state(i).0).collect(),
+            links: (0..n).map(|i| world.link_poses(i)).collect(),
+            object: world.object_pose(),
+            human_point: world.human_point().0,
+            human_force: Vec3::new(f[0], f[1], f[2]),
+            grasps: world
+                .truth
+                .grasp_wrenches
+                .iter()
+                .zip(world.grasp_points_world())
+                .map(|(h, p)| (p, Vec3::new(h[0], h[1], h[2])))
+                .collect(),
+        }
+    }
+}
+
 pub struct RrdWriter {
     rec: RecordingStream,
     path: String,
@@ -191,35 +227,26 @@ impl RrdWriter {
     }
 
     /// Buffers one 3D frame of the world.
-    pub fn push_frame(&mut self, tick: u64, world: &World) {
+    pub fn push_frame(&mut self, tick: u64, frame: &Frame) {
         self.frame_ticks.push(tick as i64);
         let mut k = 0;
-        for i in 0..world.robots.len() {
-            self.joint_positions[i].extend(world.joint_state(i).0.iter());
-            for x in world.link_poses(i) {
-                self.poses[k].push(pose32(&x));
+        for (i, (q, links)) in frame.joints.iter().zip(&frame.links).enumerate() {
+            self.joint_positions[i].extend(q.iter());
+            for x in links {
+                self.poses[k].push(pose32(x));
                 k += 1;
             }
         }
-        self.poses[k].push(pose32(&world.object_pose()));
-        let (ph, _) = world.human_point();
-        let arrows = world
-            .truth
-            .grasp_wrenches
+        self.poses[k].push(pose32(&frame.object));
+        let arrows = frame
+            .grasps
             .iter()
-            .zip(world.grasp_points_world())
-            .map(|(h, p)| {
-                (
-                    f32x3(&p),
-                    f32x3(&(Vec3::new(h[0], h[1], h[2]) * ARROW_M_PER_N as f64)),
-                )
-            })
+            .map(|(p, f)| (f32x3(p), f32x3(&(f * ARROW_M_PER_N as f64))))
             .collect();
         self.grasp_arrows.push(arrows);
-        let f = world.truth.human_wrench;
         self.human.push((
-            f32x3(&ph),
-            f32x3(&(Vec3::new(f[0], f[1], f[2]) * ARROW_M_PER_N as f64)),
+            f32x3(&frame.human_point),
+            f32x3(&(frame.human_force * ARROW_M_PER_N as f64)),
         ));
     }
 

@@ -99,6 +99,16 @@ impl Row {
         self.values.push(v);
     }
 
+    /// A name built only while the names are being collected (the first tick): the ticks
+    /// after it allocate nothing for names.
+    fn name(&self, f: impl FnOnce() -> String) -> String {
+        if self.names.is_some() {
+            f()
+        } else {
+            String::new()
+        }
+    }
+
     fn put3(&mut self, base: &str, v: &Vec3) {
         for (k, axis) in ["x", "y", "z"].iter().enumerate() {
             self.put(|| format!("{base}/{axis}"), v[k]);
@@ -147,14 +157,14 @@ impl Row {
     fn fill_robot(&mut self, world: &World, extras: &TickExtras, i: usize) {
         let h = &world.truth.grasp_wrenches[i];
         let r = i + 1;
-        self.put6(&n::robot(r, pr::GRASP_WRENCH), h);
+        self.put6(&self.name(|| n::robot(r, pr::GRASP_WRENCH)), h);
         let (d, a) = world.truth.separations[i];
         self.put(|| n::robot(r, pr::GRASP_SEPARATION), d);
         self.put(|| n::robot(r, pr::GRASP_ROTATION), a);
         let tn = extras.torque_norms.get(i).copied().unwrap_or(0.0);
         self.put(|| n::robot(r, pr::TORQUE_NORM), tn);
         let he = extras.human_est.get(i).copied().unwrap_or_default();
-        let est = n::robot(r, pr::HUMAN_WRENCH_EST);
+        let est = self.name(|| n::robot(r, pr::HUMAN_WRENCH_EST));
         for (k, c) in ["fx", "fy", "fz"].iter().enumerate() {
             self.put(|| n::axis(&est, c), he[k]);
         }
@@ -175,15 +185,15 @@ impl Row {
         self.put(|| n::robot(r, pr::INTERNAL_WRENCH), hi.norm());
         if let Some(Some(l)) = extras.law.get(i) {
             let parts = extras.chi_est_parts.get(i).copied().unwrap_or_default();
-            let chi = n::robot(r, pr::TRAJECTORY_EST_ERROR);
+            let chi = self.name(|| n::robot(r, pr::TRAJECTORY_EST_ERROR));
             for (k, what) in ["pose", "velocity", "acceleration"].iter().enumerate() {
                 self.put(|| n::axis(&chi, what), parts[k]);
             }
-            let base = n::robot(r, pr::LAW);
-            self.put6(&format!("{base}/s"), &l.s);
-            self.put6(&format!("{base}/feedback"), &l.feedback);
-            self.put6(&format!("{base}/du_f"), &l.du_f);
-            self.put6(&format!("{base}/share"), &l.share);
+            let base = self.name(|| n::robot(r, pr::LAW));
+            self.put6(&self.name(|| format!("{base}/s")), &l.s);
+            self.put6(&self.name(|| format!("{base}/feedback")), &l.feedback);
+            self.put6(&self.name(|| format!("{base}/du_f")), &l.du_f);
+            self.put6(&self.name(|| format!("{base}/share")), &l.share);
             self.put(|| format!("{base}/kappa"), l.kappa);
         }
     }
