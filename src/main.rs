@@ -37,35 +37,7 @@ enum Command {
     },
     /// One robot's controller as a process, talking to the plant and its graph neighbours over
     /// Zenoh (what `run --agents processes` starts per robot; docs/deployment.md).
-    Agent {
-        scene: PathBuf,
-        /// The robot, 1-based.
-        #[arg(long)]
-        robot: usize,
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// The run's id in the key expressions (the plant's `--run-id`).
-        #[arg(long, default_value = "comanip")]
-        run_id: String,
-        /// The plant's endpoint(s), e.g. tcp/192.168.1.10:7447.
-        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-        connect: Vec<String>,
-        /// Endpoints to listen on (none by default).
-        #[arg(long)]
-        listen: Vec<String>,
-        /// Step as soon as the sensors arrive, on the messages in by then.
-        #[arg(long)]
-        realtime: bool,
-        /// Wait this long for the plant's first tick [s].
-        #[arg(long, default_value_t = 300.0)]
-        wait_plant_s: f64,
-        /// Exit when the plant is silent this long between two ticks [s].
-        #[arg(long, default_value_t = 10.0)]
-        plant_timeout_s: f64,
-        /// Set by `run --agents processes`: the plant's process id (exit when it is gone).
-        #[arg(long, hide = true)]
-        parent_pid: Option<u32>,
-    },
+    Agent(AgentArgs),
     /// Run a scene in rapier and compare, every tick, its grasp wrenches with the analytic
     /// (Udwadia–Kalaba) ones at the same state and torques.
     Compare {
@@ -111,29 +83,65 @@ enum Command {
         set: Vec<String>,
     },
     /// Measure µs per tick by phase and the real-time factor for N = 3, 6, 12.
-    Bench {
-        /// Scene to start from.
-        #[arg(default_value = "scenes/paper.toml")]
-        scene: PathBuf,
-        /// Simulated seconds per team size.
-        #[arg(long, default_value_t = 5.0)]
-        seconds: f64,
-        /// Team sizes.
-        #[arg(long, value_delimiter = ',', default_value = "3,6,12")]
-        teams: Vec<usize>,
-        /// Keep the recording on (as a normal run).
-        #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-        record: bool,
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// `in_process` (the phases' table) or `processes` (one agent process per robot over
-        /// Zenoh, lock-step: ticks per second and the transport's share).
-        #[arg(long, value_enum, default_value_t = AgentsArg::InProcess)]
-        agents: AgentsArg,
-        /// Also write the table as JSON (to compare two commits with a script).
-        #[arg(long)]
-        json: Option<PathBuf>,
-    },
+    Bench(BenchArgs),
+}
+
+/// `comanip agent`'s arguments.
+#[derive(Args)]
+struct AgentArgs {
+    scene: PathBuf,
+    /// The robot, 1-based.
+    #[arg(long)]
+    robot: usize,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// The run's id in the key expressions (the plant's `--run-id`).
+    #[arg(long, default_value = "comanip")]
+    run_id: String,
+    /// The plant's endpoint(s), e.g. tcp/192.168.1.10:7447.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    connect: Vec<String>,
+    /// Endpoints to listen on (none by default).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Step as soon as the sensors arrive, on the messages in by then.
+    #[arg(long)]
+    realtime: bool,
+    /// Wait this long for the plant's first tick [s].
+    #[arg(long, default_value_t = 300.0)]
+    wait_plant_s: f64,
+    /// Exit when the plant is silent this long between two ticks [s].
+    #[arg(long, default_value_t = 10.0)]
+    plant_timeout_s: f64,
+    /// Set by `run --agents processes`: the plant's process id (exit when it is gone).
+    #[arg(long, hide = true)]
+    parent_pid: Option<u32>,
+}
+
+/// `comanip bench`'s arguments.
+#[derive(Args)]
+struct BenchArgs {
+    /// Scene to start from.
+    #[arg(default_value = "scenes/paper.toml")]
+    scene: PathBuf,
+    /// Simulated seconds per team size.
+    #[arg(long, default_value_t = 5.0)]
+    seconds: f64,
+    /// Team sizes.
+    #[arg(long, value_delimiter = ',', default_value = "3,6,12")]
+    teams: Vec<usize>,
+    /// Keep the recording on (as a normal run).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    record: bool,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// `in_process` (the phases' table) or `processes` (one agent process per robot over
+    /// Zenoh, lock-step: ticks per second and the transport's share).
+    #[arg(long, value_enum, default_value_t = AgentsArg::InProcess)]
+    agents: AgentsArg,
+    /// Also write the table as JSON (to compare two commits with a script).
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 /// Where `run`'s agents run.
@@ -248,34 +256,7 @@ fn real_main() -> anyhow::Result<()> {
             let agents = deploy.agents(realtime);
             run_command(run, realtime, false, agents)
         }
-        Command::Agent {
-            scene,
-            robot,
-            set,
-            run_id,
-            connect,
-            listen,
-            realtime,
-            wait_plant_s,
-            plant_timeout_s,
-            parent_pid,
-        } => {
-            let scene = Scene::load(&scene, &set)?;
-            let opts = comanip::deploy::agent::AgentOptions {
-                run_id,
-                connect,
-                listen,
-                realtime,
-                wait_plant: std::time::Duration::from_secs_f64(wait_plant_s.max(0.0)),
-                plant_timeout: std::time::Duration::from_secs_f64(plant_timeout_s.max(0.0)),
-                parent: parent_pid,
-            };
-            if robot == 0 {
-                bail!("--robot is 1-based: 1 to {}", scene.team.n);
-            }
-            comanip::deploy::agent::run_agent(&scene, comanip::team::RobotId(robot - 1), &opts)?;
-            Ok(())
-        }
+        Command::Agent(args) => agent_command(args),
         Command::Sweep {
             scene,
             set_grid,
@@ -305,31 +286,46 @@ fn real_main() -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Command::Bench {
-            scene,
-            seconds,
-            teams,
-            record,
-            set,
-            agents,
-            json,
-        } => {
-            let agents = match agents {
-                AgentsArg::InProcess => comanip::bench::BenchAgents::InProcess,
-                AgentsArg::Processes => comanip::bench::BenchAgents::Processes,
-                AgentsArg::External => bail!("bench --agents: in_process or processes"),
-            };
-            let opts = comanip::bench::BenchOptions {
-                seconds,
-                teams,
-                record,
-                set,
-                agents,
-                json,
-            };
-            comanip::bench::run_bench(&scene, &opts)
-        }
+        Command::Bench(args) => bench_command(args),
     }
+}
+
+/// `comanip agent`: one robot's controller as a process.
+fn agent_command(a: AgentArgs) -> anyhow::Result<()> {
+    let scene = Scene::load(&a.scene, &a.set)?;
+    if a.robot == 0 || a.robot > scene.team.n {
+        bail!("--robot is 1-based: 1 to {}", scene.team.n);
+    }
+    let secs = |s: f64| std::time::Duration::from_secs_f64(s.max(0.0));
+    let opts = comanip::deploy::agent::AgentOptions {
+        run_id: a.run_id,
+        connect: a.connect,
+        listen: a.listen,
+        realtime: a.realtime,
+        wait_plant: secs(a.wait_plant_s),
+        plant_timeout: secs(a.plant_timeout_s),
+        parent: a.parent_pid,
+    };
+    comanip::deploy::agent::run_agent(&scene, comanip::team::RobotId(a.robot - 1), &opts)?;
+    Ok(())
+}
+
+/// `comanip bench`.
+fn bench_command(b: BenchArgs) -> anyhow::Result<()> {
+    let agents = match b.agents {
+        AgentsArg::InProcess => comanip::bench::BenchAgents::InProcess,
+        AgentsArg::Processes => comanip::bench::BenchAgents::Processes,
+        AgentsArg::External => bail!("bench --agents: in_process or processes"),
+    };
+    let opts = comanip::bench::BenchOptions {
+        seconds: b.seconds,
+        teams: b.teams,
+        record: b.record,
+        set: b.set,
+        agents,
+        json: b.json,
+    };
+    comanip::bench::run_bench(&b.scene, &opts)
 }
 
 /// `comanip sweep` on this machine's cores.

@@ -9,7 +9,7 @@
 //! on whatever messages have come in since its last step (aged by their send tick in the law).
 
 use std::collections::BTreeMap;
-use std::sync::mpsc::{RecvTimeoutError, channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::Duration;
 
 use zenoh::Wait;
@@ -60,68 +60,9 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
         robot: robot.0 + 1,
         message,
     };
-    let zerr = |what: &'static str| move |e: zenoh::Error| fail(format!("zenoh: {what}: {e}"));
     let (mut agent, belief) =
         crate::setup::agent_of(scene, robot).map_err(|e| fail(e.to_string()))?;
-    let keys = Keys {
-        run: opts.run_id.clone(),
-    };
-    let session =
-        zenoh::open(config("client", &opts.listen, &opts.connect, opts.wait_plant).map_err(fail)?)
-            .wait()
-            .map_err(zerr("connecting to the plant"))?;
-    let (tx, rx) = channel();
-    let mut subscribers = vec![];
-    let t = tx.clone();
-    subscribers.push(
-        session
-            .declare_subscriber(keys.sensors(robot))
-            .callback(move |s| {
-                let _ = t.send(Event::ToAgent(decode(&s.payload().to_bytes(), "sensors")));
-            })
-            .wait()
-            .map_err(zerr("subscribing to its sensors"))?,
-    );
-    for &j in &belief.neighbours {
-        let t = tx.clone();
-        subscribers.push(
-            session
-                .declare_subscriber(keys.message(j))
-                .callback(move |s| {
-                    let m = decode(&s.payload().to_bytes(), "message");
-                    let _ = t.send(Event::Message(j, Box::new(m)));
-                })
-                .wait()
-                .map_err(zerr("subscribing to a neighbour"))?,
-        );
-    }
-    subscribers.push(
-        session
-            .liveliness()
-            .declare_subscriber(keys.plant())
-            .callback(move |s| {
-                if s.kind() == SampleKind::Delete {
-                    let _ = tx.send(Event::PlantLeft);
-                }
-            })
-            .wait()
-            .map_err(zerr("watching the plant"))?,
-    );
-    let publisher = |key: String| {
-        session
-            .declare_publisher(key)
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .wait()
-    };
-    let torques = publisher(keys.torques(robot)).map_err(zerr("publishing its torques"))?;
-    let message = publisher(keys.message(robot)).map_err(zerr("publishing its message"))?;
-    // Declared last: when the plant sees it, every subscription above is in place.
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(robot))
-        .wait()
-        .map_err(zerr("declaring itself"))?;
+    let link = Link::open(robot, &belief.neighbours, opts).map_err(fail)?;
     let mut inbox = Inbox::new(scene, robot, &belief.neighbours, opts.realtime);
     let fp = fingerprint(scene);
     let mut pending: Option<LocalSensors> = None;
@@ -132,12 +73,12 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
         } else {
             opts.wait_plant
         };
-        let event = match next_event(&rx, wait, opts.parent) {
+        let run = &link.keys.run;
+        let event = match next_event(&link.events, wait, opts.parent) {
             Ok(e) => e,
             Err(Silence::Timeout) => {
                 return Err(fail(format!(
-                    "no word from the plant of run `{}` for {:.0} s; exiting",
-                    keys.run,
+                    "no word from the plant of run `{run}` for {:.0} s; exiting",
                     wait.as_secs_f64()
                 )));
             }
@@ -155,10 +96,7 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
             Event::ToAgent(Err(e)) => tracing::warn!("robot {}: refused {e}", robot.0 + 1),
             Event::Message(j, m) => inbox.receive(j, *m),
             Event::PlantLeft => {
-                return Err(fail(format!(
-                    "the plant of run `{}` left; exiting",
-                    keys.run
-                )));
+                return Err(fail(format!("the plant of run `{run}` left; exiting")));
             }
         }
         let Some(s) = pending.as_ref() else {
@@ -169,24 +107,118 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
         };
         let t0 = std::time::Instant::now();
         let out = agent.step(s, &messages);
-        let step_us = t0.elapsed().as_secs_f64() * 1e6;
-        message
-            .put(encode(&out.message))
-            .wait()
-            .map_err(zerr("sending its message"))?;
         let reply = Reply {
             tick: s.tick,
             torques: out.torques.as_slice().to_vec(),
             telemetry: agent.telemetry(),
             counts: inbox.counts,
             fingerprint: fp,
-            step_us,
+            step_us: t0.elapsed().as_secs_f64() * 1e6,
         };
-        torques
-            .put(encode(&reply))
-            .wait()
-            .map_err(zerr("sending its torques"))?;
+        link.send(&out.message, &reply).map_err(fail)?;
         pending = None;
+    }
+}
+
+/// An agent's Zenoh session: its subscriptions (sensors, neighbours, the plant's token) feeding
+/// one channel, its two publishers, its liveliness token.
+struct Link {
+    keys: Keys,
+    events: Receiver<Event>,
+    torques: zenoh::pubsub::Publisher<'static>,
+    message: zenoh::pubsub::Publisher<'static>,
+    _token: zenoh::liveliness::LivelinessToken,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    _session: zenoh::Session,
+}
+
+impl Link {
+    fn open(robot: RobotId, neighbours: &[RobotId], opts: &AgentOptions) -> Result<Link, String> {
+        let zerr = |what: &'static str| move |e: zenoh::Error| format!("zenoh: {what}: {e}");
+        let keys = Keys {
+            run: opts.run_id.clone(),
+        };
+        let session = zenoh::open(config(
+            "client",
+            &opts.listen,
+            &opts.connect,
+            opts.wait_plant,
+        )?)
+        .wait()
+        .map_err(zerr("connecting to the plant"))?;
+        let (tx, events) = channel();
+        let t = tx.clone();
+        let mut subscribers = vec![
+            session
+                .declare_subscriber(keys.sensors(robot))
+                .callback(move |s| {
+                    let _ = t.send(Event::ToAgent(decode(&s.payload().to_bytes(), "sensors")));
+                })
+                .wait()
+                .map_err(zerr("subscribing to its sensors"))?,
+        ];
+        for &j in neighbours {
+            let t = tx.clone();
+            subscribers.push(
+                session
+                    .declare_subscriber(keys.message(j))
+                    .callback(move |s| {
+                        let m = decode(&s.payload().to_bytes(), "message");
+                        let _ = t.send(Event::Message(j, Box::new(m)));
+                    })
+                    .wait()
+                    .map_err(zerr("subscribing to a neighbour"))?,
+            );
+        }
+        subscribers.push(
+            session
+                .liveliness()
+                .declare_subscriber(keys.plant())
+                .callback(move |s| {
+                    if s.kind() == SampleKind::Delete {
+                        let _ = tx.send(Event::PlantLeft);
+                    }
+                })
+                .wait()
+                .map_err(zerr("watching the plant"))?,
+        );
+        let publisher = |key: String| {
+            session
+                .declare_publisher(key)
+                .congestion_control(CongestionControl::Block)
+                .express(true)
+                .wait()
+        };
+        let torques = publisher(keys.torques(robot)).map_err(zerr("publishing its torques"))?;
+        let message = publisher(keys.message(robot)).map_err(zerr("publishing its message"))?;
+        // Declared last: when the plant sees it, every subscription above is in place.
+        let token = session
+            .liveliness()
+            .declare_token(keys.alive(robot))
+            .wait()
+            .map_err(zerr("declaring itself"))?;
+        Ok(Link {
+            keys,
+            events,
+            torques,
+            message,
+            _token: token,
+            _subscribers: subscribers,
+            _session: session,
+        })
+    }
+
+    /// This tick's message to the neighbours, then the reply to the plant.
+    fn send(&self, message: &Message, reply: &Reply) -> Result<(), String> {
+        let zerr = |what: &'static str| move |e: zenoh::Error| format!("zenoh: {what}: {e}");
+        self.message
+            .put(encode(message))
+            .wait()
+            .map_err(zerr("sending its message"))?;
+        self.torques
+            .put(encode(reply))
+            .wait()
+            .map_err(zerr("sending its torques"))
     }
 }
 
@@ -200,11 +232,7 @@ enum Silence {
 
 /// The next event within `wait`, checking every 50 ms that the plant that spawned this agent
 /// is still its parent.
-fn next_event(
-    rx: &std::sync::mpsc::Receiver<Event>,
-    wait: Duration,
-    parent: Option<u32>,
-) -> Result<Event, Silence> {
+fn next_event(rx: &Receiver<Event>, wait: Duration, parent: Option<u32>) -> Result<Event, Silence> {
     let start = std::time::Instant::now();
     loop {
         if let Some(p) = parent

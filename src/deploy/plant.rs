@@ -108,6 +108,42 @@ fn zenoh_error(what: &str) -> impl Fn(zenoh::Error) -> HostError + '_ {
     move |e| HostError(format!("zenoh: {what}: {e}"))
 }
 
+/// The plant's subscriptions: every robot's torques and every agent's liveliness token, into
+/// one channel.
+fn subscribe(
+    session: &zenoh::Session,
+    keys: &Keys,
+) -> Result<(Vec<zenoh::pubsub::Subscriber<()>>, Receiver<Event>), HostError> {
+    let (tx, events) = channel();
+    let (k, t) = (keys.clone(), tx.clone());
+    let torques = session
+        .declare_subscriber(keys.every("torques"))
+        .callback(move |sample| {
+            if let Some(i) = k.robot_of(sample.key_expr().as_str()) {
+                let reply = decode::<Reply>(&sample.payload().to_bytes(), "reply");
+                let _ = t.send(Event::Reply(i, Box::new(reply), Instant::now()));
+            }
+        })
+        .wait()
+        .map_err(zenoh_error("subscribing to the torques"))?;
+    let k = keys.clone();
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys.every("alive"))
+        .history(true)
+        .callback(move |sample| {
+            if let Some(i) = k.robot_of(sample.key_expr().as_str()) {
+                let _ = tx.send(match sample.kind() {
+                    SampleKind::Put => Event::Joined(i),
+                    SampleKind::Delete => Event::Left(i),
+                });
+            }
+        })
+        .wait()
+        .map_err(zenoh_error("watching the agents"))?;
+    Ok((vec![torques, alive], events))
+}
+
 impl ProcessHost {
     /// Opens the router, starts (or waits for) the agents of `scene`, and returns once every
     /// robot's agent has joined. `telemetry` is the agents' state before their first step.
@@ -133,38 +169,7 @@ impl ProcessHost {
         )
         .wait()
         .map_err(zenoh_error("opening the plant's router"))?;
-        let (tx, events) = channel();
-        let mut subscribers = vec![];
-        let (k, t) = (keys.clone(), tx.clone());
-        subscribers.push(
-            session
-                .declare_subscriber(keys.every("torques"))
-                .callback(move |sample| {
-                    if let Some(i) = k.robot_of(sample.key_expr().as_str()) {
-                        let reply = decode::<Reply>(&sample.payload().to_bytes(), "reply");
-                        let _ = t.send(Event::Reply(i, Box::new(reply), Instant::now()));
-                    }
-                })
-                .wait()
-                .map_err(zenoh_error("subscribing to the torques"))?,
-        );
-        let k = keys.clone();
-        subscribers.push(
-            session
-                .liveliness()
-                .declare_subscriber(keys.every("alive"))
-                .history(true)
-                .callback(move |sample| {
-                    if let Some(i) = k.robot_of(sample.key_expr().as_str()) {
-                        let _ = tx.send(match sample.kind() {
-                            SampleKind::Put => Event::Joined(i),
-                            SampleKind::Delete => Event::Left(i),
-                        });
-                    }
-                })
-                .wait()
-                .map_err(zenoh_error("watching the agents"))?,
-        );
+        let (subscribers, events) = subscribe(&session, &keys)?;
         let token = session
             .liveliness()
             .declare_token(keys.plant())
