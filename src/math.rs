@@ -123,6 +123,13 @@ pub mod glam {
     }
 }
 
+/// The `q`-quantile of `sorted` (ascending) by nearest rank, `None` when it is empty.
+pub fn nearest_rank(sorted: &[f64], q: f64) -> Option<f64> {
+    sorted
+        .get(((sorted.len() as f64 - 1.0) * q).round() as usize)
+        .copied()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -161,11 +161,7 @@ impl Pacer {
     fn stats(mut self) -> RealtimeStats {
         let v = &mut self.tick_times_us;
         v.sort_by(f64::total_cmp);
-        let pct = |p: f64| {
-            v.get(((v.len() as f64 - 1.0) * p).round() as usize)
-                .copied()
-                .unwrap_or(0.0)
-        };
+        let pct = |p: f64| crate::math::nearest_rank(v, p).unwrap_or(0.0);
         RealtimeStats {
             missed_deadlines: self.missed,
             tick_time_p50_us: pct(0.5),
@@ -193,7 +189,7 @@ impl Outcome {
 /// (metrics.csv never holds NaN or inf), and the world's own check names the joint or grasp
 /// when the state itself went bad.
 fn record(
-    sinks: &mut [Box<dyn Sink>],
+    sinks: &mut Background,
     sim: &Simulation,
     report: &TickReport,
     row: &Row,
@@ -220,20 +216,15 @@ fn record(
         });
     }
     let frame = sinks
-        .iter()
-        .filter_map(|s| s.frame_every())
-        .any(|k| world.tick.is_multiple_of(k))
+        .frame_every()
+        .is_some_and(|k| world.tick.is_multiple_of(k))
         .then(|| Frame::of(world));
-    let sample = Sample {
+    sinks.record(Sample {
         tick: world.tick,
         time_s: world.time_s(),
         row: row.values.clone(),
         frame,
-    };
-    for s in sinks.iter_mut() {
-        s.record(&sample)?;
-    }
-    Ok(())
+    })
 }
 
 /// Runs a scene, writing its outputs into `outputs.dir` (which must exist). Returns the
@@ -249,7 +240,8 @@ struct Recorder {
     row: Row,
     names: Vec<String>,
     initial: crate::math::Vec3,
-    sinks: Vec<Box<dyn Sink>>,
+    /// Every sink, on the recording thread.
+    sinks: Background,
 }
 
 impl Recorder {
@@ -268,11 +260,10 @@ impl Recorder {
             sinks.push(s);
         }
         // The writers on their own thread, up to about a simulated second behind.
-        let background = Background::start(sinks, 32).map_err(|error| RunError::Io {
+        let sinks = Background::start(sinks, 32).map_err(|error| RunError::Io {
             path: "<the recording thread>".into(),
             error,
         })?;
-        let sinks: Vec<Box<dyn Sink>> = vec![Box::new(background)];
         Ok(Recorder {
             extras,
             row: Row::new(),
@@ -292,12 +283,10 @@ impl Recorder {
 
     /// Closes the files: a failure here is the run's error unless it already had one.
     fn close(self, end: &mut Outcome) {
-        for s in self.sinks {
-            if let Err(e) = s.finish()
-                && end.error.is_none()
-            {
-                end.fail(e);
-            }
+        if let Err(e) = self.sinks.finish()
+            && end.error.is_none()
+        {
+            end.fail(e);
         }
     }
 }

@@ -345,7 +345,12 @@ impl ProcessHost {
                 self.fingerprint
             )));
         }
-        if let Some(&(_, sent)) = self.sent.iter().find(|(t, _)| *t == r.tick) {
+        // `sent` holds consecutive ticks: the reply's is at its offset from the oldest.
+        let sent = self.sent.front().and_then(|&(oldest, _)| {
+            let k = r.tick.checked_sub(oldest)?;
+            self.sent.get(k as usize).filter(|(t, _)| *t == r.tick)
+        });
+        if let Some(&(_, sent)) = sent {
             self.latency_us[i.0].push((at - sent).as_secs_f64() * 1e6);
             self.step_us[i.0] += r.step_us;
         }

@@ -221,17 +221,19 @@ fn write_all(
     first.map_or(Ok(()), Err)
 }
 
-impl Sink for Background {
-    fn frame_every(&self) -> Option<u64> {
+impl Background {
+    /// The ticks at which one of its sinks wants a 3D frame (every this many).
+    pub fn frame_every(&self) -> Option<u64> {
         self.frame_every
     }
 
-    fn record(&mut self, sample: &Sample) -> Result<(), String> {
+    /// Hands one tick's sample over (it is moved, not copied, to the writer thread).
+    pub fn record(&mut self, sample: Sample) -> Result<(), String> {
         if self.failed.load(Ordering::Relaxed) {
             self.reported = true;
             return Err(self.error().unwrap_or_default());
         }
-        self.batch.push(sample.clone());
+        self.batch.push(sample);
         if self.batch.len() >= BATCH && !self.send() {
             self.reported = true;
             return Err(self
@@ -241,7 +243,8 @@ impl Sink for Background {
         Ok(())
     }
 
-    fn finish(mut self: Box<Self>) -> Result<(), String> {
+    /// Sends what is left, closes every sink and joins the thread.
+    pub fn finish(mut self) -> Result<(), String> {
         if !self.batch.is_empty() {
             self.send();
         }
@@ -286,10 +289,10 @@ mod tests {
         let (direct, threaded) = (dir.join("direct.csv"), dir.join("threaded.csv"));
         let mut d: Box<dyn Sink> = Box::new(CsvSink::create(&direct, &names).unwrap());
         let t: Box<dyn Sink> = Box::new(CsvSink::create(&threaded, &names).unwrap());
-        let mut bg: Box<dyn Sink> = Box::new(Background::start(vec![t], 2).unwrap());
+        let mut bg = Background::start(vec![t], 2).unwrap();
         for s in samples(1000 + BATCH as u64 / 2) {
             d.record(&s).unwrap();
-            bg.record(&s).unwrap();
+            bg.record(s).unwrap();
         }
         d.finish().unwrap();
         bg.finish().unwrap();
@@ -325,21 +328,19 @@ mod tests {
     /// when there is one, otherwise at `finish`.
     #[test]
     fn background_reports_a_sink_error_once() {
-        let mut bg: Box<dyn Sink> =
-            Box::new(Background::start(vec![Box::new(Failing(10))], 1).unwrap());
+        let mut bg = Background::start(vec![Box::new(Failing(10))], 1).unwrap();
         let mut errors = vec![];
         for s in samples(2000) {
-            if let Err(e) = bg.record(&s) {
+            if let Err(e) = bg.record(s) {
                 errors.push(e);
                 break;
             }
         }
         assert_eq!(errors, vec!["disk full at tick 10".to_string()]);
         assert_eq!(bg.finish(), Ok(()), "reported already");
-        let mut bg: Box<dyn Sink> =
-            Box::new(Background::start(vec![Box::new(Failing(10))], 1).unwrap());
+        let mut bg = Background::start(vec![Box::new(Failing(10))], 1).unwrap();
         for s in samples(20) {
-            bg.record(&s).unwrap(); // fewer than a batch: nothing reaches the sink yet
+            bg.record(s).unwrap(); // fewer than a batch: nothing reaches the sink yet
         }
         assert_eq!(bg.finish(), Err("disk full at tick 10".to_string()));
     }

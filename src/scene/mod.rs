@@ -342,19 +342,17 @@ impl Default for RecordSpec {
 
 /// The key and message of an error in the `[gains]` table, which serde reports at `gains`
 /// for the blocks flattened into it: the first block that cannot read its keys, by its own
-/// path, or a key no block reads.
+/// path, or a key that is not one of [`Gains`]'.
 fn locate_gains_error(table: &toml::Value) -> Option<(String, String)> {
-    fn read<T>(table: &toml::Value) -> Result<toml::Value, (String, String)>
-    where
-        T: serde::de::DeserializeOwned + Serialize,
-    {
-        let block: T = serde_path_to_error::deserialize(table.clone()).map_err(|e| {
-            (
-                format!("gains.{}", e.path()),
-                e.into_inner().message().to_owned(),
-            )
-        })?;
-        Ok(toml::Value::try_from(block).unwrap_or(toml::Value::Boolean(false)))
+    fn read<T: serde::de::DeserializeOwned>(table: &toml::Value) -> Result<(), (String, String)> {
+        serde_path_to_error::deserialize::<_, T>(table.clone())
+            .map(|_| ())
+            .map_err(|e| {
+                (
+                    format!("gains.{}", e.path()),
+                    e.into_inner().message().to_owned(),
+                )
+            })
     }
     let blocks = [
         read::<SharedControlGains>(table),
@@ -362,39 +360,29 @@ fn locate_gains_error(table: &toml::Value) -> Option<(String, String)> {
         read::<FollowerObserverGains>(table),
         read::<AdaptiveGains>(table),
     ];
-    let mut read_keys: Vec<String> = GAINS_OWN_KEYS.iter().map(|k| k.to_string()).collect();
-    for b in blocks {
-        match b {
-            Err(e) => return Some(e),
-            Ok(toml::Value::Table(t)) => read_keys.extend(t.keys().cloned()),
-            Ok(_) => {}
-        }
+    if let Some(Err(e)) = blocks.into_iter().find(Result::is_err) {
+        return Some(e);
     }
-    let toml::Value::Table(given) = table else {
-        return None;
-    };
-    let unknown = given.keys().find(|k| !read_keys.contains(k))?;
-    // Every key, the optional shorthands included.
+    // Every key: the defaults' serialised, with the optional shorthands set.
     let mut all = Gains::default();
     let l = &mut all.leader;
     (l.q_rp, l.q_ro, l.m_vp, l.m_vo) = (Some(0.0), Some(0.0), Some(0.0), Some(0.0));
-    let known = match toml::Value::try_from(all) {
-        Ok(toml::Value::Table(t)) => t.keys().cloned().collect::<Vec<_>>().join("`, `"),
-        _ => String::new(),
+    let known: Vec<String> = match toml::Value::try_from(all) {
+        Ok(toml::Value::Table(t)) => t.keys().cloned().collect(),
+        _ => vec![],
     };
+    let toml::Value::Table(given) = table else {
+        return None;
+    };
+    let unknown = given.keys().find(|k| !known.contains(k))?;
     Some((
         format!("gains.{unknown}"),
-        format!("unknown field `{unknown}`, expected one of `{known}`"),
+        format!(
+            "unknown field `{unknown}`, expected one of `{}`",
+            known.join("`, `")
+        ),
     ))
 }
-
-/// The keys of [`Gains`] outside its flattened blocks.
-const GAINS_OWN_KEYS: [&str; 4] = [
-    "lqt_true_human",
-    "robot_model_error",
-    "leader_true_human_force",
-    "hold",
-];
 
 impl Scene {
     /// Reads, overrides (`key=value` pairs, TOML syntax for the value) and validates a scene.

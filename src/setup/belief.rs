@@ -15,14 +15,16 @@ use crate::scene::Scene;
 use crate::seeds::Stream;
 use crate::team::{ObjectModel, RobotId, TeamModel, TeamState};
 
-/// Every robot's belief.
-pub fn beliefs(
+/// Robot `k`'s belief (each robot's draws are its own streams: building one robot's belief
+/// alone gives what building the team's gives it).
+pub fn belief(
     scene: &Scene,
     team: &TeamModel,
     initial: &TeamState,
     graph: &Graph,
     leader: RobotId,
-) -> Vec<Belief> {
+    k: usize,
+) -> Belief {
     // The relay's horizon: the farthest robot's hops times each hop's ticks.
     let farthest = graph
         .hops_from(leader.0)
@@ -31,31 +33,29 @@ pub fn beliefs(
         .max()
         .unwrap_or(0);
     let reference_horizon_ticks = (farthest * (scene.graph.delay_ticks + 1)) as u64;
-    (0..team.robots())
-        .map(|k| Belief {
-            id: RobotId(k),
-            team_size: team.robots(),
-            is_leader: RobotId(k) == leader,
-            leader,
-            neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
-            reference_horizon_ticks,
-            model: team.model.clone(),
-            dynamics_estimate: perturbed_model(
-                &team.model,
-                scene.gains.robot_model_error,
-                &mut Stream::RobotModel(k).rng(scene.seed),
-            ),
-            x_wr: team.placements[k],
-            ee_body: team.ee_body,
-            x_eh: team.x_eh(k),
-            joint_friction: team.joint_friction,
-            q_initial: initial.q[k].as_slice().to_vec(),
-            object: object_model(scene, team, RobotId(k)),
-            human_prior: (RobotId(k) == leader).then(|| human_prior(scene)),
-            gravity: team.gravity,
-            dt_s: scene.physics.dt_s,
-        })
-        .collect()
+    Belief {
+        id: RobotId(k),
+        team_size: team.robots(),
+        is_leader: RobotId(k) == leader,
+        leader,
+        neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
+        reference_horizon_ticks,
+        model: team.model.clone(),
+        dynamics_estimate: perturbed_model(
+            &team.model,
+            scene.gains.robot_model_error,
+            &mut Stream::RobotModel(k).rng(scene.seed),
+        ),
+        x_wr: team.placements[k],
+        ee_body: team.ee_body,
+        x_eh: team.x_eh(k),
+        joint_friction: team.joint_friction,
+        q_initial: initial.q[k].as_slice().to_vec(),
+        object: object_model(scene, team, RobotId(k)),
+        human_prior: (RobotId(k) == leader).then(|| human_prior(scene)),
+        gravity: team.gravity,
+        dt_s: scene.physics.dt_s,
+    }
 }
 
 /// Robot `id`'s object model: the true one with uniform ±`team.object_model_error` on the

@@ -52,9 +52,11 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
     );
     let params = belief::agent_params(scene);
     let oracle = belief::oracle(scene);
-    let agents = belief::beliefs(scene, &team, &initial, &graph, leader)
-        .into_iter()
-        .map(|b| belief::agent(&params, b, oracle.clone()))
+    let agents = (0..team.robots())
+        .map(|k| {
+            let b = belief::belief(scene, &team, &initial, &graph, leader, k);
+            belief::agent(&params, b, oracle.clone())
+        })
         .collect();
     let bus = Bus::new(
         graph,
@@ -87,7 +89,7 @@ pub fn agent_of(
     let (team, initial) = team(scene)?;
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
-    let belief = belief::beliefs(scene, &team, &initial, &graph, leader).swap_remove(robot.0);
+    let belief = belief::belief(scene, &team, &initial, &graph, leader, robot.0);
     let agent = belief::agent(
         &belief::agent_params(scene),
         belief.clone(),

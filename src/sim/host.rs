@@ -71,11 +71,7 @@ impl TransportStats {
     pub fn latencies(samples_us: &[f64]) -> TransportStats {
         let mut v = samples_us.to_vec();
         v.sort_by(f64::total_cmp);
-        let pct = |p: f64| {
-            v.get(((v.len() as f64 - 1.0) * p).round() as usize)
-                .copied()
-                .unwrap_or(0.0)
-        };
+        let pct = |p: f64| crate::math::nearest_rank(&v, p).unwrap_or(0.0);
         TransportStats {
             torque_latency_p50_us: pct(0.5),
             torque_latency_p99_us: pct(0.99),

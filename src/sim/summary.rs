@@ -203,8 +203,7 @@ impl Samples {
     fn quantile(&self, q: f64) -> Option<f64> {
         let mut v = self.0.clone();
         v.sort_by(f64::total_cmp);
-        v.get(((v.len() as f64 - 1.0) * q).round() as usize)
-            .copied()
+        crate::math::nearest_rank(&v, q)
     }
 }
 
