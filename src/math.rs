@@ -130,6 +130,98 @@ pub fn nearest_rank(sorted: &[f64], q: f64) -> Option<f64> {
         .copied()
 }
 
+/// `out = a b` by plain loops. nalgebra's product of dynamic matrices above 5 × 5 goes to
+/// matrixmultiply, which allocates a packing buffer on every call; the control loop's
+/// matrices are a few rows of 6 and 8, where this is as fast and allocates nothing.
+pub fn mul_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
+    out: &mut nalgebra::Matrix<f64, R3, C3, S3>,
+    a: &nalgebra::Matrix<f64, R1, C1, S1>,
+    b: &nalgebra::Matrix<f64, R2, C2, S2>,
+) where
+    R1: nalgebra::Dim,
+    C1: nalgebra::Dim,
+    R2: nalgebra::Dim,
+    C2: nalgebra::Dim,
+    R3: nalgebra::Dim,
+    C3: nalgebra::Dim,
+    S1: nalgebra::RawStorage<f64, R1, C1>,
+    S2: nalgebra::RawStorage<f64, R2, C2>,
+    S3: nalgebra::RawStorageMut<f64, R3, C3>,
+{
+    assert!(
+        a.ncols() == b.nrows() && out.nrows() == a.nrows() && out.ncols() == b.ncols(),
+        "mul_into: ({}×{}) = ({}×{}) ({}×{})",
+        out.nrows(),
+        out.ncols(),
+        a.nrows(),
+        a.ncols(),
+        b.nrows(),
+        b.ncols()
+    );
+    for j in 0..b.ncols() {
+        for i in 0..a.nrows() {
+            let mut sum = 0.0;
+            for k in 0..a.ncols() {
+                sum += a[(i, k)] * b[(k, j)];
+            }
+            out[(i, j)] = sum;
+        }
+    }
+}
+
+/// `out = a bᵀ` by plain loops (see [`mul_into`]).
+pub fn mul_tr_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
+    out: &mut nalgebra::Matrix<f64, R3, C3, S3>,
+    a: &nalgebra::Matrix<f64, R1, C1, S1>,
+    b: &nalgebra::Matrix<f64, R2, C2, S2>,
+) where
+    R1: nalgebra::Dim,
+    C1: nalgebra::Dim,
+    R2: nalgebra::Dim,
+    C2: nalgebra::Dim,
+    R3: nalgebra::Dim,
+    C3: nalgebra::Dim,
+    S1: nalgebra::RawStorage<f64, R1, C1>,
+    S2: nalgebra::RawStorage<f64, R2, C2>,
+    S3: nalgebra::RawStorageMut<f64, R3, C3>,
+{
+    assert!(
+        a.ncols() == b.ncols() && out.nrows() == a.nrows() && out.ncols() == b.nrows(),
+        "mul_tr_into: ({}×{}) = ({}×{}) ({}×{})ᵀ",
+        out.nrows(),
+        out.ncols(),
+        a.nrows(),
+        a.ncols(),
+        b.nrows(),
+        b.ncols()
+    );
+    for j in 0..b.nrows() {
+        for i in 0..a.nrows() {
+            let mut sum = 0.0;
+            for k in 0..a.ncols() {
+                sum += a[(i, k)] * b[(j, k)];
+            }
+            out[(i, j)] = sum;
+        }
+    }
+}
+
+/// `V × U` for motions `V = [ω; v]`, `U = [ω_u; v_u]`: `[ω × ω_u; ω × v_u + v × ω_u]`
+/// ([`motion_cross`] applied, without building the 6 × 6 matrix).
+pub fn motion_cross_times(v: &Vec6, u: &Vec6) -> Vec6 {
+    let (w, l) = (top(v), bottom(v));
+    let (wu, lu) = (top(u), bottom(u));
+    stack(&w.cross(&wu), &(w.cross(&lu) + l.cross(&wu)))
+}
+
+/// `V ×* F` for a motion `V = [ω; v]` and a force `F = [n; f]`: `[ω × n + v × f; ω × f]`
+/// ([`force_cross`] applied).
+pub fn force_cross_times(v: &Vec6, f: &Vec6) -> Vec6 {
+    let (w, l) = (top(v), bottom(v));
+    let (n, ff) = (top(f), bottom(f));
+    stack(&(w.cross(&n) + l.cross(&ff)), &w.cross(&ff))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -144,6 +236,33 @@ mod tests {
         let rhs = -m.dot(&(force_cross(&a) * f));
         println!("duality: {lhs:.3e} vs {rhs:.3e}");
         assert!((lhs - rhs).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_cross_products_without_matrices_are_the_matrices_applied() {
+        let v = Vec6::new(0.3, -1.2, 0.7, 2.0, 0.1, -0.4);
+        let u = Vec6::new(-0.5, 0.9, 1.1, 0.3, -2.2, 0.8);
+        let (m, f) = (motion_cross_times(&v, &u), force_cross_times(&v, &u));
+        let (dm, df) = (
+            (m - motion_cross(&v) * u).norm(),
+            (f - force_cross(&v) * u).norm(),
+        );
+        println!("motion ×: {dm:.1e}, force ×*: {df:.1e} (limit 1e-14)");
+        assert!(dm < 1e-14 && df < 1e-14);
+    }
+
+    #[test]
+    fn the_loop_products_are_nalgebras() {
+        let a = nalgebra::DMatrix::from_fn(6, 8, |i, j| (i as f64 + 1.0) * 0.3 - j as f64 * 0.7);
+        let b = nalgebra::DMatrix::from_fn(8, 7, |i, j| (i * j) as f64 * 0.1 - 1.0);
+        let c = nalgebra::DMatrix::from_fn(7, 8, |i, j| (i + 2 * j) as f64 * 0.05);
+        let mut ab = nalgebra::DMatrix::zeros(6, 7);
+        let mut act = nalgebra::DMatrix::zeros(6, 7);
+        mul_into(&mut ab, &a, &b);
+        mul_tr_into(&mut act, &a, &c);
+        let (e1, e2) = ((ab - &a * &b).amax(), (act - &a * c.transpose()).amax());
+        println!("a b: {e1:.1e}, a cᵀ: {e2:.1e} (limit 1e-12)");
+        assert!(e1 < 1e-12 && e2 < 1e-12);
     }
 
     #[test]

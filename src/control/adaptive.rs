@@ -30,9 +30,11 @@ use rand::Rng;
 use super::agent::{Belief, LawTerms, LocalSensors};
 use super::trajectory_observer::Chi;
 use super::wrench_observer::WrenchEstimates;
-use crate::math::{Vec6, orientation_error, stack};
-use crate::model::kinematics::FrameState;
-use crate::model::regressor::{parameters, regressor_products};
+use crate::math::{Mat6, Vec6, mul_into, mul_tr_into, orientation_error, stack};
+use crate::model::kinematics::{FrameState, Kinematics};
+use crate::model::regressor::{
+    PARAMS_PER_BODY, ReferencePass, parameters, regressor_products_into,
+};
 
 /// The adaptive low-level law (41)–(47) (keys of `[gains]`; defaults: Table 2 where it gives
 /// them, docs/study.md for the rest).
@@ -114,7 +116,6 @@ pub fn pose_difference(a: &Vec6, b: &Vec6) -> Vec6 {
 /// scaling the relative rate π̂̇_k / scale_k = k (Y_k scale_k) s is the same for all, so `k`
 /// has units 1/(J·rad) whatever the link.
 pub fn adaptation_gains(estimate: &crate::model::Model, k: f64) -> DVector<f64> {
-    use crate::model::regressor::PARAMS_PER_BODY;
     let n = estimate.ndof();
     let mut gain = DVector::from_element(PARAMS_PER_BODY * n + n, k);
     for (b, body) in estimate.bodies.iter().enumerate() {
@@ -179,10 +180,58 @@ pub fn dynamically_consistent_null_torque(
     j: &DMatrix<f64>,
     tau0: &DVector<f64>,
 ) -> Option<DVector<f64>> {
-    let m_inv = m.clone().cholesky()?.inverse();
-    let jm = j * &m_inv;
-    let lambda = (&jm * j.transpose()).cholesky()?.inverse();
-    Some(tau0 - j.transpose() * (lambda * (jm * tau0)))
+    let mut ws = Projection::new(m.nrows());
+    ws.m.copy_from(m);
+    let mut out = DVector::zeros(m.nrows());
+    ws.null_torque(j, tau0, &mut out).then_some(out)
+}
+
+/// Room for [`dynamically_consistent_null_torque`] (n = the robot's DOF), reused each tick.
+struct Projection {
+    /// M (n × n), overwritten by its Cholesky factor.
+    m: DMatrix<f64>,
+    /// M⁻¹ Jᵀ (n × 6).
+    m_inv_jt: DMatrix<f64>,
+}
+
+impl Projection {
+    fn new(n: usize) -> Self {
+        Projection {
+            m: DMatrix::zeros(n, n),
+            m_inv_jt: DMatrix::zeros(n, 6),
+        }
+    }
+
+    /// N_dynᵀ τ₀ for the M in `self.m` into `out`; false (and `out` untouched) if M or Λ is
+    /// not positive definite.
+    fn null_torque(
+        &mut self,
+        j: &DMatrix<f64>,
+        tau0: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> bool {
+        let n = self.m.nrows();
+        let m = std::mem::replace(&mut self.m, DMatrix::zeros(0, 0));
+        let Some(chol) = m.cholesky() else {
+            self.m = DMatrix::zeros(n, n);
+            return false;
+        };
+        j.transpose_to(&mut self.m_inv_jt);
+        chol.solve_mut(&mut self.m_inv_jt);
+        self.m = chol.unpack_dirty();
+        // Λ = (J M⁻¹ Jᵀ)⁻¹ and N_dynᵀ τ₀ = τ₀ − Jᵀ Λ (M⁻¹Jᵀ)ᵀ τ₀.
+        let mut jmjt = Mat6::zeros();
+        mul_into(&mut jmjt, j, &self.m_inv_jt);
+        let Some(lambda) = jmjt.cholesky().map(|c| c.inverse()) else {
+            return false;
+        };
+        let mut jm_tau = Vec6::zeros();
+        jm_tau.gemv_tr(1.0, &self.m_inv_jt, tau0, 0.0);
+        let w = lambda * jm_tau;
+        out.copy_from(tau0);
+        out.gemv_tr(-1.0, j, &w, 1.0);
+        true
+    }
 }
 
 /// A neighbour's pose `[p; rotation vector]` and twist.
@@ -190,6 +239,55 @@ pub fn dynamically_consistent_null_torque(
 pub struct NeighbourState {
     pub x: Vec6,
     pub xd: Vec6,
+}
+
+/// The adaptive law's per-tick quantities, allocated once (n = the robot's DOF).
+struct Workspace {
+    /// The damped pseudo-inverse J⁺ (n × 6) and null-space projector N = I − J⁺J (n × n),
+    /// this tick's and the previous one's (for q̈_r); `has_previous` once there is one.
+    pinv: DMatrix<f64>,
+    null: DMatrix<f64>,
+    pinv_prev: DMatrix<f64>,
+    null_prev: DMatrix<f64>,
+    has_previous: bool,
+    /// q̇_r, q̈_r, s_q, the posture term k₀(q − q_home), a scratch n-vector (n).
+    qd_r: DVector<f64>,
+    qdd_r: DVector<f64>,
+    s_q: DVector<f64>,
+    posture: DVector<f64>,
+    scratch: DVector<f64>,
+    /// Y π̂ (n), Yᵀ s_q (11 n) and the torques τ (n).
+    y_pi: DVector<f64>,
+    yt_s: DVector<f64>,
+    tau: DVector<f64>,
+    /// The modified Newton–Euler pass of the regressor products.
+    pass: ReferencePass,
+    /// CRBA's composite inertias, and M̂ with the projection's room.
+    ic: Vec<Mat6>,
+    projection: Projection,
+}
+
+impl Workspace {
+    fn new(n: usize) -> Self {
+        Workspace {
+            pinv: DMatrix::zeros(n, 6),
+            null: DMatrix::zeros(n, n),
+            pinv_prev: DMatrix::zeros(n, 6),
+            null_prev: DMatrix::zeros(n, n),
+            has_previous: false,
+            qd_r: DVector::zeros(n),
+            qdd_r: DVector::zeros(n),
+            s_q: DVector::zeros(n),
+            posture: DVector::zeros(n),
+            scratch: DVector::zeros(n),
+            y_pi: DVector::zeros(n),
+            yt_s: DVector::zeros(PARAMS_PER_BODY * n + n),
+            tau: DVector::zeros(n),
+            pass: ReferencePass::new(n),
+            ic: Vec::with_capacity(n),
+            projection: Projection::new(n),
+        }
+    }
 }
 
 pub struct AdaptiveLaw {
@@ -217,8 +315,8 @@ pub struct AdaptiveLaw {
     pub terms: LawTerms,
     /// q̇_r was scaled down to the joint speed limits at the last tick.
     pub velocity_limited: bool,
-    /// J⁺ and N of the previous tick, for q̈_r.
-    previous_inverse: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    /// Room for each tick's joint-space quantities (nothing is allocated per tick).
+    ws: Workspace,
     /// Term c of (46); the measured one is low-pass filtered with time constant `c_filter_s`.
     c_term: Vec6,
     c_filter_s: f64,
@@ -254,7 +352,7 @@ impl AdaptiveLaw {
             du_f: Vec6::zeros(),
             terms: LawTerms::default(),
             velocity_limited: false,
-            previous_inverse: None,
+            ws: Workspace::new(belief.model.ndof()),
             c_term: Vec6::zeros(),
             c_filter_s: g.external_share_filter_s,
             human_share: Vec6::zeros(),
@@ -263,52 +361,41 @@ impl AdaptiveLaw {
         }
     }
 
-    /// d₀ N_dynᵀ s_q, the null-space damping of [`AdaptiveLaw::torques`] with M̂ from the
-    /// robot's own model estimate (zero if M̂ or Λ is not invertible).
-    fn null_space_damping(
-        &self,
-        belief: &Belief,
-        q: &DVector<f64>,
-        j: &DMatrix<f64>,
-        s_q: &DVector<f64>,
-    ) -> DVector<f64> {
-        let m = crate::model::dynamics::crba(&self.estimate, &belief.x_wr, q.as_slice());
-        dynamically_consistent_null_torque(&m, j, &(s_q * self.d_null))
-            .unwrap_or_else(|| DVector::zeros(q.len()))
-    }
-
-    /// Joint torques for this tick.
+    /// Joint torques for this tick, from the robot's kinematic pass `k` at (q, q̇) and its
+    /// operational frame on it; a view of the law's own buffer (n).
     #[allow(clippy::too_many_arguments)]
     pub fn torques(
         &mut self,
         belief: &Belief,
         sensors: &LocalSensors,
+        k: &Kinematics,
         frame: &FrameState,
         chi: &Chi,
         neighbours: &[NeighbourState],
         est: &WrenchEstimates,
         h_int_desired: &Vec6,
-    ) -> DVector<f64> {
+    ) -> &DVector<f64> {
         let dt = belief.dt_s;
         let (rho, rho_d) = self.task_reference(dt, frame, chi, neighbours, est, h_int_desired);
         let s = rho - frame.twist;
-        let Some((qd_r, qdd_r, pinv, null)) =
-            self.joint_reference(belief, sensors, frame, &rho, &rho_d)
-        else {
-            return DVector::zeros(belief.model.ndof());
-        };
-        let (q, qd) = (&sensors.q, &sensors.qd);
-        let s_q = &qd_r - qd;
+        if !self.joint_reference(belief, sensors, frame, &rho, &rho_d) {
+            self.ws.tau.fill(0.0);
+            return &self.ws.tau;
+        }
+        let ws = &mut self.ws;
+        ws.s_q.copy_from(&ws.qd_r);
+        ws.s_q -= &sensors.qd;
         // Y π̂ for the torques and Yᵀ s_q for the update (47), without forming Y.
-        let (y_pi, yt_s) = regressor_products(
+        regressor_products_into(
             &belief.model,
-            &belief.x_wr,
-            q.as_slice(),
-            qd.as_slice(),
-            qd_r.as_slice(),
-            qdd_r.as_slice(),
+            k,
+            ws.qd_r.as_slice(),
+            ws.qdd_r.as_slice(),
             &self.pi_hat,
-            &s_q,
+            &ws.s_q,
+            &mut ws.pass,
+            &mut ws.y_pi,
+            &mut ws.yt_s,
         );
         self.external_share(belief, sensors, frame, chi, est);
         let du = self.kappa * s + h_int_desired + self.du_f + self.c_term;
@@ -319,20 +406,39 @@ impl AdaptiveLaw {
             share: self.c_term,
             kappa: self.kappa,
         };
-        let task = DVector::from_column_slice((self.k_s * s + du).as_slice());
-        // Null-space damping on s_q through the dynamically consistent projector
-        // N_dynᵀ = I − Jᵀ Λ J M̂⁻¹ (Λ = (J M̂⁻¹ Jᵀ)⁻¹, M̂ from the robot's own model estimate):
-        // its torques cause no task-space acceleration. The plain projector I − J⁺J does not
-        // decouple: damping the null-space velocity through it leaked into the grasp and, with
-        // an exact model and no adaptation on the paper's study, left 18.5 N of internal
-        // wrench against 7.3 N this way (the same as with no null-space damping at all).
+        let task = self.k_s * s + du;
+        let ws = &mut self.ws;
         let j = &frame.jacobian;
-        let tau = y_pi + j.transpose() * task + self.null_space_damping(belief, q, j, &s_q);
-        self.previous_inverse = Some((pinv, null));
-        if self.adapt {
-            self.pi_hat += yt_s.component_mul(&self.gain) * dt;
+        ws.tau.copy_from(&ws.y_pi);
+        ws.tau.gemv_tr(1.0, j, &task, 1.0);
+        // Null-space damping d₀ N_dynᵀ s_q through the dynamically consistent projector
+        // N_dynᵀ = I − Jᵀ Λ J M̂⁻¹ (Λ = (J M̂⁻¹ Jᵀ)⁻¹, M̂ from the robot's own model estimate;
+        // none if M̂ or Λ is not invertible): its torques cause no task-space acceleration.
+        // The plain projector I − J⁺J does not decouple: damping the null-space velocity
+        // through it leaked into the grasp and, with an exact model and no adaptation on the
+        // paper's study, left 18.5 N of internal wrench against 7.3 N this way (the same as
+        // with no null-space damping at all). The estimate's joints are the URDF's, so the
+        // robot's own kinematic pass serves its M̂.
+        crate::model::dynamics::crba_into(&self.estimate, k, &mut ws.ic, &mut ws.projection.m);
+        ws.posture.copy_from(&ws.s_q);
+        ws.posture *= self.d_null;
+        if ws.projection.null_torque(j, &ws.posture, &mut ws.scratch) {
+            ws.tau += &ws.scratch;
         }
-        tau
+        std::mem::swap(&mut ws.pinv, &mut ws.pinv_prev);
+        std::mem::swap(&mut ws.null, &mut ws.null_prev);
+        ws.has_previous = true;
+        if self.adapt {
+            for ((p, y), g) in self
+                .pi_hat
+                .iter_mut()
+                .zip(ws.yt_s.iter())
+                .zip(self.gain.iter())
+            {
+                *p += y * g * dt;
+            }
+        }
+        &self.ws.tau
     }
 
     /// The task-space reference (42)–(44): ρ and ρ̇ from χ_v, the neighbours'
@@ -369,9 +475,8 @@ impl AdaptiveLaw {
     }
 
     /// The joint reference q̇_r, q̈_r for ρ, ρ̇ (damped pseudo-inverse, posture in the null
-    /// space), within the URDF's speed limits; with the pseudo-inverse and the projector.
-    /// `None` when J Jᵀ is not positive definite.
-    #[allow(clippy::type_complexity)]
+    /// space), within the URDF's speed limits, into the workspace with J⁺ and N. False when
+    /// J Jᵀ is not positive definite.
     fn joint_reference(
         &mut self,
         belief: &Belief,
@@ -379,43 +484,60 @@ impl AdaptiveLaw {
         frame: &FrameState,
         rho: &Vec6,
         rho_d: &Vec6,
-    ) -> Option<(DVector<f64>, DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    ) -> bool {
         let dt = belief.dt_s;
-        let n = belief.model.ndof();
+        let ws = &mut self.ws;
         // Damped pseudo-inverse and null-space projector.
         let j = &frame.jacobian;
-        let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-4;
-        let chol = jjt.cholesky()?;
-        let pinv = j.transpose() * chol.inverse();
-        let null = DMatrix::identity(n, n) - &pinv * j;
-        let q = &sensors.q;
-        let qd = &sensors.qd;
-        let posture = (q - &self.q_home) * self.k_null;
-        let rho_v = DVector::from_column_slice(rho.as_slice());
-        let qd_r = &pinv * &rho_v - &null * &posture;
+        let mut jjt = Mat6::zeros();
+        mul_tr_into(&mut jjt, j, j);
+        jjt += Mat6::identity() * 1e-4;
+        let Some(chol) = jjt.cholesky() else {
+            return false;
+        };
+        let jjt_inv = chol.inverse();
+        // J⁺ = Jᵀ (J Jᵀ + εI)⁻¹ (the inverse is symmetric: J⁺ = (J Jᵀ + εI)⁻¹ J)ᵀ).
+        for r in 0..ws.pinv.nrows() {
+            for c in 0..6 {
+                ws.pinv[(r, c)] = (0..6).map(|k| j[(k, r)] * jjt_inv[(k, c)]).sum();
+            }
+        }
+        mul_into(&mut ws.null, &ws.pinv, j);
+        ws.null.neg_mut();
+        for d in 0..ws.null.nrows() {
+            ws.null[(d, d)] += 1.0;
+        }
+        ws.posture.copy_from(&sensors.q);
+        ws.posture -= &self.q_home;
+        ws.posture *= self.k_null;
+        // q̇_r = J⁺ρ − N k₀(q − q_home).
+        mul_into(&mut ws.qd_r, &ws.pinv, rho);
+        ws.qd_r.gemv(-1.0, &ws.null, &ws.posture, 1.0);
         // q̈_r = d/dt q̇_r = J̇⁺ρ + J⁺ρ̇ − Ṅk₀(q − q₀) − Nk₀q̇, with J̇⁺ and Ṅ by a backward
         // difference over the tick (the common J⁺(ρ̇ − J̇q̇) drops them; measured on the
         // paper's circle with an exact model: 5.4 cm tracking error and 76 N internal wrench
         // with it, 1.8 cm and 42 N with this). The first tick uses that approximation.
-        let rho_dv = DVector::from_column_slice(rho_d.as_slice());
-        let qdd_r = match &self.previous_inverse {
-            Some((pinv_prev, null_prev)) => {
-                (&pinv - pinv_prev) / dt * &rho_v + &pinv * &rho_dv
-                    - (&null - null_prev) / dt * &posture
-                    - &null * (qd * self.k_null)
-            }
-            None => {
-                &pinv * DVector::from_column_slice((rho_d - frame.jdot_qd).as_slice())
-                    - &null * (qd * self.k_null)
-            }
-        };
+        if ws.has_previous {
+            // The previous J⁺ and N become their differences over the tick, J̇⁺ dt and Ṅ dt
+            // (they are replaced by this tick's at the end of `torques`).
+            ws.pinv_prev.neg_mut();
+            ws.pinv_prev += &ws.pinv;
+            ws.null_prev.neg_mut();
+            ws.null_prev += &ws.null;
+            mul_into(&mut ws.qdd_r, &ws.pinv, rho_d);
+            ws.qdd_r.gemv(1.0 / dt, &ws.pinv_prev, rho, 1.0);
+            ws.qdd_r.gemv(-1.0 / dt, &ws.null_prev, &ws.posture, 1.0);
+        } else {
+            mul_into(&mut ws.qdd_r, &ws.pinv, &(rho_d - frame.jdot_qd));
+        }
+        ws.qdd_r.gemv(-self.k_null, &ws.null, &sensors.qd, 1.0);
         // The URDF's joint speed limits: a q̇_r beyond them is scaled down as a whole (keeping
         // its direction, so the task-space path is kept and only slowed) and q̈_r with it.
         let scale = belief
             .model
             .joints
             .iter()
-            .zip(qd_r.iter())
+            .zip(ws.qd_r.iter())
             .map(|(j, v)| {
                 if v.abs() > j.velocity {
                     j.velocity / v.abs()
@@ -425,7 +547,9 @@ impl AdaptiveLaw {
             })
             .fold(1.0, f64::min);
         self.velocity_limited = scale < 1.0;
-        Some((qd_r * scale, qdd_r * scale, pinv, null))
+        ws.qd_r *= scale;
+        ws.qdd_r *= scale;
+        true
     }
 
     /// Term c of (46), the robot's share of the external wrench, into `c_term`.

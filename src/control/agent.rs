@@ -9,16 +9,8 @@ use nalgebra::DVector;
 
 use crate::math::{Iso3, Vec3, Vec6};
 use crate::model::Model;
-use crate::model::kinematics::{FrameState, frame_state};
+use crate::model::kinematics::{FrameState, Kinematics, frame_state};
 pub use crate::team::{LocalSensors, Message, ObjectModel, RobotId};
-
-/// What the agent returns each tick.
-#[derive(Clone, Debug)]
-pub struct AgentOutput {
-    /// Joint torques/forces [N·m, N], n (saturated by the world at the URDF limits).
-    pub torques: DVector<f64>,
-    pub message: Message,
-}
 
 /// What an agent estimated at its last step, for plots and tests only (never fed back).
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
@@ -58,8 +50,15 @@ pub struct LawTerms {
 
 /// A controller of one robot.
 pub trait Agent: Send {
-    /// One control period. `inbox` holds the neighbours' messages delivered this tick.
-    fn step(&mut self, sensors: &LocalSensors, inbox: &[Message]) -> AgentOutput;
+    /// One control period: this robot's joint torques/forces into `torques` [N·m, N] (n,
+    /// saturated by the world at the URDF limits) and its one message. `inbox` holds the
+    /// neighbours' messages delivered this tick.
+    fn step(
+        &mut self,
+        sensors: &LocalSensors,
+        inbox: &[Message],
+        torques: &mut DVector<f64>,
+    ) -> Message;
 
     /// Its latest internal estimates.
     fn telemetry(&self) -> Telemetry {
@@ -131,6 +130,19 @@ impl Belief {
             Some(self.ee_body),
             &self.x_eh,
         )
+    }
+
+    /// [`Belief::operational_frame`] in place: the kinematic pass `k` at (q, q̇) and the frame
+    /// on it (no allocation).
+    pub fn operational_frame_into(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        k: &mut Kinematics,
+        frame: &mut FrameState,
+    ) {
+        k.update(&self.model, &self.x_wr, q, qd, None);
+        frame.update(&self.model, k, Some(self.ee_body), &self.x_eh);
     }
 
     /// The message carrying only x_i and ẋ_i.

@@ -21,6 +21,8 @@ pub struct Bus {
     in_flight: VecDeque<Vec<Vec<Message>>>,
     /// Messages to read at the current tick, per receiver.
     inboxes: Vec<Vec<Message>>,
+    /// Emptied per-receiver lists, reused so that a tick's exchange allocates nothing.
+    spare: Vec<Vec<Vec<Message>>>,
     /// Messages lost so far.
     pub lost: u64,
     /// Messages delivered so far.
@@ -38,6 +40,7 @@ impl Bus {
             tick: 0,
             in_flight: VecDeque::new(),
             inboxes: vec![vec![]; n],
+            spare: Vec::new(),
             lost: 0,
             delivered: 0,
         }
@@ -52,7 +55,11 @@ impl Bus {
     /// on by one tick. The bus stamps each message with its sender: what an agent writes in
     /// `from` is not trusted.
     pub fn exchange(&mut self, outgoing: &[Message]) {
-        let mut per_receiver: Vec<Vec<Message>> = vec![vec![]; self.graph.n];
+        let mut per_receiver = self
+            .spare
+            .pop()
+            .unwrap_or_else(|| vec![vec![]; self.graph.n]);
+        per_receiver.iter_mut().for_each(Vec::clear);
         for (j, msg) in outgoing.iter().enumerate() {
             for &i in &self.graph.neighbours[j] {
                 if message_lost(self.seed, j, i, self.tick, self.loss) {
@@ -67,7 +74,9 @@ impl Bus {
         self.tick += 1;
         self.in_flight.push_back(per_receiver);
         if self.in_flight.len() > self.delay {
-            self.inboxes = self.in_flight.pop_front().unwrap_or_default();
+            let arrived = self.in_flight.pop_front().unwrap_or_default();
+            self.spare
+                .push(std::mem::replace(&mut self.inboxes, arrived));
             self.delivered += self.inboxes.iter().map(|v| v.len() as u64).sum::<u64>();
         } else {
             self.inboxes.iter_mut().for_each(Vec::clear);

@@ -150,7 +150,7 @@ fn axis_sylvester(
     s: &Matrix3<f64>,
     g: &Matrix2x3<f64>,
 ) -> Option<Matrix2x3<f64>> {
-    let mut big = DMatrix::zeros(6, 6);
+    let mut big = nalgebra::Matrix6::<f64>::zeros();
     let at = acl.transpose();
     // vec(AᵀV) = (I₃ ⊗ Aᵀ)vec V; vec(VS) = (Sᵀ ⊗ I₂)vec V (column-major vec).
     for c in 0..3 {
@@ -165,7 +165,7 @@ fn axis_sylvester(
             }
         }
     }
-    let rhs = DVector::from_column_slice((-g).as_slice());
+    let rhs = nalgebra::Vector6::from_column_slice((-g).as_slice());
     let v = big.lu().solve(&rhs)?;
     Some(Matrix2x3::from_column_slice(v.as_slice()))
 }
@@ -194,7 +194,8 @@ pub struct AxisLqt {
 /// The LQT of Lemma 1 for the virtual object, per coordinate.
 #[derive(Clone, Debug)]
 pub struct Lqt {
-    pub axes: Vec<AxisLqt>,
+    /// x, y, z, then the three rotation-vector coordinates.
+    pub axes: [AxisLqt; 6],
     pub exo: Exosystem,
     pub mode: Feedforward,
     /// How many times the Riccati equations were solved.
@@ -262,9 +263,7 @@ impl Lqt {
             Feedforward::Exosystem => reference_coefficients(reference)?,
             Feedforward::QuasiStatic => (Exosystem { omega: 0.0 }, [Matrix2x3::zeros(); 6]),
         };
-        let mut axes = vec![];
-        #[allow(clippy::needless_range_loop)] // j indexes weights, references and axes alike
-        for j in 0..6 {
+        let solve_axis = |j: usize| -> Result<AxisLqt, String> {
             let (q1, q2) = w.axis(j);
             let problem = AxisProblem {
                 q: q1 + q2,
@@ -283,14 +282,20 @@ impl Lqt {
                     .ok_or_else(|| format!("coordinate {j}: Sylvester equation singular"))?,
                 Feedforward::QuasiStatic => Matrix2x3::zeros(),
             };
-            axes.push(AxisLqt {
+            Ok(AxisLqt {
                 problem,
                 k,
                 acl,
                 g,
                 v,
-            });
+            })
+        };
+        // Solved on the stack: the leader re-solves whenever π̂_h moves (every tick).
+        let solved: [Result<AxisLqt, String>; 6] = std::array::from_fn(solve_axis);
+        if let Some(Err(e)) = solved.iter().find(|r| r.is_err()) {
+            return Err(e.clone());
         }
+        let axes = solved.map(|r| r.unwrap_or_else(|_| unreachable!("errors returned above")));
         Ok(Lqt {
             axes,
             exo,

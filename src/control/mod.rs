@@ -16,6 +16,6 @@ pub mod tracking;
 pub mod trajectory_observer;
 pub mod wrench_observer;
 
-pub use agent::{Agent, AgentOutput, Belief, LocalSensors, Message, Oracle, Telemetry};
+pub use agent::{Agent, Belief, LocalSensors, Message, Oracle, Telemetry};
 pub use bus::Bus;
 pub use graph::{Graph, RobotId};

@@ -11,7 +11,7 @@
 use nalgebra::DVector;
 
 use super::adaptive::{AdaptiveGains, AdaptiveLaw, NeighbourState};
-use super::agent::{Agent, AgentOutput, Belief, LocalSensors, Message, Oracle, Telemetry};
+use super::agent::{Agent, Belief, LocalSensors, Message, Oracle, Telemetry};
 use super::hold::{HoldGains, HoldLaw};
 use super::reference::{Reference, TrajectorySpec};
 use super::shared_control::{SharedControl, SharedControlGains};
@@ -21,6 +21,7 @@ use super::trajectory_observer::{
 };
 use super::wrench_observer::{WrenchObserver, WrenchObserverGains};
 use crate::math::Vec6;
+use crate::model::kinematics::{FrameState, Kinematics};
 
 /// How many past ticks of its own estimate a robot keeps: messages older than that (a delay
 /// above 255 ticks) are not used by the consensus.
@@ -107,6 +108,13 @@ pub struct RobotAgent {
     /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
     own_history: std::collections::VecDeque<(u64, Vec6)>,
     telemetry: Telemetry,
+    /// Room reused each tick: the kinematic pass at (q, q̇) and Σ_h on it, the consensus
+    /// pairs of the inbox, the neighbours' states, the followers' χ̂.
+    kinematics: Kinematics,
+    frame: FrameState,
+    pairs: Vec<(Vec6, Vec6)>,
+    neighbour_states: Vec<NeighbourState>,
+    followers: Vec<Chi>,
 }
 
 impl RobotAgent {
@@ -170,7 +178,13 @@ impl RobotAgent {
             }
         };
         let k = belief.neighbours.len();
+        let n = belief.model.ndof();
         RobotAgent {
+            kinematics: Kinematics::empty(n),
+            frame: FrameState::empty(n),
+            pairs: Vec::with_capacity(k),
+            neighbour_states: Vec::with_capacity(k),
+            followers: Vec::with_capacity(k),
             log: (params.follower.follower_observer == FollowerObserver::Relay)
                 .then(|| LeaderLog::new(start, belief.reference_horizon_ticks)),
             belief,
@@ -192,8 +206,8 @@ impl RobotAgent {
     /// Reads the inbox: the neighbours' ^jĥ_h paired with this robot's own estimate of the
     /// same tick (for the consensus), their χ (valid at its tick, into the relay's log), and
     /// their states carried forward by their age.
-    fn read_inbox(&mut self, s: &LocalSensors, inbox: &[Message]) -> Vec<(Vec6, Vec6)> {
-        let mut pairs: Vec<(Vec6, Vec6)> = Vec::with_capacity(inbox.len());
+    fn read_inbox(&mut self, s: &LocalSensors, inbox: &[Message]) {
+        self.pairs.clear();
         for m in inbox {
             let Some(k) = self.belief.neighbours.iter().position(|&j| j == m.from) else {
                 continue; // not a neighbour: the bus never does this, but be strict
@@ -205,7 +219,7 @@ impl RobotAgent {
                     .rev()
                     .find(|(t, _)| *t == m.sent_tick);
                 if let Some((_, hi)) = own {
-                    pairs.push((hj, *hi));
+                    self.pairs.push((hj, *hi));
                 }
             }
             if let Some(c) = m.chi_v {
@@ -223,7 +237,6 @@ impl RobotAgent {
                 xd: m.twist,
             });
         }
-        pairs
     }
 
     /// χ_v as this robot has it: the leader's own (its layer, or x_r,d), a follower's
@@ -231,7 +244,8 @@ impl RobotAgent {
     fn virtual_object(
         &mut self,
         s: &LocalSensors,
-        frame: &crate::model::kinematics::FrameState,
+        pose: &crate::math::Iso3,
+        twist: &Vec6,
         human: &Vec6,
     ) -> Chi {
         let dt = self.belief.dt_s;
@@ -247,8 +261,8 @@ impl RobotAgent {
         match &mut self.role {
             Role::Leader { reference, shared } => match shared {
                 Some(sc) => {
-                    let p_h = frame.pose.translation.vector;
-                    let v_h = frame.twist.fixed_rows::<3>(0).into_owned();
+                    let p_h = pose.translation.vector;
+                    let v_h = twist.fixed_rows::<3>(0).into_owned();
                     // Diagnostic only: the true human force instead of ^lĥ_h.
                     let h = match &self.oracle_human {
                         Some(human) => crate::math::stack(
@@ -267,14 +281,15 @@ impl RobotAgent {
                 // Publish the estimate valid now, then integrate it to the next tick.
                 let valid_now = observer.chi;
                 let leader_chi = leader.and_then(|k| aged(&self.heard_chi[k]));
-                let followers: Vec<Chi> = self
-                    .heard_chi
-                    .iter()
-                    .enumerate()
-                    .filter(|(k, _)| Some(*k) != leader)
-                    .filter_map(|(_, c)| aged(c))
-                    .collect();
-                observer.step(dt, &followers, leader_chi.as_ref());
+                self.followers.clear();
+                self.followers.extend(
+                    self.heard_chi
+                        .iter()
+                        .enumerate()
+                        .filter(|(k, _)| Some(*k) != leader)
+                        .filter_map(|(_, c)| aged(c)),
+                );
+                observer.step(dt, &self.followers, leader_chi.as_ref());
                 valid_now
             }
             Role::Follower {
@@ -287,35 +302,40 @@ impl RobotAgent {
     }
 
     /// The low-level law's torques tracking `chi_tracked` (or x_r,d when every robot knows
-    /// it).
+    /// it), into `torques`; on the kinematic pass and Σ_h of this tick.
     fn low_level_torques(
         &mut self,
         s: &LocalSensors,
-        frame: &crate::model::kinematics::FrameState,
         est: &super::wrench_observer::WrenchEstimates,
         chi_tracked: Chi,
-    ) -> DVector<f64> {
+        torques: &mut DVector<f64>,
+    ) {
         // With x_v = x_r,d every robot knows its target exactly (the task is common
         // knowledge); otherwise it tracks its own χ_v (the leader's, or its estimate).
         let target = match self.track_reference.as_ref() {
             Some(r) => r.chi(s.time_s),
             None => chi_tracked,
         };
+        let frame = &self.frame;
         match &mut self.low_level {
-            LowLevel::Hold(h) => h.torques(&self.belief, s, frame),
-            LowLevel::Track(law) => law.torques(&self.belief, s, frame, &target),
+            LowLevel::Hold(h) => torques.copy_from(&h.torques(&self.belief, s, frame)),
+            LowLevel::Track(law) => {
+                torques.copy_from(&law.torques(&self.belief, s, frame, &target))
+            }
             LowLevel::Adaptive(law) => {
-                let neighbours: Vec<NeighbourState> =
-                    self.heard_state.iter().flatten().copied().collect();
-                law.torques(
+                self.neighbour_states.clear();
+                self.neighbour_states
+                    .extend(self.heard_state.iter().flatten().copied());
+                torques.copy_from(law.torques(
                     &self.belief,
                     s,
+                    &self.kinematics,
                     frame,
                     &target,
-                    &neighbours,
+                    &self.neighbour_states,
                     est,
                     &crate::math::Vec6::zeros(),
-                )
+                ));
             }
         }
     }
@@ -344,23 +364,27 @@ impl RobotAgent {
 }
 
 impl Agent for RobotAgent {
-    fn step(&mut self, s: &LocalSensors, inbox: &[Message]) -> AgentOutput {
-        let pairs = self.read_inbox(s, inbox);
-        let frame = self
-            .belief
-            .operational_frame(s.q.as_slice(), s.qd.as_slice());
+    fn step(&mut self, s: &LocalSensors, inbox: &[Message], torques: &mut DVector<f64>) -> Message {
+        self.read_inbox(s, inbox);
+        self.belief.operational_frame_into(
+            s.q.as_slice(),
+            s.qd.as_slice(),
+            &mut self.kinematics,
+            &mut self.frame,
+        );
         let est = self.wrench.step(
             self.belief.dt_s,
-            &frame.pose,
-            &frame.twist,
+            &self.frame.pose,
+            &self.frame.twist,
             &s.grasp_wrench,
-            pairs,
+            self.pairs.iter().copied(),
         );
         if self.own_history.len() == OWN_HISTORY {
             self.own_history.pop_front();
         }
         self.own_history.push_back((s.tick, est.human));
-        let chi = self.virtual_object(s, &frame, &est.human);
+        let (pose, twist) = (self.frame.pose, self.frame.twist);
+        let chi = self.virtual_object(s, &pose, &twist, &est.human);
         // The team's common reference (relay), else this robot's own χ_v or ^iχ̂_v.
         if self.belief.is_leader
             && let Some(log) = self.log.as_mut()
@@ -371,9 +395,9 @@ impl Agent for RobotAgent {
             .log
             .as_ref()
             .map_or(chi, |l| l.reference(s.tick, self.belief.dt_s));
-        let torques = self.low_level_torques(s, &frame, &est, chi_tracked);
+        self.low_level_torques(s, &est, chi_tracked, torques);
         self.update_telemetry(&est, chi);
-        let mut message = self.belief.pose_message(s.tick, &frame);
+        let mut message = self.belief.pose_message(s.tick, &self.frame);
         message.human_wrench = Some(est.human);
         // What this robot publishes: the leader its χ_v; a relaying follower the freshest
         // leader χ_v it has, valid at that leader tick; an observing follower its ^iχ̂_v.
@@ -383,7 +407,7 @@ impl Agent for RobotAgent {
         };
         message.chi_v = Some(published);
         message.chi_valid_tick = valid;
-        AgentOutput { torques, message }
+        message
     }
 
     fn telemetry(&self) -> Telemetry {

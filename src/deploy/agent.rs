@@ -66,6 +66,7 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
     let mut inbox = Inbox::new(scene, robot, &belief.neighbours, opts.realtime);
     let fp = fingerprint(scene);
     let mut pending: Option<LocalSensors> = None;
+    let mut torques = nalgebra::DVector::zeros(belief.model.ndof());
     let mut started = false;
     loop {
         let wait = if started {
@@ -106,16 +107,16 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
             continue; // a neighbour's message of this tick is still on its way
         };
         let t0 = std::time::Instant::now();
-        let out = agent.step(s, &messages);
+        let message = agent.step(s, &messages, &mut torques);
         let reply = Reply {
             tick: s.tick,
-            torques: out.torques.as_slice().to_vec(),
+            torques: torques.as_slice().to_vec(),
             telemetry: agent.telemetry(),
             counts: inbox.counts,
             fingerprint: fp,
             step_us: t0.elapsed().as_secs_f64() * 1e6,
         };
-        link.send(&out.message, &reply).map_err(fail)?;
+        link.send(&message, &reply).map_err(fail)?;
         pending = None;
     }
 }

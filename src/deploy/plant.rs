@@ -411,7 +411,11 @@ impl ProcessHost {
 }
 
 impl AgentHost for ProcessHost {
-    fn step(&mut self, sensors: &[LocalSensors]) -> Result<Vec<DVector<f64>>, HostError> {
+    fn step(
+        &mut self,
+        sensors: &[LocalSensors],
+        torques: &mut [DVector<f64>],
+    ) -> Result<(), HostError> {
         let tick = sensors.first().map_or(0, |s| s.tick);
         let start = Instant::now();
         self.sent.push_back((tick, start));
@@ -428,18 +432,16 @@ impl AgentHost for ProcessHost {
             self.take(e, tick)?;
         }
         self.collect(tick, start)?;
-        let mut out = Vec::with_capacity(sensors.len());
-        for (i, s) in sensors.iter().enumerate() {
+        for (i, out) in torques.iter_mut().enumerate() {
             if !self.answered(i, tick) {
                 self.held[i] += 1; // real time: the last torques again (zero at the start)
             }
-            out.push(
-                self.torques[i]
-                    .as_ref()
-                    .map_or_else(|| DVector::zeros(s.q.len()), |(_, tau)| tau.clone()),
-            );
+            match self.torques[i].as_ref() {
+                Some((_, tau)) => out.copy_from(tau),
+                None => out.fill(0.0),
+            }
         }
-        Ok(out)
+        Ok(())
     }
 
     fn telemetry(&self) -> &[Telemetry] {

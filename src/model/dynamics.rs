@@ -102,8 +102,27 @@ pub fn crba(model: &Model, x_wr: &Iso3, q: &[f64]) -> DMatrix<f64> {
 /// Same as [`crba`] on an existing kinematic pass.
 pub fn crba_from(model: &Model, k: &Kinematics) -> DMatrix<f64> {
     let n = model.ndof();
-    let ic = composite(model, spatial_inertias(model, k));
     let mut m = DMatrix::zeros(n, n);
+    crba_into(model, k, &mut Vec::with_capacity(n), &mut m);
+    m
+}
+
+/// [`crba_from`] into `m` (n × n), with `ic` as room for the composite inertias:
+/// allocation-free once `ic` has held n (the control loop's).
+pub fn crba_into(model: &Model, k: &Kinematics, ic: &mut Vec<Mat6>, m: &mut DMatrix<f64>) {
+    let n = model.ndof();
+    ic.clear();
+    ic.extend((0..n).map(|b| {
+        let (c, i_w) = world_inertia(model, k, b);
+        spatial_inertia(model.bodies[b].mass, &c, &i_w)
+    }));
+    for b in (0..n).rev() {
+        if let Some(p) = model.joints[b].parent {
+            let child = ic[b];
+            ic[p] += child;
+        }
+    }
+    m.fill(0.0);
     for i in 0..n {
         let f = ic[i] * k.s[i];
         m[(i, i)] = k.s[i].dot(&f);
@@ -115,7 +134,6 @@ pub fn crba_from(model: &Model, k: &Kinematics) -> DMatrix<f64> {
             j = model.joints[jj].parent;
         }
     }
-    m
 }
 
 /// The pair (Ṁ, C) at (q, q̇): the time derivative of the mass matrix and the

@@ -8,7 +8,7 @@
 use nalgebra::DMatrix;
 
 use super::{JointKind, Model};
-use crate::math::{Iso3, Vec3, Vec6, bottom, motion_cross, stack, top};
+use crate::math::{Iso3, Vec3, Vec6, bottom, motion_cross_times, stack, top};
 
 /// Kinematic state of one robot at (q, q̇, q̈): Pinocchio's `Data` for the kinematic pass.
 #[derive(Clone, Debug)]
@@ -27,7 +27,14 @@ pub struct Kinematics {
 
 /// World poses of the bodies at configuration `q` (n).
 pub fn body_poses(model: &Model, x_wr: &Iso3, q: &[f64]) -> Vec<Iso3> {
-    let mut x: Vec<Iso3> = Vec::with_capacity(model.ndof());
+    let mut x = Vec::with_capacity(model.ndof());
+    body_poses_into(model, x_wr, q, &mut x);
+    x
+}
+
+/// [`body_poses`] into `x` (cleared; no allocation once it has the capacity).
+fn body_poses_into(model: &Model, x_wr: &Iso3, q: &[f64], x: &mut Vec<Iso3>) {
+    x.clear();
     for (i, j) in model.joints.iter().enumerate() {
         let parent = j.parent.map_or(*x_wr, |p| x[p]);
         let motion = match j.kind {
@@ -38,7 +45,6 @@ pub fn body_poses(model: &Model, x_wr: &Iso3, q: &[f64]) -> Vec<Iso3> {
         };
         x.push(parent * j.x_pj * motion);
     }
-    x
 }
 
 /// Plücker motion subspace of joint `i` given the world pose of its body.
@@ -53,27 +59,50 @@ fn subspace(model: &Model, i: usize, x_wb: &Iso3) -> Vec6 {
 impl Kinematics {
     /// Full forward pass at (q, q̇, q̈).
     pub fn new(model: &Model, x_wr: &Iso3, q: &[f64], qd: &[f64], qdd: &[f64]) -> Self {
-        let x_wb = body_poses(model, x_wr, q);
-        let n = model.ndof();
-        let s: Vec<Vec6> = (0..n).map(|i| subspace(model, i, &x_wb[i])).collect();
-        let mut v: Vec<Vec6> = Vec::with_capacity(n);
-        let mut a: Vec<Vec6> = Vec::with_capacity(n);
+        let mut k = Kinematics::empty(model.ndof());
+        k.update(model, x_wr, q, qd, Some(qdd));
+        k
+    }
+
+    /// A pass with room for `n` bodies and nothing in it yet (fill it with
+    /// [`Kinematics::update`]).
+    pub fn empty(n: usize) -> Self {
+        Kinematics {
+            x_wr: Iso3::identity(),
+            x_wb: Vec::with_capacity(n),
+            s: Vec::with_capacity(n),
+            v: Vec::with_capacity(n),
+            a: Vec::with_capacity(n),
+        }
+    }
+
+    /// The forward pass at (q, q̇, q̈) in place (q̈ = `None`: zero, so `a` is the bias J̇q̇
+    /// part); allocation-free once the pass has held as many bodies (the control loop's).
+    pub fn update(
+        &mut self,
+        model: &Model,
+        x_wr: &Iso3,
+        q: &[f64],
+        qd: &[f64],
+        qdd: Option<&[f64]>,
+    ) {
+        self.x_wr = *x_wr;
+        body_poses_into(model, x_wr, q, &mut self.x_wb);
+        let (x_wb, s, v, a) = (&self.x_wb, &mut self.s, &mut self.v, &mut self.a);
+        s.clear();
+        s.extend((0..model.ndof()).map(|i| subspace(model, i, &x_wb[i])));
+        v.clear();
+        a.clear();
         for (i, j) in model.joints.iter().enumerate() {
             let (vp, ap) = j
                 .parent
                 .map_or((Vec6::zeros(), Vec6::zeros()), |p| (v[p], a[p]));
             let vi = vp + s[i] * qd[i];
+            let qdd_i = qdd.map_or(0.0, |qdd| qdd[i]);
             // Ṡ_i = v_i × S_i in world Plücker coordinates.
-            let ai = ap + s[i] * qdd[i] + motion_cross(&vi) * s[i] * qd[i];
+            let ai = ap + s[i] * qdd_i + motion_cross_times(&vi, &s[i]) * qd[i];
             v.push(vi);
             a.push(ai);
-        }
-        Kinematics {
-            x_wr: *x_wr,
-            x_wb,
-            s,
-            v,
-            a,
         }
     }
 
@@ -97,10 +126,22 @@ impl Kinematics {
     /// Geometric Jacobian (6 × n, `[linear; angular]`, world) of the point `p_w` (world) that
     /// moves with `body`.
     pub fn point_jacobian(&self, model: &Model, body: Option<usize>, p_w: &Vec3) -> DMatrix<f64> {
-        let n = model.ndof();
-        let mut jac = DMatrix::zeros(6, n);
-        let Some(b) = body else { return jac };
-        for i in 0..n {
+        let mut jac = DMatrix::zeros(6, model.ndof());
+        self.point_jacobian_into(model, body, p_w, &mut jac);
+        jac
+    }
+
+    /// [`Kinematics::point_jacobian`] into `jac` (6 × n).
+    pub fn point_jacobian_into(
+        &self,
+        model: &Model,
+        body: Option<usize>,
+        p_w: &Vec3,
+        jac: &mut DMatrix<f64>,
+    ) {
+        jac.fill(0.0);
+        let Some(b) = body else { return };
+        for i in 0..model.ndof() {
             if !model.supports(i, b) {
                 continue;
             }
@@ -110,7 +151,6 @@ impl Kinematics {
             jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v_p);
             jac.fixed_view_mut::<3, 1>(3, i).copy_from(&w);
         }
-        jac
     }
 
     /// Twist `[v_p; ω]` of the point `p_w` moving with `body`.
@@ -146,6 +186,27 @@ pub struct FrameState {
     pub jdot_qd: Vec6,
 }
 
+impl FrameState {
+    /// A frame state with room for an n-DOF Jacobian (fill it with [`FrameState::update`]).
+    pub fn empty(n: usize) -> Self {
+        FrameState {
+            pose: Iso3::identity(),
+            twist: Vec6::zeros(),
+            jacobian: DMatrix::zeros(6, n),
+            jdot_qd: Vec6::zeros(),
+        }
+    }
+
+    /// The frame at `x_bf` on `body` from a pass at (q, q̇, q̈ = 0), in place.
+    pub fn update(&mut self, model: &Model, k: &Kinematics, body: Option<usize>, x_bf: &Iso3) {
+        self.pose = k.body_pose(body) * x_bf;
+        let p = self.pose.translation.vector;
+        self.twist = k.point_twist(body, &p);
+        k.point_jacobian_into(model, body, &p, &mut self.jacobian);
+        self.jdot_qd = k.point_acceleration(body, &p);
+    }
+}
+
 /// Evaluates [`FrameState`] for a frame at `x_bf` on `body`.
 pub fn frame_state(
     model: &Model,
@@ -155,14 +216,9 @@ pub fn frame_state(
     body: Option<usize>,
     x_bf: &Iso3,
 ) -> FrameState {
-    let z = vec![0.0; model.ndof()];
-    let k = Kinematics::new(model, x_wr, q, qd, &z);
-    let pose = k.body_pose(body) * x_bf;
-    let p = pose.translation.vector;
-    FrameState {
-        pose,
-        twist: k.point_twist(body, &p),
-        jacobian: k.point_jacobian(model, body, &p),
-        jdot_qd: k.point_acceleration(body, &p),
-    }
+    let mut k = Kinematics::empty(model.ndof());
+    k.update(model, x_wr, q, qd, None);
+    let mut frame = FrameState::empty(model.ndof());
+    frame.update(model, &k, body, x_bf);
+    frame
 }

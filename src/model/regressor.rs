@@ -18,7 +18,9 @@ use nalgebra::{DMatrix, DVector};
 
 use super::Model;
 use super::kinematics::Kinematics;
-use crate::math::{Iso3, Mat3, Mat6, Vec3, Vec6, force_cross, motion_cross, skew, stack};
+use crate::math::{
+    Iso3, Mat3, Vec3, Vec6, bottom, force_cross_times, motion_cross_times, stack, top,
+};
 
 /// Number of regressor columns per body.
 pub const PARAMS_PER_BODY: usize = 10;
@@ -50,52 +52,107 @@ pub fn parameters(model: &Model, friction: f64) -> DVector<f64> {
     pi
 }
 
-/// Spatial inertia (Plücker `[ω; v]` about the body origin, body axes) of parameters π_b.
-fn body_inertia(p: &[f64]) -> Mat6 {
+/// I(π_b) V for the spatial inertia (Plücker `[ω; v]` about the body origin, body axes) of
+/// parameters π_b = [m, h = m c, I_O]: `[I_O ω + h × v; m v − h × ω]`.
+fn inertia_times(p: &[f64], v: &Vec6) -> Vec6 {
     let m = p[0];
     let h = Vec3::new(p[1], p[2], p[3]);
     let i_o = Mat3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
-    let hx = skew(&h);
-    let mut s = Mat6::zeros();
-    s.fixed_view_mut::<3, 3>(0, 0).copy_from(&i_o);
-    s.fixed_view_mut::<3, 3>(0, 3).copy_from(&hx);
-    s.fixed_view_mut::<3, 3>(3, 0).copy_from(&hx.transpose());
-    s.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&(m * Mat3::identity()));
-    s
+    let (w, l) = (top(v), bottom(v));
+    stack(&(i_o * w + h.cross(&l)), &(m * l - h.cross(&w)))
 }
 
-/// Plücker motion transform world → body frame with pose `x` (world ← body).
-fn world_to_body(x: &Iso3) -> Mat6 {
-    let r = x.rotation.to_rotation_matrix().into_inner();
-    let rt = r.transpose();
-    let mut t = Mat6::zeros();
-    t.fixed_view_mut::<3, 3>(0, 0).copy_from(&rt);
-    t.fixed_view_mut::<3, 3>(3, 0)
-        .copy_from(&(-rt * skew(&x.translation.vector)));
-    t.fixed_view_mut::<3, 3>(3, 3).copy_from(&rt);
-    t
+/// A body frame's pose as the Plücker transforms need it: R (world ← body) and the origin p.
+#[derive(Clone, Copy)]
+struct BodyFrame {
+    r: Mat3,
+    p: Vec3,
 }
 
-/// The pass's per-body kinematic quantities: V_b, V_r,b, a_r,b (world Plücker), and what
-/// [`ReferencePass::force`] needs of them in the body's own frame.
-struct ReferencePass {
-    k: Kinematics,
+impl BodyFrame {
+    fn of(x: &Iso3) -> Self {
+        BodyFrame {
+            r: x.rotation.to_rotation_matrix().into_inner(),
+            p: x.translation.vector,
+        }
+    }
+
+    /// A world motion `[ω; v_O]` in body coordinates: `[Rᵀω; Rᵀ(v_O − p × ω)]`.
+    fn motion_to_body(&self, m: &Vec6) -> Vec6 {
+        let (w, v) = (top(m), bottom(m));
+        stack(&self.r.tr_mul(&w), &self.r.tr_mul(&(v - self.p.cross(&w))))
+    }
+
+    /// A body force `[n; f]` in world coordinates about the origin: `[R n + p × R f; R f]`
+    /// (the transpose of the motion transform).
+    fn force_to_world(&self, f: &Vec6) -> Vec6 {
+        let (n, ff) = (self.r * top(f), self.r * bottom(f));
+        stack(&(n + self.p.cross(&ff)), &ff)
+    }
+}
+
+/// Room for the modified pass: per body V_r,b, a_r,b (world Plücker), the body-frame terms of
+/// [`ReferencePass::force`], the bodies' forces and W_b of [`regressor_products`]. Reused
+/// across ticks, the pass allocates nothing (the control loop's).
+pub struct ReferencePass {
+    v_r: Vec<Vec6>,
+    a_r: Vec<Vec6>,
     body: Vec<BodyTerms>,
+    f: Vec<Vec6>,
+    big_w: Vec<Vec6>,
 }
 
 /// Body b's terms of (the modified RNEA's) f = I a_r + ½[V ×* (I V_r) − I (V × V_r) +
-/// V_r ×* (I V)] in body coordinates, where I is constant: X (world → body motion transform),
-/// a = a_r − ½ V × V_r, V, V_r, and the force-cross matrices V ×*, V_r ×*.
+/// V_r ×* (I V)] in body coordinates, where I is constant: the body frame, a = a_r −
+/// ½ V × V_r, V and V_r.
 struct BodyTerms {
-    x: Mat6,
+    frame: BodyFrame,
     a: Vec6,
     v: Vec6,
     v_r: Vec6,
-    v_cross: Mat6,
-    v_r_cross: Mat6,
 }
 
+impl ReferencePass {
+    /// Room for an n-body pass.
+    pub fn new(n: usize) -> Self {
+        ReferencePass {
+            v_r: Vec::with_capacity(n),
+            a_r: Vec::with_capacity(n),
+            body: Vec::with_capacity(n),
+            f: Vec::with_capacity(n),
+            big_w: Vec::with_capacity(n),
+        }
+    }
+
+    /// The pass at (q̇_r, q̈_r) on the kinematics `k` at (q, q̇) (its q̈ is not used).
+    fn run(&mut self, model: &Model, k: &Kinematics, qd_r: &[f64], qdd_r: &[f64]) {
+        let a0 = stack(&Vec3::zeros(), &(-model.gravity));
+        let (v_r, a_r) = (&mut self.v_r, &mut self.a_r);
+        v_r.clear();
+        a_r.clear();
+        for (i, j) in model.joints.iter().enumerate() {
+            let (vp, ap) = j.parent.map_or((Vec6::zeros(), a0), |p| (v_r[p], a_r[p]));
+            v_r.push(vp + k.s[i] * qd_r[i]);
+            a_r.push(ap + k.s[i] * qdd_r[i] + motion_cross_times(&k.v[i], &k.s[i]) * qd_r[i]);
+        }
+        // The spatial cross products commute with Plücker transforms, so the body-frame
+        // evaluation equals the world one with I_w = Xᵀ I X, at a tenth of the cost per
+        // parameter (no 6 × 6 congruence for each of the 10 n basis inertias).
+        self.body.clear();
+        self.body.extend((0..model.ndof()).map(|b| {
+            let frame = BodyFrame::of(&k.x_wb[b]);
+            let (v, vr) = (frame.motion_to_body(&k.v[b]), frame.motion_to_body(&v_r[b]));
+            BodyTerms {
+                frame,
+                a: frame.motion_to_body(&a_r[b]) - 0.5 * motion_cross_times(&v, &vr),
+                v,
+                v_r: vr,
+            }
+        }));
+    }
+}
+
+/// The kinematics at (q, q̇) and the modified pass at (q̇_r, q̈_r), freshly allocated.
 fn reference_pass(
     model: &Model,
     x_wr: &Iso3,
@@ -103,44 +160,24 @@ fn reference_pass(
     qd: &[f64],
     qd_r: &[f64],
     qdd_r: &[f64],
-) -> ReferencePass {
+) -> (Kinematics, ReferencePass) {
     let n = model.ndof();
-    let k = Kinematics::new(model, x_wr, q, qd, &vec![0.0; n]);
-    let a0 = stack(&Vec3::zeros(), &(-model.gravity));
-    let mut v_r: Vec<Vec6> = Vec::with_capacity(n);
-    let mut a_r: Vec<Vec6> = Vec::with_capacity(n);
-    for (i, j) in model.joints.iter().enumerate() {
-        let (vp, ap) = j.parent.map_or((Vec6::zeros(), a0), |p| (v_r[p], a_r[p]));
-        v_r.push(vp + k.s[i] * qd_r[i]);
-        a_r.push(ap + k.s[i] * qdd_r[i] + motion_cross(&k.v[i]) * k.s[i] * qd_r[i]);
-    }
-    // The spatial cross products commute with Plücker transforms, so the body-frame
-    // evaluation equals the world one with I_w = Xᵀ I X, at a tenth of the cost per
-    // parameter (no 6 × 6 congruence for each of the 10 n basis inertias).
-    let body = (0..n)
-        .map(|b| {
-            let x = world_to_body(&k.x_wb[b]);
-            let (v, vr) = (x * k.v[b], x * v_r[b]);
-            BodyTerms {
-                x,
-                a: x * a_r[b] - 0.5 * motion_cross(&v) * vr,
-                v,
-                v_r: vr,
-                v_cross: force_cross(&v),
-                v_r_cross: force_cross(&vr),
-            }
-        })
-        .collect();
-    ReferencePass { k, body }
+    let mut k = Kinematics::empty(n);
+    k.update(model, x_wr, q, qd, None);
+    let mut pass = ReferencePass::new(n);
+    pass.run(model, &k, qd_r, qdd_r);
+    (k, pass)
 }
 
 impl ReferencePass {
     /// f_b of body `b` for the body-frame parameters `params` (10), world Plücker.
     fn force(&self, b: usize, params: &[f64]) -> Vec6 {
         let t = &self.body[b];
-        let i_b = body_inertia(params);
-        let f_b = i_b * t.a + 0.5 * (t.v_cross * (i_b * t.v_r) + t.v_r_cross * (i_b * t.v));
-        t.x.transpose() * f_b
+        let f_b = inertia_times(params, &t.a)
+            + 0.5
+                * (force_cross_times(&t.v, &inertia_times(params, &t.v_r))
+                    + force_cross_times(&t.v_r, &inertia_times(params, &t.v)));
+        t.frame.force_to_world(&f_b)
     }
 }
 
@@ -154,7 +191,7 @@ pub fn regressor(
     qdd_r: &[f64],
 ) -> DMatrix<f64> {
     let n = model.ndof();
-    let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let (k, pass) = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
     let mut y = DMatrix::zeros(n, 11 * n);
     let mut basis = [0.0; PARAMS_PER_BODY];
     for b in 0..n {
@@ -167,7 +204,7 @@ pub fn regressor(
             // τ_j = S_jᵀ f for every joint j supporting b.
             let mut j = Some(b);
             while let Some(jj) = j {
-                y[(jj, col)] = pass.k.s[jj].dot(&f);
+                y[(jj, col)] = k.s[jj].dot(&f);
                 j = model.joints[jj].parent;
             }
         }
@@ -188,33 +225,40 @@ pub fn slotine_li_torques(
     qd_r: &[f64],
     qdd_r: &[f64],
 ) -> DVector<f64> {
-    let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let (k, mut pass) = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
     let pi = parameters(model, 0.0);
-    pass.joint_torques(model, &pi)
+    let mut tau = DVector::zeros(model.ndof());
+    pass.joint_torques(model, &k, &pi, &mut tau);
+    tau
 }
 
 impl ReferencePass {
-    /// The inertial part of Y π (no friction): each body's force for its parameters in π,
-    /// accumulated towards the root, projected on the joint axes.
-    fn joint_torques(&self, model: &Model, pi: &DVector<f64>) -> DVector<f64> {
+    /// The inertial part of Y π (no friction) into `tau`: each body's force for its
+    /// parameters in π, accumulated towards the root, projected on the joint axes.
+    fn joint_torques(
+        &mut self,
+        model: &Model,
+        k: &Kinematics,
+        pi: &DVector<f64>,
+        tau: &mut DVector<f64>,
+    ) {
         let n = model.ndof();
-        let mut f: Vec<Vec6> = (0..n)
-            .map(|b| {
-                self.force(
-                    b,
-                    &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
-                )
-            })
-            .collect();
-        let mut tau = DVector::zeros(n);
+        let mut f = std::mem::take(&mut self.f);
+        f.clear();
+        f.extend((0..n).map(|b| {
+            self.force(
+                b,
+                &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
+            )
+        }));
         for b in (0..n).rev() {
-            tau[b] = self.k.s[b].dot(&f[b]);
+            tau[b] = k.s[b].dot(&f[b]);
             if let Some(p) = model.joints[b].parent {
                 let fb = f[b];
                 f[p] += fb;
             }
         }
-        tau
+        self.f = f;
     }
 }
 
@@ -254,29 +298,53 @@ pub fn regressor_products(
     w: &DVector<f64>,
 ) -> (DVector<f64>, DVector<f64>) {
     let n = model.ndof();
-    let pass = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let (k, mut pass) = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let (mut y_pi, mut yt_w) = (DVector::zeros(n), DVector::zeros(PARAMS_PER_BODY * n + n));
+    regressor_products_into(
+        model, &k, qd_r, qdd_r, pi, w, &mut pass, &mut y_pi, &mut yt_w,
+    );
+    (y_pi, yt_w)
+}
+
+/// [`regressor_products`] on the kinematics `k` at (q, q̇) (its q̈ is not used), into `y_pi`
+/// (n) and `yt_w` (11 n), with `pass` as room: allocation-free (the adaptive law's, each
+/// tick).
+#[allow(clippy::too_many_arguments)]
+pub fn regressor_products_into(
+    model: &Model,
+    k: &Kinematics,
+    qd_r: &[f64],
+    qdd_r: &[f64],
+    pi: &DVector<f64>,
+    w: &DVector<f64>,
+    pass: &mut ReferencePass,
+    y_pi: &mut DVector<f64>,
+    yt_w: &mut DVector<f64>,
+) {
+    let n = model.ndof();
+    pass.run(model, k, qd_r, qdd_r);
     // Y π: the modified RNEA with π's inertias, plus the friction columns.
-    let mut y_pi = pass.joint_torques(model, pi);
+    pass.joint_torques(model, k, pi, y_pi);
     for b in 0..n {
         y_pi[b] += pi[PARAMS_PER_BODY * n + b] * qd_r[b];
     }
     // Yᵀ w: W_b outwards from the root, then each body's ten coefficients in its own frame:
     // f_b(e_p) = Xᵀ[I_p a + ½(V ×* I_p V_r + V_r ×* I_p V)], so with ω = X W_b,
     // f_b(e_p)·W_b = ωᵀI_p a + ½ (V ×*ᵀω)ᵀ I_p V_r + ½ (V_r ×*ᵀω)ᵀ I_p V.
-    let mut big_w: Vec<Vec6> = Vec::with_capacity(n);
-    let mut yt_w = DVector::zeros(PARAMS_PER_BODY * n + n);
+    let big_w = &mut pass.big_w;
+    big_w.clear();
     for (b, joint) in model.joints.iter().enumerate() {
         let parent = joint.parent.map_or(Vec6::zeros(), |p| big_w[p]);
-        big_w.push(parent + pass.k.s[b] * w[b]);
+        big_w.push(parent + k.s[b] * w[b]);
         let t = &pass.body[b];
-        let omega = t.x * big_w[b];
+        let omega = t.frame.motion_to_body(&big_w[b]);
+        // (V ×*)ᵀ ω = −V × ω, since V ×* = −(V ×)ᵀ.
         let c1 = bilinear_coefficients(&omega, &t.a);
-        let c2 = bilinear_coefficients(&(t.v_cross.transpose() * omega), &t.v_r);
-        let c3 = bilinear_coefficients(&(t.v_r_cross.transpose() * omega), &t.v);
+        let c2 = bilinear_coefficients(&-motion_cross_times(&t.v, &omega), &t.v_r);
+        let c3 = bilinear_coefficients(&-motion_cross_times(&t.v_r, &omega), &t.v);
         for p in 0..PARAMS_PER_BODY {
             yt_w[PARAMS_PER_BODY * b + p] = c1[p] + 0.5 * (c2[p] + c3[p]);
         }
         yt_w[PARAMS_PER_BODY * n + b] = qd_r[b] * w[b];
     }
-    (y_pi, yt_w)
 }

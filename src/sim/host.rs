@@ -16,8 +16,13 @@ pub struct HostError(pub String);
 
 /// The agents of a run, wherever they are.
 pub trait AgentHost: Send {
-    /// Every robot's joint torques for this tick (`sensors[i]` is robot i's).
-    fn step(&mut self, sensors: &[LocalSensors]) -> Result<Vec<DVector<f64>>, HostError>;
+    /// Every robot's joint torques for this tick into `torques` (`sensors[i]` and
+    /// `torques[i]`, of its DOF, are robot i's).
+    fn step(
+        &mut self,
+        sensors: &[LocalSensors],
+        torques: &mut [DVector<f64>],
+    ) -> Result<(), HostError>;
 
     /// Sends this tick's messages along the graph (the tick's `bus` phase; agents in their
     /// own processes send their own).
@@ -101,16 +106,18 @@ impl InProcess {
 }
 
 impl AgentHost for InProcess {
-    fn step(&mut self, sensors: &[LocalSensors]) -> Result<Vec<DVector<f64>>, HostError> {
+    fn step(
+        &mut self,
+        sensors: &[LocalSensors],
+        torques: &mut [DVector<f64>],
+    ) -> Result<(), HostError> {
         self.outgoing.clear();
-        let mut torques = Vec::with_capacity(self.agents.len());
         for (i, agent) in self.agents.iter_mut().enumerate() {
-            let out = agent.step(&sensors[i], self.bus.inbox(RobotId(i)));
-            torques.push(out.torques);
-            self.outgoing.push(out.message);
+            let message = agent.step(&sensors[i], self.bus.inbox(RobotId(i)), &mut torques[i]);
+            self.outgoing.push(message);
             self.telemetry[i] = agent.telemetry();
         }
-        Ok(torques)
+        Ok(())
     }
 
     fn exchange(&mut self) {

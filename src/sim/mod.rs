@@ -33,7 +33,7 @@ use crate::control::trajectory_observer::chi_error;
 use crate::math::{Vec3, Vec6};
 use crate::scene::{Scene, SceneError};
 use crate::setup;
-use crate::team::RobotId;
+use crate::team::{LocalSensors, RobotId};
 use crate::world::World;
 use compare::{CompareTick, Comparison};
 use host::{AgentHost, HostError, InProcess};
@@ -142,6 +142,12 @@ pub struct Simulation {
     pub leader: usize,
     comparison: Option<Comparison>,
     human_enabled: bool,
+    /// Room reused each tick (nothing before the physics step allocates): every robot's
+    /// sensors, its torques, ‖τ_i‖ after saturation and whether a joint of it saturated.
+    sensors: Vec<LocalSensors>,
+    torques: Vec<DVector<f64>>,
+    torque_norms: Vec<f64>,
+    saturated: Vec<bool>,
 }
 
 /// What integrates the world each tick (`physics.engine`).
@@ -190,7 +196,12 @@ impl Simulation {
             ))),
         };
         let comparison = compare.then(|| Comparison::new(&world));
+        let n = world.robots.len();
         Ok(Simulation {
+            sensors: (0..n).map(|i| world.sense(RobotId(i))).collect(),
+            torques: vec![DVector::zeros(world.team.model.ndof()); n],
+            torque_norms: vec![0.0; n],
+            saturated: vec![false; n],
             host: host(agents, bus)?,
             world,
             engine,
@@ -216,48 +227,53 @@ impl Simulation {
         &mut self,
         mut before_physics: impl FnMut(&World, &[DVector<f64>]),
     ) -> Result<TickReport, TickError> {
-        let mut clock = PhaseClock::start();
+        let mut clock = PhaseClock::start(Phase::Sense);
         let index = self.world.tick;
-        let sensors: Vec<_> = (0..self.world.robots.len())
-            .map(|i| self.world.sense(RobotId(i)))
-            .collect();
-        clock.lap(Phase::Sense);
-        let mut torques = self.host.step(&sensors).map_err(TickError::Agents)?;
-        clock.lap(Phase::Agents);
+        for (i, s) in self.sensors.iter_mut().enumerate() {
+            self.world.sense_into(RobotId(i), s);
+        }
+        clock.enter(Phase::Agents);
+        let result = self.host.step(&self.sensors, &mut self.torques);
+        if let Err(e) = result {
+            clock.finish();
+            return Err(TickError::Agents(e));
+        }
+        clock.enter(Phase::Bus);
         self.host.exchange();
-        clock.lap(Phase::Bus);
+        clock.enter(Phase::Truth);
         let (errors, seen) = self.compare_with_truth();
-        clock.lap(Phase::Truth);
-        if let Some(e) = health::non_finite_torque(&self.world, &torques) {
+        clock.enter(Phase::Actuate);
+        if let Some(e) = health::non_finite_torque(&self.world, &self.torques) {
+            clock.finish();
             return Err(TickError::NonFiniteTorque(e));
         }
-        let (torque_norms, saturated) = self.actuate(&mut torques);
-        clock.lap(Phase::Actuate);
+        self.actuate();
+        clock.enter(Phase::Human);
         self.world.apply_human();
-        clock.lap(Phase::Human);
+        clock.enter(Phase::Compare);
         if let Some(c) = self.comparison.as_mut() {
-            c.before_step(&self.world, &torques);
+            c.before_step(&self.world, &self.torques);
         }
-        before_physics(&self.world, &torques);
-        clock.lap(Phase::Compare);
-        let step_error = self.step_physics(&torques).err().map(|e| e.to_string());
-        clock.lap(Phase::Physics);
+        before_physics(&self.world, &self.torques);
+        clock.enter(Phase::Physics);
+        let step_error = self.step_physics().err().map(|e| e.to_string());
+        clock.enter(Phase::Compare);
         let compare = self.comparison.as_mut().map(|c| c.after_step(&self.world));
-        clock.lap(Phase::Compare);
         Ok(TickReport {
             index,
             errors,
             seen,
-            torque_norms,
-            saturated,
+            torque_norms: self.torque_norms.clone(),
+            saturated: self.saturated.clone(),
             compare,
             step_error,
-            phases: clock.phases,
+            phases: clock.finish(),
         })
     }
 
     /// One step of the engine with the applied (saturated) torques.
-    fn step_physics(&mut self, torques: &[DVector<f64>]) -> Result<(), crate::world::NonFinite> {
+    fn step_physics(&mut self) -> Result<(), crate::world::NonFinite> {
+        let torques = &self.torques;
         match &mut self.engine {
             Engine::Rapier => self.world.step(),
             Engine::Analytic(sim) => {
@@ -273,18 +289,14 @@ impl Simulation {
         }
     }
 
-    /// Saturates and applies the torques; returns ‖τ_i‖ after saturation and whether a joint
+    /// Saturates and applies the torques, noting ‖τ_i‖ after saturation and whether a joint
     /// of robot i was saturated.
-    fn actuate(&mut self, torques: &mut [DVector<f64>]) -> (Vec<f64>, Vec<bool>) {
+    fn actuate(&mut self) {
         self.world.clear_forces();
-        torques
-            .iter_mut()
-            .enumerate()
-            .map(|(i, tau)| {
-                let saturated = self.world.actuate(RobotId(i), tau) > 0;
-                (tau.norm(), saturated)
-            })
-            .unzip()
+        for (i, tau) in self.torques.iter_mut().enumerate() {
+            self.saturated[i] = self.world.actuate(RobotId(i), tau) > 0;
+            self.torque_norms[i] = tau.norm();
+        }
     }
 
     /// The agents' estimates against the truth of the state their sensors saw.
@@ -336,25 +348,47 @@ fn estimate_errors(world: &World, tel: &[Telemetry], leader: usize) -> EstimateE
     e
 }
 
-/// Accumulates the wall time of each phase of one tick.
+thread_local! {
+    /// The tick phase this thread is in (`None` outside a tick), see [`phase_now`].
+    static PHASE_NOW: std::cell::Cell<Option<Phase>> = const { std::cell::Cell::new(None) };
+}
+
+/// The tick phase the calling thread is in, `None` outside [`Simulation::tick`]: for a
+/// profiler or a counting allocator to attribute its samples (tests/allocations.rs).
+pub fn phase_now() -> Option<Phase> {
+    PHASE_NOW.with(|p| p.get())
+}
+
+/// Accumulates the wall time of each phase of one tick, and marks the phase in progress.
 struct PhaseClock {
+    current: Phase,
     last: Instant,
     phases: [Duration; Phase::COUNT],
 }
 
 impl PhaseClock {
-    fn start() -> PhaseClock {
+    fn start(first: Phase) -> PhaseClock {
+        PHASE_NOW.with(|p| p.set(Some(first)));
         PhaseClock {
+            current: first,
             last: Instant::now(),
             phases: [Duration::ZERO; Phase::COUNT],
         }
     }
 
-    /// Adds the time since the previous lap to `phase`.
-    fn lap(&mut self, phase: Phase) {
-        let k = phase as usize;
+    /// Ends the current phase (adding its time) and begins `next`.
+    fn enter(&mut self, next: Phase) {
         let now = Instant::now();
-        self.phases[k] += now - self.last;
+        self.phases[self.current as usize] += now - self.last;
         self.last = now;
+        self.current = next;
+        PHASE_NOW.with(|p| p.set(Some(next)));
+    }
+
+    /// Ends the current phase and the tick: the time of each phase.
+    fn finish(mut self) -> [Duration; Phase::COUNT] {
+        self.enter(self.current);
+        PHASE_NOW.with(|p| p.set(None));
+        self.phases
     }
 }

@@ -192,6 +192,20 @@ impl World {
         }
     }
 
+    /// [`World::sense`] into `s` (its q and q̇ of the robot's size; no allocation).
+    pub fn sense_into(&self, robot: impl Into<RobotId>, s: &mut LocalSensors) {
+        let i = robot.into().0;
+        let r = &self.robots[i];
+        let mb = self
+            .multibody_joints
+            .get_multibody(r.multibody)
+            .expect("robot multibody");
+        r.joint_state_into(mb, &mut s.q, &mut s.qd);
+        s.tick = self.tick;
+        s.time_s = self.time_s();
+        s.grasp_wrench = self.truth.grasp_wrenches[i];
+    }
+
     /// Clears last step's user forces on every body.
     pub fn clear_forces(&mut self) {
         for (_, rb) in self.bodies.iter_mut() {
@@ -210,8 +224,7 @@ impl World {
                 saturated += 1;
             }
         }
-        let parents: Vec<Option<usize>> = self.team.model.joints.iter().map(|j| j.parent).collect();
-        self.robots[i].apply_torques(tau, &mut self.bodies, &parents);
+        self.robots[i].apply_torques(tau, &mut self.bodies, &self.team.model.joints);
         saturated
     }
 

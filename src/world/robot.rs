@@ -149,11 +149,16 @@ impl RobotBodies {
 
     /// Same, from the multibody itself.
     pub fn joint_state_of(&self, mb: &Multibody) -> (DVector<f64>, DVector<f64>) {
-        let v = mb.generalized_velocity();
         let n = self.links.len();
-        let mut q = DVector::zeros(n);
-        let mut qd = DVector::zeros(n);
-        for i in 0..n {
+        let (mut q, mut qd) = (DVector::zeros(n), DVector::zeros(n));
+        self.joint_state_into(mb, &mut q, &mut qd);
+        (q, qd)
+    }
+
+    /// Same, into `q` and `qd` (n; no allocation).
+    pub fn joint_state_into(&self, mb: &Multibody, q: &mut DVector<f64>, qd: &mut DVector<f64>) {
+        let v = mb.generalized_velocity();
+        for i in 0..self.links.len() {
             let c = mb.link(self.link_ids[i]).expect("link").joint.coords();
             q[i] = match self.kinds[i] {
                 JointKind::Prismatic => c[0],
@@ -161,7 +166,6 @@ impl RobotBodies {
             };
             qd[i] = v[self.dof[i]];
         }
-        (q, qd)
     }
 
     /// Applies joint torques/forces (model order) as equal and opposite link wrenches on child
@@ -172,11 +176,11 @@ impl RobotBodies {
         &self,
         tau: &DVector<f64>,
         bodies: &mut RigidBodySet,
-        parent_of: &[Option<usize>],
+        joints: &[crate::model::Joint],
     ) {
         for i in 0..self.links.len() {
             let child = self.links[i];
-            let parent = parent_of[i].map_or(self.root, |p| self.links[p]);
+            let parent = joints[i].parent.map_or(self.root, |p| self.links[p]);
             let axis_w = vec_to_na(bodies[child].rotation() * vec_from_na(&self.axes[i]));
             let w = vec_from_na(&(axis_w * tau[i]));
             match self.kinds[i] {

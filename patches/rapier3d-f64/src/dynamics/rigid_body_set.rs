@@ -114,6 +114,14 @@ impl RigidBodySet {
         core::mem::take(&mut self.modified_bodies)
     }
 
+    /// Gives back the (cleared) list [`RigidBodySet::take_modified`] took, to reuse its
+    /// allocation, unless bodies were marked modified meanwhile.
+    pub(crate) fn restore_modified(&mut self, emptied: ModifiedRigidBodies) {
+        if self.modified_bodies.is_empty() {
+            self.modified_bodies = emptied;
+        }
+    }
+
     /// Returns how many rigid bodies are currently in this collection.
     pub fn len(&self) -> usize {
         self.bodies.len()
