@@ -130,9 +130,10 @@ pub fn nearest_rank(sorted: &[f64], q: f64) -> Option<f64> {
         .copied()
 }
 
-/// `out = a b` by plain loops. nalgebra's product of dynamic matrices above 5 × 5 goes to
-/// matrixmultiply, which allocates a packing buffer on every call; the control loop's
-/// matrices are a few rows of 6 and 8, where this is as fast and allocates nothing.
+/// `out = a b` by plain loops over the column-major storage. nalgebra's product of dynamic
+/// matrices above 5 × 5 goes to matrixmultiply, which allocates a packing buffer on every
+/// call; the control loop's matrices are a few rows of 6 and 8, where this is as fast and
+/// allocates nothing. Each entry sums its terms in index order, as the textbook product.
 pub fn mul_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
     out: &mut nalgebra::Matrix<f64, R3, C3, S3>,
     a: &nalgebra::Matrix<f64, R1, C1, S1>,
@@ -144,27 +145,27 @@ pub fn mul_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
     C2: nalgebra::Dim,
     R3: nalgebra::Dim,
     C3: nalgebra::Dim,
-    S1: nalgebra::RawStorage<f64, R1, C1>,
-    S2: nalgebra::RawStorage<f64, R2, C2>,
-    S3: nalgebra::RawStorageMut<f64, R3, C3>,
+    S1: nalgebra::RawStorage<f64, R1, C1> + nalgebra::IsContiguous,
+    S2: nalgebra::RawStorage<f64, R2, C2> + nalgebra::IsContiguous,
+    S3: nalgebra::RawStorageMut<f64, R3, C3> + nalgebra::IsContiguous,
 {
+    let (m, k) = a.shape();
+    let n = b.ncols();
     assert!(
-        a.ncols() == b.nrows() && out.nrows() == a.nrows() && out.ncols() == b.ncols(),
-        "mul_into: ({}×{}) = ({}×{}) ({}×{})",
+        b.nrows() == k && out.shape() == (m, n),
+        "mul_into: ({}×{}) = ({m}×{k}) ({}×{n})",
         out.nrows(),
         out.ncols(),
-        a.nrows(),
-        a.ncols(),
         b.nrows(),
-        b.ncols()
     );
-    for j in 0..b.ncols() {
-        for i in 0..a.nrows() {
-            let mut sum = 0.0;
-            for k in 0..a.ncols() {
-                sum += a[(i, k)] * b[(k, j)];
+    let (a, b) = (a.as_slice(), b.as_slice());
+    for (j, col) in out.as_mut_slice().chunks_exact_mut(m.max(1)).enumerate().take(n) {
+        col.fill(0.0);
+        for (kk, a_col) in a.chunks_exact(m.max(1)).enumerate().take(k) {
+            let b_kj = b[j * k + kk];
+            for (o, a_ik) in col.iter_mut().zip(a_col) {
+                *o += a_ik * b_kj;
             }
-            out[(i, j)] = sum;
         }
     }
 }
@@ -181,28 +182,68 @@ pub fn mul_tr_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
     C2: nalgebra::Dim,
     R3: nalgebra::Dim,
     C3: nalgebra::Dim,
-    S1: nalgebra::RawStorage<f64, R1, C1>,
-    S2: nalgebra::RawStorage<f64, R2, C2>,
-    S3: nalgebra::RawStorageMut<f64, R3, C3>,
+    S1: nalgebra::RawStorage<f64, R1, C1> + nalgebra::IsContiguous,
+    S2: nalgebra::RawStorage<f64, R2, C2> + nalgebra::IsContiguous,
+    S3: nalgebra::RawStorageMut<f64, R3, C3> + nalgebra::IsContiguous,
 {
+    let (m, k) = a.shape();
+    let n = b.nrows();
     assert!(
-        a.ncols() == b.ncols() && out.nrows() == a.nrows() && out.ncols() == b.nrows(),
-        "mul_tr_into: ({}×{}) = ({}×{}) ({}×{})ᵀ",
+        b.ncols() == k && out.shape() == (m, n),
+        "mul_tr_into: ({}×{}) = ({m}×{k}) ({n}×{})ᵀ",
         out.nrows(),
         out.ncols(),
-        a.nrows(),
-        a.ncols(),
-        b.nrows(),
-        b.ncols()
+        b.ncols(),
     );
-    for j in 0..b.nrows() {
-        for i in 0..a.nrows() {
-            let mut sum = 0.0;
-            for k in 0..a.ncols() {
-                sum += a[(i, k)] * b[(j, k)];
+    let (a, b) = (a.as_slice(), b.as_slice());
+    for (j, col) in out.as_mut_slice().chunks_exact_mut(m.max(1)).enumerate().take(n) {
+        col.fill(0.0);
+        for (kk, a_col) in a.chunks_exact(m.max(1)).enumerate().take(k) {
+            let b_jk = b[kk * n + j];
+            for (o, a_ik) in col.iter_mut().zip(a_col) {
+                *o += a_ik * b_jk;
             }
-            out[(i, j)] = sum;
         }
+    }
+}
+
+/// A rigid body's spatial inertia about a point O as (m, h = m c, I_O) — ten numbers instead
+/// of [`spatial_inertia`]'s 6 × 6 — applied to Plücker motions `[ω; v_O]` → `[n_O; f]`, and
+/// added over bodies (composite inertias) in the same frame.
+#[derive(Clone, Copy, Debug)]
+pub struct RigidInertia {
+    /// Mass [kg], first moment m c [kg·m], inertia about O [kg·m²].
+    pub m: f64,
+    pub h: Vec3,
+    pub i_o: Mat3,
+}
+
+impl RigidInertia {
+    /// Of a body with mass `m`, centre of mass `c` and inertia `i_c` about it, about the
+    /// origin of `c`'s frame: I_O = I_c + m(|c|² I − c cᵀ).
+    pub fn from_com(m: f64, c: &Vec3, i_c: &Mat3) -> Self {
+        RigidInertia {
+            m,
+            h: m * c,
+            i_o: i_c + m * (c.norm_squared() * Mat3::identity() - c * c.transpose()),
+        }
+    }
+
+    /// I V = `[I_O ω + h × v; m v − h × ω]`.
+    pub fn times(&self, v: &Vec6) -> Vec6 {
+        let (w, l) = (top(v), bottom(v));
+        stack(
+            &(self.i_o * w + self.h.cross(&l)),
+            &(self.m * l - self.h.cross(&w)),
+        )
+    }
+}
+
+impl std::ops::AddAssign for RigidInertia {
+    fn add_assign(&mut self, o: RigidInertia) {
+        self.m += o.m;
+        self.h += o.h;
+        self.i_o += o.i_o;
     }
 }
 
@@ -263,6 +304,17 @@ mod tests {
         let (e1, e2) = ((ab - &a * &b).amax(), (act - &a * c.transpose()).amax());
         println!("a b: {e1:.1e}, a cᵀ: {e2:.1e} (limit 1e-12)");
         assert!(e1 < 1e-12 && e2 < 1e-12);
+    }
+
+    #[test]
+    fn the_ten_number_inertia_is_the_6x6_one() {
+        let (m, c) = (3.0, Vec3::new(0.4, -0.2, 1.1));
+        let i_c = Mat3::new(0.5, 0.01, 0.02, 0.01, 0.4, -0.03, 0.02, -0.03, 0.3);
+        let v = Vec6::new(0.2, -0.7, 1.3, 1.0, 0.5, -0.3);
+        let e = (RigidInertia::from_com(m, &c, &i_c).times(&v) - spatial_inertia(m, &c, &i_c) * v)
+            .norm();
+        println!("(m, h, I_O) V against the 6 × 6 one: {e:.1e} (limit 1e-13)");
+        assert!(e < 1e-13);
     }
 
     #[test]

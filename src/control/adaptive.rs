@@ -247,6 +247,8 @@ struct Workspace {
     /// this tick's and the previous one's (for q̈_r); `has_previous` once there is one.
     pinv: DMatrix<f64>,
     null: DMatrix<f64>,
+    /// Jᵀ (n × 6).
+    jt: DMatrix<f64>,
     pinv_prev: DMatrix<f64>,
     null_prev: DMatrix<f64>,
     has_previous: bool,
@@ -263,7 +265,7 @@ struct Workspace {
     /// The modified Newton–Euler pass of the regressor products.
     pass: ReferencePass,
     /// CRBA's composite inertias, and M̂ with the projection's room.
-    ic: Vec<Mat6>,
+    ic: Vec<crate::math::RigidInertia>,
     projection: Projection,
 }
 
@@ -272,6 +274,7 @@ impl Workspace {
         Workspace {
             pinv: DMatrix::zeros(n, 6),
             null: DMatrix::zeros(n, n),
+            jt: DMatrix::zeros(n, 6),
             pinv_prev: DMatrix::zeros(n, 6),
             null_prev: DMatrix::zeros(n, n),
             has_previous: false,
@@ -495,13 +498,9 @@ impl AdaptiveLaw {
         let Some(chol) = jjt.cholesky() else {
             return false;
         };
-        let jjt_inv = chol.inverse();
-        // J⁺ = Jᵀ (J Jᵀ + εI)⁻¹ (the inverse is symmetric: J⁺ = (J Jᵀ + εI)⁻¹ J)ᵀ).
-        for r in 0..ws.pinv.nrows() {
-            for c in 0..6 {
-                ws.pinv[(r, c)] = (0..6).map(|k| j[(k, r)] * jjt_inv[(k, c)]).sum();
-            }
-        }
+        // J⁺ = Jᵀ (J Jᵀ + εI)⁻¹.
+        j.transpose_to(&mut ws.jt);
+        mul_into(&mut ws.pinv, &ws.jt, &chol.inverse());
         mul_into(&mut ws.null, &ws.pinv, j);
         ws.null.neg_mut();
         for d in 0..ws.null.nrows() {

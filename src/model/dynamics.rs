@@ -13,7 +13,8 @@ use nalgebra::{DMatrix, DVector};
 use super::Model;
 use super::kinematics::Kinematics;
 use crate::math::{
-    Iso3, Mat3, Mat6, Vec3, Vec6, bottom, force_cross, motion_cross, spatial_inertia, stack, top,
+    Iso3, Mat3, Mat6, RigidInertia, Vec3, Vec6, bottom, force_cross, motion_cross, spatial_inertia,
+    stack, top,
 };
 
 /// World inertia data of body `b`: (COM [m], inertia about the COM in world axes [kg·m²]).
@@ -107,14 +108,19 @@ pub fn crba_from(model: &Model, k: &Kinematics) -> DMatrix<f64> {
     m
 }
 
-/// [`crba_from`] into `m` (n × n), with `ic` as room for the composite inertias:
-/// allocation-free once `ic` has held n (the control loop's).
-pub fn crba_into(model: &Model, k: &Kinematics, ic: &mut Vec<Mat6>, m: &mut DMatrix<f64>) {
+/// [`crba_from`] into `m` (n × n), with `ic` as room for the composite inertias (about the
+/// world origin, as (m, h, I_O)): allocation-free once `ic` has held n (the control loop's).
+pub fn crba_into(
+    model: &Model,
+    k: &Kinematics,
+    ic: &mut Vec<RigidInertia>,
+    m: &mut DMatrix<f64>,
+) {
     let n = model.ndof();
     ic.clear();
     ic.extend((0..n).map(|b| {
         let (c, i_w) = world_inertia(model, k, b);
-        spatial_inertia(model.bodies[b].mass, &c, &i_w)
+        RigidInertia::from_com(model.bodies[b].mass, &c, &i_w)
     }));
     for b in (0..n).rev() {
         if let Some(p) = model.joints[b].parent {
@@ -124,7 +130,7 @@ pub fn crba_into(model: &Model, k: &Kinematics, ic: &mut Vec<Mat6>, m: &mut DMat
     }
     m.fill(0.0);
     for i in 0..n {
-        let f = ic[i] * k.s[i];
+        let f = ic[i].times(&k.s[i]);
         m[(i, i)] = k.s[i].dot(&f);
         let mut j = model.joints[i].parent;
         while let Some(jj) = j {

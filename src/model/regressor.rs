@@ -19,7 +19,8 @@ use nalgebra::{DMatrix, DVector};
 use super::Model;
 use super::kinematics::Kinematics;
 use crate::math::{
-    Iso3, Mat3, Vec3, Vec6, bottom, force_cross_times, motion_cross_times, stack, top,
+    Iso3, Mat3, RigidInertia, Vec3, Vec6, bottom, force_cross_times, motion_cross_times, stack,
+    top,
 };
 
 /// Number of regressor columns per body.
@@ -52,14 +53,14 @@ pub fn parameters(model: &Model, friction: f64) -> DVector<f64> {
     pi
 }
 
-/// I(π_b) V for the spatial inertia (Plücker `[ω; v]` about the body origin, body axes) of
-/// parameters π_b = [m, h = m c, I_O]: `[I_O ω + h × v; m v − h × ω]`.
-fn inertia_times(p: &[f64], v: &Vec6) -> Vec6 {
-    let m = p[0];
-    let h = Vec3::new(p[1], p[2], p[3]);
-    let i_o = Mat3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
-    let (w, l) = (top(v), bottom(v));
-    stack(&(i_o * w + h.cross(&l)), &(m * l - h.cross(&w)))
+/// The spatial inertia (Plücker `[ω; v]` about the body origin, body axes) of parameters
+/// π_b = [m, h = m c, I_O].
+fn body_inertia(p: &[f64]) -> RigidInertia {
+    RigidInertia {
+        m: p[0],
+        h: Vec3::new(p[1], p[2], p[3]),
+        i_o: Mat3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]),
+    }
 }
 
 /// A body frame's pose as the Plücker transforms need it: R (world ← body) and the origin p.
@@ -173,10 +174,11 @@ impl ReferencePass {
     /// f_b of body `b` for the body-frame parameters `params` (10), world Plücker.
     fn force(&self, b: usize, params: &[f64]) -> Vec6 {
         let t = &self.body[b];
-        let f_b = inertia_times(params, &t.a)
+        let i_b = body_inertia(params);
+        let f_b = i_b.times(&t.a)
             + 0.5
-                * (force_cross_times(&t.v, &inertia_times(params, &t.v_r))
-                    + force_cross_times(&t.v_r, &inertia_times(params, &t.v)));
+                * (force_cross_times(&t.v, &i_b.times(&t.v_r))
+                    + force_cross_times(&t.v_r, &i_b.times(&t.v)));
         t.frame.force_to_world(&f_b)
     }
 }
