@@ -159,7 +159,12 @@ pub fn mul_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
         b.nrows(),
     );
     let (a, b) = (a.as_slice(), b.as_slice());
-    for (j, col) in out.as_mut_slice().chunks_exact_mut(m.max(1)).enumerate().take(n) {
+    for (j, col) in out
+        .as_mut_slice()
+        .chunks_exact_mut(m.max(1))
+        .enumerate()
+        .take(n)
+    {
         col.fill(0.0);
         for (kk, a_col) in a.chunks_exact(m.max(1)).enumerate().take(k) {
             let b_kj = b[j * k + kk];
@@ -196,7 +201,12 @@ pub fn mul_tr_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
         b.ncols(),
     );
     let (a, b) = (a.as_slice(), b.as_slice());
-    for (j, col) in out.as_mut_slice().chunks_exact_mut(m.max(1)).enumerate().take(n) {
+    for (j, col) in out
+        .as_mut_slice()
+        .chunks_exact_mut(m.max(1))
+        .enumerate()
+        .take(n)
+    {
         col.fill(0.0);
         for (kk, a_col) in a.chunks_exact(m.max(1)).enumerate().take(k) {
             let b_jk = b[kk * n + j];

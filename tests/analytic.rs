@@ -223,11 +223,12 @@ fn analytic_engine_runs_the_scene_like_rapier() {
 /// Issue 13, item 5: the structured solve (per-robot blocks, Woodbury through the object's
 /// 6 × 6 block) solves the constrained equations — A ν̇ = b and M_i q̈_i = Q_i + J_iᵀλ_i, checked
 /// by [`residuals`] — to rounding, and is the dense pseudo-inverse solution, at random states,
-/// torques and human forces (with and without Baumgarte's terms), for N = 3, 6 and 12. The
-/// dense route is itself the less exact of the two at N = 12 (its λ = ((A L⁻ᵀ)ᵀ)⁺ y leaves a
-/// dynamics residual of up to 5e-6 of the largest grasp force), so agreement is asked to
-/// 1e-5 there and to 1e-9 for N ≤ 6. At a singular configuration the structured solve falls
-/// back to the dense route, which reports the rank deficit.
+/// torques and human forces (with and without Baumgarte's terms), for N = 3, 6 and 12, to
+/// 1e-9. (The dense route once left residuals of 5e-6 at N = 12 and 1e-4 at one N = 3 state:
+/// nalgebra's SVD occasionally returns factors that miss the matrix, dimforge/nalgebra#1172;
+/// `accurate_svd` checks the reconstruction and then uses the SVD of the transpose.) At a
+/// singular configuration the structured solve falls back to the dense route, which reports
+/// the rank deficit.
 #[test]
 fn the_structured_solve_is_the_dense_one() {
     use comanip::analytic::{UkSolution, residuals, solve_dense};
@@ -279,7 +280,7 @@ fn the_structured_solve_is_the_dense_one() {
             worst_res = worst_res.max(rel(&a));
             worst_dense_res = worst_dense_res.max(rel(&b));
         }
-        let limit = if n <= 6 { 1e-9 } else { 1e-5 };
+        let limit = 1e-9;
         println!(
             "N = {n}: structured vs dense {worst_diff:.2e} (limit {limit:.0e}); residuals \
              relative to the largest q̈ and grasp force: structured {worst_res:.2e} (limit \

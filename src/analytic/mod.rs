@@ -283,6 +283,33 @@ fn max_separation(blocks: &[RobotBlock]) -> (f64, f64) {
     })
 }
 
+/// The SVD of `b`, checked: nalgebra's occasionally returns factors that do not reconstruct
+/// the matrix (dimforge/nalgebra#1172; met here at 1 of 20 random states of the paper's team,
+/// ‖UΣVᵀ − B‖ = 2.2e-3 against 1e-12 for Bᵀ's). When UΣVᵀ misses B by more than 1e-10 of its
+/// largest entry, the SVD of Bᵀ is used instead (B = V'ΣU'ᵀ), whichever reconstructs better.
+fn accurate_svd(b: &DMatrix<f64>) -> nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn> {
+    let miss = |s: &nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>| match (&s.u, &s.v_t) {
+        (Some(u), Some(v_t)) => (u * DMatrix::from_diagonal(&s.singular_values) * v_t - b).amax(),
+        _ => f64::INFINITY,
+    };
+    let direct = b.clone().svd(true, true);
+    let e_direct = miss(&direct);
+    if e_direct <= 1e-10 * b.amax().max(1.0) {
+        return direct;
+    }
+    let t = b.transpose().svd(true, true);
+    let transposed = nalgebra::SVD {
+        u: t.v_t.as_ref().map(|v_t| v_t.transpose()),
+        v_t: t.u.as_ref().map(|u| u.transpose()),
+        singular_values: t.singular_values.clone(),
+    };
+    if miss(&transposed) < e_direct {
+        transposed
+    } else {
+        direct
+    }
+}
+
 /// How far a solution is from the constrained equations at `state`: the largest entry of
 /// A ν̇ − b [m/s², rad/s²] and of M_i q̈_i − Q_i − J_iᵀλ_i [N, N·m] over the robots (λ_i = −the
 /// grasp's wrench on the object). The tests' independent check of either solve.
@@ -354,7 +381,7 @@ fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> 
         return UkSolution::non_finite(nr, n, rows, max_sep);
     };
     let b_mat = l_inv_at.transpose();
-    let svd = b_mat.clone().svd(true, true);
+    let svd = accurate_svd(&b_mat);
     let smax = svd.singular_values.max();
     let tol = smax * 1e-10 * rows.max(dim) as f64;
     let rank = svd.singular_values.iter().filter(|&&s| s > tol).count();

@@ -110,12 +110,7 @@ pub fn crba_from(model: &Model, k: &Kinematics) -> DMatrix<f64> {
 
 /// [`crba_from`] into `m` (n × n), with `ic` as room for the composite inertias (about the
 /// world origin, as (m, h, I_O)): allocation-free once `ic` has held n (the control loop's).
-pub fn crba_into(
-    model: &Model,
-    k: &Kinematics,
-    ic: &mut Vec<RigidInertia>,
-    m: &mut DMatrix<f64>,
-) {
+pub fn crba_into(model: &Model, k: &Kinematics, ic: &mut Vec<RigidInertia>, m: &mut DMatrix<f64>) {
     let n = model.ndof();
     ic.clear();
     ic.extend((0..n).map(|b| {

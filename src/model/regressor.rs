@@ -19,8 +19,7 @@ use nalgebra::{DMatrix, DVector};
 use super::Model;
 use super::kinematics::Kinematics;
 use crate::math::{
-    Iso3, Mat3, RigidInertia, Vec3, Vec6, bottom, force_cross_times, motion_cross_times, stack,
-    top,
+    Iso3, Mat3, RigidInertia, Vec3, Vec6, bottom, force_cross_times, motion_cross_times, stack, top,
 };
 
 /// Number of regressor columns per body.
