@@ -775,6 +775,14 @@ impl Multibody {
             }
 
             let parent_to_world;
+            // PATCH (comanip, patches/README.md): the Jacobian of a link is non-zero only in
+            // the columns of its own joint and of the links before it (links are stored
+            // parents first), the leading `lead` ones: they are computed as before, in the
+            // same order, and the others are set to the zeros they would have summed to.
+            let lead = link.assembly_id + link.joint.ndofs();
+            self.body_jacobians[i]
+                .columns_mut(lead, self.ndofs - lead)
+                .fill(0.0);
 
             if i != 0 {
                 let parent_id = link.parent_internal_id;
@@ -782,7 +790,9 @@ impl Multibody {
                 parent_to_world = parent_link.local_to_world;
 
                 let (link_j, parent_j) = self.body_jacobians.index_mut_const(i, parent_id);
-                link_j.copy_from(parent_j);
+                let mut link_j = link_j.columns_mut(0, lead);
+                let parent_j = parent_j.columns(0, lead);
+                link_j.copy_from(&parent_j);
 
                 {
                     let mut link_j_v = link_j.fixed_rows_mut::<DIM>(0);
@@ -807,7 +817,7 @@ impl Multibody {
             link_j_part += link_joint_j;
 
             {
-                let link_j = &mut self.body_jacobians[i];
+                let mut link_j = self.body_jacobians[i].columns_mut(0, lead);
                 let (mut link_j_v, link_j_w) =
                     link_j.rows_range_pair_mut(0..DIM, DIM..DIM + ANG_DIM);
                 let shift_tr = vect_to_na(link.shift23).gcross_matrix_tr();
@@ -913,8 +923,17 @@ impl Multibody {
              * Coriolis matrix.
              *
              */
+            // PATCH (comanip): the Coriolis terms of a link, like its Jacobian, are non-zero
+            // only in the leading `lead` columns (see `update_body_jacobians`); the others are
+            // set to the zeros they would have summed to.
+            self.coriolis_v[i]
+                .columns_mut(lead, self.ndofs - lead)
+                .fill(0.0);
+            self.coriolis_w[i]
+                .columns_mut(lead, self.ndofs - lead)
+                .fill(0.0);
             let rb_j = &self.body_jacobians[i];
-            let rb_j_w = rb_j.fixed_rows::<ANG_DIM>(DIM);
+            let rb_j_w = rb_j.generic_view((DIM, 0), (na::Const::<ANG_DIM>, Dyn(lead)));
 
             let ndofs = link.joint.ndofs();
 
@@ -923,18 +942,21 @@ impl Multibody {
                 let parent_link = &self.links[parent_id];
                 let parent_rb = &bodies[parent_link.rigid_body];
                 let parent_j = &self.body_jacobians[parent_id];
-                let parent_j_w = parent_j.fixed_rows::<ANG_DIM>(DIM);
+                let parent_j_w = parent_j.generic_view((DIM, 0), (na::Const::<ANG_DIM>, Dyn(lead)));
                 let parent_w = SimdAngVector::<Real>::from(parent_rb.vels.angvel).gcross_matrix();
 
                 let (coriolis_v, parent_coriolis_v) = self.coriolis_v.index_mut2(i, parent_id);
                 let (coriolis_w, parent_coriolis_w) = self.coriolis_w.index_mut2(i, parent_id);
+                let mut coriolis_v = coriolis_v.columns_mut(0, lead);
+                let mut coriolis_w = coriolis_w.columns_mut(0, lead);
+                let parent_coriolis_w = parent_coriolis_w.columns(0, lead);
 
-                coriolis_v.copy_from(parent_coriolis_v);
-                coriolis_w.copy_from(parent_coriolis_w);
+                coriolis_v.copy_from(&parent_coriolis_v.columns(0, lead));
+                coriolis_w.copy_from(&parent_coriolis_w);
 
                 // [c1 - c0].gcross() * (JDot + JDot/u * qdot)"
                 let shift_cross_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &shift_cross_tr, parent_coriolis_w, 1.0);
+                coriolis_v.gemm(1.0, &shift_cross_tr, &parent_coriolis_w, 1.0);
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
                 let dvel_cross = vect_to_na(
@@ -985,13 +1007,13 @@ impl Multibody {
                 self.coriolis_w[i].fill(0.0);
             }
 
-            let coriolis_v = &mut self.coriolis_v[i];
-            let coriolis_w = &mut self.coriolis_w[i];
+            let mut coriolis_v = self.coriolis_v[i].columns_mut(0, lead);
+            let coriolis_w = self.coriolis_w[i].columns(0, lead);
 
             {
                 // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
                 let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &shift_cross_tr, coriolis_w, 1.0);
+                coriolis_v.gemm(1.0, &shift_cross_tr, &coriolis_w, 1.0);
 
                 // JDot
                 let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
@@ -1006,15 +1028,17 @@ impl Multibody {
                 );
             }
 
-            let coriolis_v = &mut self.coriolis_v[i];
-            let coriolis_w = &mut self.coriolis_w[i];
+            let coriolis_v = self.coriolis_v[i].columns(0, lead);
+            let coriolis_w = self.coriolis_w[i].columns(0, lead);
 
             /*
              * Meld with the mass matrix.
              */
             {
-                let mut i_coriolis_dt_v = self.i_coriolis_dt.fixed_rows_mut::<DIM>(0);
-                i_coriolis_dt_v.copy_from(coriolis_v);
+                let mut i_coriolis_dt_v = self
+                    .i_coriolis_dt
+                    .generic_view_mut((0, 0), (na::Const::<DIM>, Dyn(lead)));
+                i_coriolis_dt_v.copy_from(&coriolis_v);
                 let rb_mass_dt = vect_to_na(rb_mass * dt);
                 i_coriolis_dt_v
                     .column_iter_mut()
@@ -1029,12 +1053,13 @@ impl Multibody {
             }
             #[cfg(feature = "dim3")]
             {
-                let mut i_coriolis_dt_w = self.i_coriolis_dt.fixed_rows_mut::<ANG_DIM>(DIM);
-                i_coriolis_dt_w.gemm(dt, &mat_to_na(rb_inertia), coriolis_w, 0.0);
+                let mut i_coriolis_dt_w = self
+                    .i_coriolis_dt
+                    .generic_view_mut((DIM, 0), (na::Const::<ANG_DIM>, Dyn(lead)));
+                i_coriolis_dt_w.gemm(dt, &mat_to_na(rb_inertia), &coriolis_w, 0.0);
             }
 
             // PATCH (comanip): the leading block only, as for the quadforms above.
-            let lead = link.assembly_id + link.joint.ndofs();
             self.acc_augmented_mass
                 .view_mut((0, 0), (lead, lead))
                 .gemm_tr(
