@@ -488,3 +488,74 @@ fn the_letter_fails_where_the_study_departs_from_it() {
         assert_eq!(s.status, "failed", "{name}");
     }
 }
+
+/// Issue 10, item 5: items 1–3 hold for every seed 1–8 of the committed scene (the full 20 s
+/// runs, rapier; each seed draws its own robot- and object-model errors and human prior), and
+/// t_c is reported against [0.15, 0.30] s. t_c is not asserted: seeds 5 and 6 reach confidence
+/// at 0.309 and 0.350 s (their start-up internal wrenches move ^lĥ_h faster than the
+/// consensus follows, so the RLS error stays above ε̄ longer; with exact robot models all
+/// eight reach it at 0.249 s).
+#[test]
+fn items_1_to_3_hold_for_every_seed() {
+    let limits: [(&str, f64); 9] = [
+        ("internal_wrench_error_final_N", 2.0),
+        ("internal_wrench_error_p50_N", 5.0),
+        ("tracking_error_pos_final_m", 0.005),
+        ("tracking_error_pos_rms_m", 0.015),
+        ("tracking_error_vel_final_mps", 0.02),
+        ("tracking_error_z_final_m", 0.002),
+        ("human_wrench_est_error_final_N", 1.5),
+        ("human_wrench_est_error_p90_N", 3.0),
+        ("human_wrench_est_error_max_N", 100.0),
+    ];
+    let run = |seed: u64| {
+        let seed_override = format!("seed={seed}");
+        let scene = common::run_paper_scene(&[&seed_override]);
+        let dir = common::out_dir(&format!("seed_{seed}"));
+        let outputs = comanip::record::Outputs::new(&dir, false, false);
+        let s =
+            comanip::run::run(&scene, &outputs, &comanip::run::RunOptions::default()).expect("run");
+        serde_json::to_value(&s).expect("summary as JSON")
+    };
+    let summaries: Vec<serde_json::Value> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (1..=8u64)
+            .map(|seed| scope.spawn(move || (seed, run(seed))))
+            .collect();
+        let mut out: Vec<_> = handles
+            .into_iter()
+            .map(|h| h.join().expect("seed run"))
+            .collect();
+        out.sort_by_key(|(seed, _)| *seed);
+        out.into_iter().map(|(_, s)| s).collect()
+    });
+    let mut failures = vec![];
+    for (k, s) in summaries.iter().enumerate() {
+        let seed = k + 1;
+        assert_eq!(s["status"], "completed", "seed {seed}");
+        let t_c = s["t_confidence_s"].as_f64().unwrap_or(f64::NAN);
+        let row: Vec<String> = limits
+            .iter()
+            .map(|(key, limit)| {
+                let v = s[*key].as_f64().unwrap_or(f64::INFINITY);
+                if v > *limit {
+                    failures.push(format!("seed {seed}: {key} = {v} > {limit}"));
+                }
+                format!("{v:.3e}")
+            })
+            .collect();
+        println!(
+            "seed {seed}: t_c {t_c:.3} s ({}); {}",
+            if (0.15..=0.30).contains(&t_c) {
+                "in [0.15, 0.30]"
+            } else {
+                "outside [0.15, 0.30]"
+            },
+            row.join(" ")
+        );
+    }
+    println!(
+        "columns: {}",
+        limits.map(|(k, l)| format!("{k} ≤ {l}")).join(", ")
+    );
+    assert!(failures.is_empty(), "{failures:#?}");
+}

@@ -140,8 +140,10 @@ fn internal_wrenches_sum_to_zero() {
     assert!(worst_sum < 1e-12 * scale.max(1.0));
 }
 
-/// Settling time of the consensus (35) with constant inputs, messages one tick old, on `g`.
-fn consensus_settle(g: &Graph, seed: u64) -> (f64, f64) {
+/// The consensus (35) with constant inputs, messages one tick old, on `g`, with the sign's
+/// boundary layer c = `layer` (0: the sign): per tick the largest |ĥ_i − mean| entry, and the
+/// band 4γ·dt·d_max; asserts that Σ z_i stays 0.
+fn consensus_errors(g: &Graph, seed: u64, layer: f64, ticks: usize) -> (Vec<f64>, f64) {
     let (gamma, dt) = (300.0, 1e-3);
     let n = g.n;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -151,21 +153,15 @@ fn consensus_settle(g: &Graph, seed: u64) -> (f64, f64) {
         .collect();
     let mean: Vec6 = u.iter().sum::<Vec6>() / n as f64;
     let mut c: Vec<HumanWrenchConsensus> = (0..n)
-        .map(|_| HumanWrenchConsensus::new(gamma, n))
+        .map(|_| HumanWrenchConsensus::new(gamma, n).with_layer(layer))
         .collect();
     let dmax = g.neighbours.iter().map(Vec::len).max().unwrap() as f64;
-    let band = 4.0 * gamma * dt * dmax;
     let mut prev: Vec<Vec6> = u.clone();
-    let mut settle = None;
-    for tick in 0..5000 {
+    let mut errors = Vec::with_capacity(ticks);
+    for _ in 0..ticks {
         // ĥ_i = z_i − Nξ_i = z_i + u_i.
         let est: Vec<Vec6> = (0..n).map(|i| c[i].z + u[i]).collect();
-        let err = est.iter().map(|e| (e - mean).amax()).fold(0.0, f64::max);
-        if err <= band {
-            settle.get_or_insert(tick as f64 * dt);
-        } else {
-            settle = None;
-        }
+        errors.push(est.iter().map(|e| (e - mean).amax()).fold(0.0, f64::max));
         for i in 0..n {
             c[i].update(dt, g.neighbours[i].iter().map(|&j| (prev[j], prev[i])));
         }
@@ -173,7 +169,64 @@ fn consensus_settle(g: &Graph, seed: u64) -> (f64, f64) {
     }
     let sum_z: Vec6 = c.iter().map(|c| c.z).sum();
     assert!(sum_z.norm() < 1e-9, "Σ z drifted to {}", sum_z.norm());
-    (settle.expect("consensus settles within 5 s"), band)
+    (errors, 4.0 * gamma * dt * dmax)
+}
+
+/// Settling time of the consensus (35) into its band, and the band.
+fn consensus_settle(g: &Graph, seed: u64) -> (f64, f64) {
+    let (errors, band) = consensus_errors(g, seed, 0.0, 5000);
+    let last_out = errors.iter().rposition(|e| *e > band);
+    let settle = last_out.map_or(0, |k| k + 1);
+    assert!(settle < errors.len(), "consensus settles within 5 s");
+    (settle as f64 * 1e-3, band)
+}
+
+fn graph_of(topo: &str, n: usize) -> Graph {
+    let edges: Vec<(usize, usize)> = match topo {
+        "ring" => (0..n).map(|i| (i, (i + 1) % n)).collect(),
+        "star" => (1..n).map(|i| (0, i)).collect(),
+        "line" => (1..n).map(|i| (i - 1, i)).collect(),
+        _ => (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .collect(),
+    };
+    Graph::new(n, &edges)
+}
+
+/// `gains.consensus_layer` (wrench_observer's module doc): at the tick the letter's sign keeps
+/// chattering around the agreement (about γ·dt per neighbour), the boundary layer c = 2
+/// removes it on every graph and size while keeping the sign's settling outside the layer.
+#[test]
+fn the_signs_boundary_layer_removes_the_chatter_at_the_tick() {
+    for topo in ["line", "ring", "star", "complete"] {
+        for n in [3usize, 6, 12] {
+            let g = graph_of(topo, n);
+            let tail = |e: &[f64]| e[e.len() - 500..].iter().copied().fold(0.0, f64::max);
+            let (sign, band) = consensus_errors(&g, 5 + n as u64, 0.0, 3000);
+            let (layer, _) = consensus_errors(&g, 5 + n as u64, 2.0, 3000);
+            let into = |e: &[f64]| e.iter().position(|x| *x <= band).unwrap_or(e.len());
+            println!(
+                "{topo:>8} N = {n:>2}: last 0.5 s of 3 s, worst |ĥ_i − mean|: sign {:.3} N, \
+                 layer {:.1e} N; into the band {band:.2} N at tick {} vs {}; linear rate {:.4} per tick",
+                tail(&sign),
+                tail(&layer),
+                into(&sign),
+                into(&layer),
+                g.algebraic_connectivity() / (2.0 * n as f64)
+            );
+            // Inside the layer the disagreement decays by λ₂/(2N) per tick: fast on the
+            // paper's line of 3 (1/6), slow on a line of 12 (λ₂ = 0.068: 1/350).
+            let rate = g.algebraic_connectivity() / (2.0 * n as f64);
+            assert!(tail(&sign) > 0.1, "the letter chatters");
+            assert!(
+                tail(&layer) < 0.01 * tail(&sign),
+                "{topo} N = {n}: the layer ends below the sign's chatter"
+            );
+            if rate > 0.01 {
+                assert!(tail(&layer) < 1e-9, "{topo} N = {n}: the layer converges");
+            }
+        }
+    }
 }
 
 #[test]
@@ -185,14 +238,7 @@ fn finite_time_consensus_on_ring_star_complete_graphs() {
     let mut ring_settle = vec![];
     for topo in ["ring", "star", "complete"] {
         for n in [3usize, 6, 12] {
-            let edges: Vec<(usize, usize)> = match topo {
-                "ring" => (0..n).map(|i| (i, (i + 1) % n)).collect(),
-                "star" => (1..n).map(|i| (0, i)).collect(),
-                _ => (0..n)
-                    .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
-                    .collect(),
-            };
-            let g = Graph::new(n, &edges);
+            let g = graph_of(topo, n);
             let (t, band) = consensus_settle(&g, 11 + n as u64);
             println!(
                 "{topo:>9} {n:>3} {:>8.3} {t:>10.3} {band:>8.2}",

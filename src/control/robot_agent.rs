@@ -125,8 +125,7 @@ impl RobotAgent {
         let wrench = WrenchObserver::new(
             belief.object.clone(),
             belief.gravity,
-            params.wrench.k_theta,
-            params.wrench.gamma,
+            &params.wrench,
             belief.team_size,
         );
         let initial = belief

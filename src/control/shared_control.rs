@@ -1,6 +1,13 @@
 //! The leader's shared-control layer (Fig. 3, blue blocks): the human-impedance RLS with its
 //! confidence index, and the virtual object driven by the admittance (I_c = 0) or the LQT
 //! (I_c = 1). Its output is χ_v, which the leader publishes.
+//!
+//! A choice not in the paper (`gains.lqt_blend_s`, the paper's scene: 0.1 s): at t_c the LQT's
+//! input takes over from the admittance's linearly, u_v = (1 − β)u_adm + β u_LQT with β going
+//! from 0 to 1 over that time, instead of in one tick. The instant switch steps the team's
+//! internal wrenches, and every ^iĥ_h moves by N times its robot's step faster than the
+//! consensus (35) follows: over seeds 1–8 the worst ĥ_h error after the observer's settling
+//! reached 191 N (seed 4, at t_c + 3 ms); with 0.1 s, 78 N (docs/study.md).
 
 use super::human_rls::{HumanRls, Pi, split};
 use super::lqt::{Feedforward, Lqt, LqtWeights, VirtualObject, dead_zone};
@@ -61,6 +68,9 @@ pub struct SharedControlGains {
     pub human_input_ramp_s: f64,
     /// Time constant of the low-pass through which the admittance (18) reads ^lĥ_h [s].
     pub admittance_filter_s: f64,
+    /// At t_c the LQT's input takes over from the admittance's linearly over this time [s]
+    /// (0: at once, the letter of (17)–(25)).
+    pub lqt_blend_s: f64,
     /// Relative change of the LQT weights that triggers a new Riccati solve.
     pub lqt_resolve_tolerance: f64,
     /// Bound on the virtual object's translational acceleration ‖p̈_v‖ [m/s²] (0: none).
@@ -96,6 +106,7 @@ impl Default for SharedControlGains {
             observer_settle_s: 0.05,
             human_input_ramp_s: 0.0,
             admittance_filter_s: 0.0,
+            lqt_blend_s: 0.0,
             lqt_resolve_tolerance: 1e-3,
             virtual_accel_limit_mps2: 0.0,
             confidence_latch: true,
@@ -240,13 +251,24 @@ impl SharedControl {
         let u = if confident {
             self.refresh_lqt(t);
             match &self.lqt {
-                Some((l, _)) => l.input(
-                    t,
-                    &self.virt.x,
-                    &self.virt.xd,
-                    &self.reference,
-                    &self.gains.q_rd,
-                ),
+                Some((l, _)) => {
+                    let lqt = l.input(
+                        t,
+                        &self.virt.x,
+                        &self.virt.xd,
+                        &self.reference,
+                        &self.gains.q_rd,
+                    );
+                    // The LQT takes over from the admittance over `lqt_blend_s` after t_c.
+                    let since = t - self.t_confidence.unwrap_or(t);
+                    let beta = (since / self.gains.lqt_blend_s.max(1e-12)).clamp(0.0, 1.0);
+                    if self.gains.lqt_blend_s > 0.0 && beta < 1.0 {
+                        let adm = self.admittance(human_wrench, t);
+                        adm + beta * (lqt - adm)
+                    } else {
+                        lqt
+                    }
+                }
                 None => self.admittance(human_wrench, t),
             }
         } else {

@@ -13,8 +13,22 @@
 //!   ^iĥ_h converges to −Σ_j ξ_j ≈ h_h; then ĥ_int,i = ξ_i + ^iĥ_h/N (36) and the external
 //!   contribution h_i − ĥ_int,i (38).
 //!
-//! Explicit Euler at the tick, as the paper's gains assume. The sign terms chatter with an
-//! amplitude of about γ·dt per neighbour on z_i: that is recorded, not filtered.
+//! Explicit Euler at the tick, as the paper's gains assume. Taken literally at the tick, the
+//! sign terms chatter with an amplitude of about γ·dt per neighbour on z_i (0.3 N per
+//! component per neighbour with Table 2's γ = 300 at 1 ms): on the paper's study that alone
+//! kept the middle robot's ‖^iĥ_h − h_h‖ near 1.5 N. With `gains.consensus_layer` = c > 0
+//! (the paper's scene: 2) the sign is realised as sat(d/ε) with the boundary layer
+//! ε = c·N·γ·dt: outside it the update is the sign's, inside it the pair terms are linear,
+//! (1/(cN))·Σ_j(^jĥ_h − ^iĥ_h) per tick, which with the messages' one-tick delay is stable and
+//! free of chatter on any graph when c·N > λ_max(L) (λ_max ≤ N, so c = 2 leaves a margin of
+//! two), and ε → 0 as dt → 0, the paper's law. A choice the paper leaves open (its discrete
+//! realisation of the sign), measured over seeds 1–8 of the study: ‖^iĥ_h − h_h‖ over the last
+//! second 1.48–1.97 N → 0.16–1.35 N, its 90th percentile 1.93–2.58 → 0.20–1.44 N
+//! (docs/study.md). The pair terms stay odd, so Σ_i z_i stays 0. The price: inside the layer
+//! the disagreement decays by λ₂/(cN) per tick instead of in finite time, fast on the
+//! paper's line of 3 (1/6 per tick) and on dense graphs, slow on long sparse ones (a line of
+//! 12: 1/350; `tests/estimation.rs` measures both ways on lines, rings, stars and complete
+//! graphs of 3, 6 and 12).
 //! Wrenches are `[f; moment]`, world frame, at Σ_h unless a name says `_com`.
 
 use crate::math::{Iso3, Vec3, Vec6, stack, transport_wrench};
@@ -29,6 +43,10 @@ pub struct WrenchObserverGains {
     pub k_theta: f64,
     /// Consensus gain γ (eq. 35).
     pub gamma: f64,
+    /// The discrete-time sign of (35): 0 is the letter, sign(d); c > 0 is sat(d / ε) with the
+    /// boundary layer ε = c·N·γ·dt, which tends to the sign as dt → 0 and leaves no chatter at
+    /// the tick (module doc; the paper's scene: 2).
+    pub consensus_layer: f64,
 }
 
 impl Default for WrenchObserverGains {
@@ -36,6 +54,7 @@ impl Default for WrenchObserverGains {
         WrenchObserverGains {
             k_theta: 800.0,
             gamma: 300.0,
+            consensus_layer: 0.0,
         }
     }
 }
@@ -124,6 +143,8 @@ impl MomentumObserver {
 pub struct HumanWrenchConsensus {
     pub gamma: f64,
     pub team_size: usize,
+    /// c of the boundary layer ε = c N γ dt (0: the sign itself).
+    pub layer: f64,
     /// z_i [N; N·m].
     pub z: Vec6,
 }
@@ -133,8 +154,15 @@ impl HumanWrenchConsensus {
         HumanWrenchConsensus {
             gamma,
             team_size,
+            layer: 0.0,
             z: Vec6::zeros(),
         }
+    }
+
+    /// With the boundary layer ε = `c`·N·γ·dt on the sign (0: none).
+    pub fn with_layer(mut self, c: f64) -> Self {
+        self.layer = c;
+        self
     }
 
     /// ^iĥ_h = z_i − N ξ_i.
@@ -143,14 +171,22 @@ impl HumanWrenchConsensus {
     }
 
     /// z_i ← z_i + dt γ Σ_j sign(^jĥ_h(τ) − ^iĥ_h(τ)), over pairs (neighbour's value, own
-    /// value) taken at the same tick τ.
+    /// value) taken at the same tick τ; with a boundary layer ε > 0 the sign is sat(·/ε).
     ///
     /// NOTE: comparing values of the same tick makes robot i's and robot j's terms exactly
     /// opposite, so Σ_i z_i stays 0 on an undirected graph even though messages arrive a tick
     /// (or more) late; comparing the neighbour's old value with one's current value does not,
     /// and Σ z_i then drifts, biasing every estimate by the same amount.
     pub fn update(&mut self, dt: f64, pairs: impl IntoIterator<Item = (Vec6, Vec6)>) {
-        let s: Vec6 = pairs.into_iter().map(|(hj, hi)| sign(&(hj - hi))).sum();
+        let eps = self.layer * self.team_size as f64 * self.gamma * dt;
+        let s: Vec6 = if eps > 0.0 {
+            pairs
+                .into_iter()
+                .map(|(hj, hi)| (hj - hi).map(|d| (d / eps).clamp(-1.0, 1.0)))
+                .sum()
+        } else {
+            pairs.into_iter().map(|(hj, hi)| sign(&(hj - hi))).sum()
+        };
         self.z += dt * self.gamma * s;
     }
 }
@@ -184,15 +220,15 @@ impl WrenchObserver {
     pub fn new(
         object: ObjectModel,
         gravity: Vec3,
-        k_theta: f64,
-        gamma: f64,
+        gains: &WrenchObserverGains,
         team_size: usize,
     ) -> Self {
         WrenchObserver {
             object,
             gravity,
-            momentum: MomentumObserver::new(k_theta),
-            consensus: HumanWrenchConsensus::new(gamma, team_size),
+            momentum: MomentumObserver::new(gains.k_theta),
+            consensus: HumanWrenchConsensus::new(gains.gamma, team_size)
+                .with_layer(gains.consensus_layer),
             last: WrenchEstimates::default(),
         }
     }
