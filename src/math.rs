@@ -149,30 +149,22 @@ pub fn mul_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
     S2: nalgebra::RawStorage<f64, R2, C2> + nalgebra::IsContiguous,
     S3: nalgebra::RawStorageMut<f64, R3, C3> + nalgebra::IsContiguous,
 {
-    let (m, k) = a.shape();
-    let n = b.ncols();
     assert!(
-        b.nrows() == k && out.shape() == (m, n),
-        "mul_into: ({}×{}) = ({m}×{k}) ({}×{n})",
-        out.nrows(),
-        out.ncols(),
-        b.nrows(),
+        b.nrows() == a.ncols() && out.shape() == (a.nrows(), b.ncols()),
+        "mul_into: {:?} = {:?} {:?}",
+        out.shape(),
+        a.shape(),
+        b.shape()
     );
-    let (a, b) = (a.as_slice(), b.as_slice());
-    for (j, col) in out
-        .as_mut_slice()
-        .chunks_exact_mut(m.max(1))
-        .enumerate()
-        .take(n)
-    {
-        col.fill(0.0);
-        for (kk, a_col) in a.chunks_exact(m.max(1)).enumerate().take(k) {
-            let b_kj = b[j * k + kk];
-            for (o, a_ik) in col.iter_mut().zip(a_col) {
-                *o += a_ik * b_kj;
-            }
-        }
-    }
+    let k = a.ncols();
+    product_into(
+        out.as_mut_slice(),
+        a.as_slice(),
+        a.nrows(),
+        k,
+        b.ncols(),
+        |kk, j| b.as_slice()[j * k + kk],
+    );
 }
 
 /// `out = a bᵀ` by plain loops (see [`mul_into`]).
@@ -191,27 +183,40 @@ pub fn mul_tr_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
     S2: nalgebra::RawStorage<f64, R2, C2> + nalgebra::IsContiguous,
     S3: nalgebra::RawStorageMut<f64, R3, C3> + nalgebra::IsContiguous,
 {
-    let (m, k) = a.shape();
-    let n = b.nrows();
     assert!(
-        b.ncols() == k && out.shape() == (m, n),
-        "mul_tr_into: ({}×{}) = ({m}×{k}) ({n}×{})ᵀ",
-        out.nrows(),
-        out.ncols(),
-        b.ncols(),
+        b.ncols() == a.ncols() && out.shape() == (a.nrows(), b.nrows()),
+        "mul_tr_into: {:?} = {:?} {:?}ᵀ",
+        out.shape(),
+        a.shape(),
+        b.shape()
     );
-    let (a, b) = (a.as_slice(), b.as_slice());
-    for (j, col) in out
-        .as_mut_slice()
-        .chunks_exact_mut(m.max(1))
-        .enumerate()
-        .take(n)
-    {
+    let n = b.nrows();
+    product_into(
+        out.as_mut_slice(),
+        a.as_slice(),
+        a.nrows(),
+        a.ncols(),
+        n,
+        |kk, j| b.as_slice()[kk * n + j],
+    );
+}
+
+/// The loops of [`mul_into`] and [`mul_tr_into`]: `out` (m × n) = `a` (m × k) times the
+/// k × n matrix whose entry (kk, j) is `b(kk, j)`, all column-major.
+fn product_into(
+    out: &mut [f64],
+    a: &[f64],
+    m: usize,
+    k: usize,
+    n: usize,
+    b: impl Fn(usize, usize) -> f64,
+) {
+    for (j, col) in out.chunks_exact_mut(m.max(1)).enumerate().take(n) {
         col.fill(0.0);
         for (kk, a_col) in a.chunks_exact(m.max(1)).enumerate().take(k) {
-            let b_jk = b[kk * n + j];
+            let b_kj = b(kk, j);
             for (o, a_ik) in col.iter_mut().zip(a_col) {
-                *o += a_ik * b_jk;
+                *o += a_ik * b_kj;
             }
         }
     }
