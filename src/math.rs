@@ -130,75 +130,72 @@ pub fn nearest_rank(sorted: &[f64], q: f64) -> Option<f64> {
         .copied()
 }
 
+/// A matrix stored contiguously, column-major (nalgebra's owned matrices and vectors): its
+/// shape and its entries, for the loop products.
+pub trait Dense {
+    fn shape(&self) -> (usize, usize);
+    fn entries(&self) -> &[f64];
+}
+
+/// A [`Dense`] matrix that can be written.
+pub trait DenseMut: Dense {
+    fn entries_mut(&mut self) -> &mut [f64];
+}
+
+impl<R: nalgebra::Dim, C: nalgebra::Dim, S> Dense for nalgebra::Matrix<f64, R, C, S>
+where
+    S: nalgebra::RawStorage<f64, R, C> + nalgebra::IsContiguous,
+{
+    fn shape(&self) -> (usize, usize) {
+        nalgebra::Matrix::shape(self)
+    }
+    fn entries(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+impl<R: nalgebra::Dim, C: nalgebra::Dim, S> DenseMut for nalgebra::Matrix<f64, R, C, S>
+where
+    S: nalgebra::RawStorageMut<f64, R, C> + nalgebra::IsContiguous,
+{
+    fn entries_mut(&mut self) -> &mut [f64] {
+        self.as_mut_slice()
+    }
+}
+
 /// `out = a b` by plain loops over the column-major storage. nalgebra's product of dynamic
 /// matrices above 5 × 5 goes to matrixmultiply, which allocates a packing buffer on every
 /// call; the control loop's matrices are a few rows of 6 and 8, where this is as fast and
 /// allocates nothing. Each entry sums its terms in index order, as the textbook product.
-pub fn mul_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
-    out: &mut nalgebra::Matrix<f64, R3, C3, S3>,
-    a: &nalgebra::Matrix<f64, R1, C1, S1>,
-    b: &nalgebra::Matrix<f64, R2, C2, S2>,
-) where
-    R1: nalgebra::Dim,
-    C1: nalgebra::Dim,
-    R2: nalgebra::Dim,
-    C2: nalgebra::Dim,
-    R3: nalgebra::Dim,
-    C3: nalgebra::Dim,
-    S1: nalgebra::RawStorage<f64, R1, C1> + nalgebra::IsContiguous,
-    S2: nalgebra::RawStorage<f64, R2, C2> + nalgebra::IsContiguous,
-    S3: nalgebra::RawStorageMut<f64, R3, C3> + nalgebra::IsContiguous,
-{
+pub fn mul_into(out: &mut impl DenseMut, a: &impl Dense, b: &impl Dense) {
+    let ((m, k), (kb, n)) = (a.shape(), b.shape());
     assert!(
-        b.nrows() == a.ncols() && out.shape() == (a.nrows(), b.ncols()),
+        kb == k && out.shape() == (m, n),
         "mul_into: {:?} = {:?} {:?}",
         out.shape(),
         a.shape(),
         b.shape()
     );
-    let k = a.ncols();
-    product_into(
-        out.as_mut_slice(),
-        a.as_slice(),
-        a.nrows(),
-        k,
-        b.ncols(),
-        |kk, j| b.as_slice()[j * k + kk],
-    );
+    let b = b.entries();
+    product_into(out.entries_mut(), a.entries(), (m, k, n), |kk, j| {
+        b[j * k + kk]
+    });
 }
 
 /// `out = a bᵀ` by plain loops (see [`mul_into`]).
-pub fn mul_tr_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
-    out: &mut nalgebra::Matrix<f64, R3, C3, S3>,
-    a: &nalgebra::Matrix<f64, R1, C1, S1>,
-    b: &nalgebra::Matrix<f64, R2, C2, S2>,
-) where
-    R1: nalgebra::Dim,
-    C1: nalgebra::Dim,
-    R2: nalgebra::Dim,
-    C2: nalgebra::Dim,
-    R3: nalgebra::Dim,
-    C3: nalgebra::Dim,
-    S1: nalgebra::RawStorage<f64, R1, C1> + nalgebra::IsContiguous,
-    S2: nalgebra::RawStorage<f64, R2, C2> + nalgebra::IsContiguous,
-    S3: nalgebra::RawStorageMut<f64, R3, C3> + nalgebra::IsContiguous,
-{
+pub fn mul_tr_into(out: &mut impl DenseMut, a: &impl Dense, b: &impl Dense) {
+    let ((m, k), (n, kb)) = (a.shape(), b.shape());
     assert!(
-        b.ncols() == a.ncols() && out.shape() == (a.nrows(), b.nrows()),
+        kb == k && out.shape() == (m, n),
         "mul_tr_into: {:?} = {:?} {:?}ᵀ",
         out.shape(),
         a.shape(),
         b.shape()
     );
-    let n = b.nrows();
-    product_into(
-        out.as_mut_slice(),
-        a.as_slice(),
-        a.nrows(),
-        a.ncols(),
-        n,
-        |kk, j| b.as_slice()[kk * n + j],
-    );
+    let b = b.entries();
+    product_into(out.entries_mut(), a.entries(), (m, k, n), |kk, j| {
+        b[kk * n + j]
+    });
 }
 
 /// The loops of [`mul_into`] and [`mul_tr_into`]: `out` (m × n) = `a` (m × k) times the
@@ -206,9 +203,7 @@ pub fn mul_tr_into<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
 fn product_into(
     out: &mut [f64],
     a: &[f64],
-    m: usize,
-    k: usize,
-    n: usize,
+    (m, k, n): (usize, usize, usize),
     b: impl Fn(usize, usize) -> f64,
 ) {
     for (j, col) in out.chunks_exact_mut(m.max(1)).enumerate().take(n) {
