@@ -252,11 +252,13 @@ struct Workspace {
     pinv_prev: DMatrix<f64>,
     null_prev: DMatrix<f64>,
     has_previous: bool,
-    /// q̇_r, q̈_r, s_q, the posture term k₀(q − q_home), a scratch n-vector (n).
+    /// q̇_r, q̈_r, s_q, the posture term k₀(q − q_home), the damping torque d₀ s_q and its
+    /// dynamically consistent projection (n).
     qd_r: DVector<f64>,
     qdd_r: DVector<f64>,
     s_q: DVector<f64>,
     posture: DVector<f64>,
+    damping: DVector<f64>,
     scratch: DVector<f64>,
     /// Y π̂ (n), Yᵀ s_q (11 n) and the torques τ (n).
     y_pi: DVector<f64>,
@@ -282,6 +284,7 @@ impl Workspace {
             qdd_r: DVector::zeros(n),
             s_q: DVector::zeros(n),
             posture: DVector::zeros(n),
+            damping: DVector::zeros(n),
             scratch: DVector::zeros(n),
             y_pi: DVector::zeros(n),
             yt_s: DVector::zeros(PARAMS_PER_BODY * n + n),
@@ -423,9 +426,9 @@ impl AdaptiveLaw {
         // with no null-space damping at all). The estimate's joints are the URDF's, so the
         // robot's own kinematic pass serves its M̂.
         crate::model::dynamics::crba_into(&self.estimate, k, &mut ws.ic, &mut ws.projection.m);
-        ws.posture.copy_from(&ws.s_q);
-        ws.posture *= self.d_null;
-        if ws.projection.null_torque(j, &ws.posture, &mut ws.scratch) {
+        ws.damping.copy_from(&ws.s_q);
+        ws.damping *= self.d_null;
+        if ws.projection.null_torque(j, &ws.damping, &mut ws.scratch) {
             ws.tau += &ws.scratch;
         }
         std::mem::swap(&mut ws.pinv, &mut ws.pinv_prev);
