@@ -131,7 +131,8 @@ fn open_sinks(
         sinks.push(Box::new(RrdSink {
             writer,
             every_3d: ((1.0 / (scene.record.rate_3d_hz * dt)).round() as u64).max(1),
-            flush_every: ((1.0 / dt).round() as u64).max(1),
+            first_flush: ((1.0 / dt).round() as u64).max(1),
+            flush_every: ((5.0 / dt).round() as u64).max(1),
         }));
     }
     Ok(sinks)

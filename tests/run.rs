@@ -564,7 +564,7 @@ fn a_write_error_fails_the_run_once_and_leaves_a_summary() {
 #[test]
 fn after_sigkill_every_metrics_row_on_disk_is_whole() {
     let dir = common::out_dir("sigkill");
-    // Past the first .rrd flush (every simulated second): about 2 s of rows.
+    // Past the first .rrd flush (after one simulated second): about 2 s of rows.
     let mut child = long_hold_run(&dir, 2_000_000);
     let csv = dir.join("metrics.csv");
     child.kill().unwrap();

@@ -72,11 +72,19 @@ impl Sink for CsvSink {
     }
 }
 
-/// The `.rrd`: scalars every tick, 3D frames every `every_3d` ticks, written once per
-/// `flush_every` ticks.
+/// The `.rrd`: scalars every tick, 3D frames every `every_3d` ticks, written at tick
+/// `first_flush` and then once per `flush_every` ticks.
+///
+/// Every flush makes one Rerun chunk per entity (≈ 300 series and 160 link poses at N = 3),
+/// and each chunk pays its Arrow schema, compression and manifest entry: flushing each
+/// simulated second, the encoder thread spent 330 M instructions per 1000 ticks (callgrind) and
+/// the paper's bench ran at 15.0–15.9× with recording on; every 5 s, 16.4–16.7× (and a 4 %
+/// smaller file). The first flush comes after 1 s so that a run killed early still leaves a
+/// readable recording.
 pub struct RrdSink {
     pub writer: RrdWriter,
     pub every_3d: u64,
+    pub first_flush: u64,
     pub flush_every: u64,
 }
 
@@ -94,7 +102,7 @@ impl Sink for RrdSink {
         {
             self.writer.push_frame(s.tick, f);
         }
-        if s.tick.is_multiple_of(self.flush_every) {
+        if s.tick == self.first_flush || s.tick.is_multiple_of(self.flush_every) {
             self.writer.flush().map_err(|e| e.to_string())?;
         }
         Ok(())
