@@ -106,6 +106,12 @@ fn assert_allocation_free(overrides: &[&str], warm_up: usize) {
         warm.iter().sum::<u64>(),
         warm.first().copied().unwrap_or(0),
     );
+    // The counter is live: the first ticks allocate (the workspaces' first fill, rapier's
+    // lists), so a phase marker that stopped marking would fail here, not pass vacuously.
+    assert!(
+        warm.iter().sum::<u64>() > 0,
+        "no allocation counted even while warming up"
+    );
     assert_eq!(
         total, 0,
         "allocations on the control side of the tick in steady state"
