@@ -244,14 +244,15 @@ impl ReferencePass {
         tau: &mut DVector<f64>,
     ) {
         let n = model.ndof();
-        let mut f = std::mem::take(&mut self.f);
-        f.clear();
-        f.extend((0..n).map(|b| {
-            self.force(
+        self.f.clear();
+        for b in 0..n {
+            let f_b = self.force(
                 b,
                 &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
-            )
-        }));
+            );
+            self.f.push(f_b);
+        }
+        let f = &mut self.f;
         for b in (0..n).rev() {
             tau[b] = k.s[b].dot(&f[b]);
             if let Some(p) = model.joints[b].parent {
@@ -259,7 +260,6 @@ impl ReferencePass {
                 f[p] += fb;
             }
         }
-        self.f = f;
     }
 }
 

@@ -142,11 +142,11 @@ pub struct Simulation {
     pub leader: usize,
     comparison: Option<Comparison>,
     human_enabled: bool,
-    /// Room reused each tick (nothing before the physics step allocates): every robot's
-    /// sensors, its torques, ‖τ_i‖ after saturation and whether a joint of it saturated.
+    /// Room reused each tick, so that the control side of a tick allocates nothing: every
+    /// robot's sensors, its torques (saturated in place by the actuation) and whether a joint
+    /// of it saturated.
     sensors: Vec<LocalSensors>,
     torques: Vec<DVector<f64>>,
-    torque_norms: Vec<f64>,
     saturated: Vec<bool>,
 }
 
@@ -200,7 +200,6 @@ impl Simulation {
         Ok(Simulation {
             sensors: (0..n).map(|i| world.sense(RobotId(i))).collect(),
             torques: vec![DVector::zeros(world.team.model.ndof()); n],
-            torque_norms: vec![0.0; n],
             saturated: vec![false; n],
             host: host(agents, bus)?,
             world,
@@ -263,7 +262,7 @@ impl Simulation {
             index,
             errors,
             seen,
-            torque_norms: self.torque_norms.clone(),
+            torque_norms: self.torques.iter().map(|t| t.norm()).collect(),
             saturated: self.saturated.clone(),
             compare,
             step_error,
@@ -289,13 +288,11 @@ impl Simulation {
         }
     }
 
-    /// Saturates and applies the torques, noting ‖τ_i‖ after saturation and whether a joint
-    /// of robot i was saturated.
+    /// Saturates and applies the torques, noting whether a joint of robot i was saturated.
     fn actuate(&mut self) {
         self.world.clear_forces();
         for (i, tau) in self.torques.iter_mut().enumerate() {
             self.saturated[i] = self.world.actuate(RobotId(i), tau) > 0;
-            self.torque_norms[i] = tau.norm();
         }
     }
 

@@ -181,15 +181,16 @@ impl World {
 
     /// Robot `i`'s own sensors at the current tick.
     pub fn sense(&self, robot: impl Into<RobotId>) -> LocalSensors {
-        let i = robot.into().0;
-        let (q, qd) = self.robots[i].joint_state(&self.multibody_joints);
-        LocalSensors {
-            tick: self.tick,
-            time_s: self.time_s(),
-            q,
-            qd,
-            grasp_wrench: self.truth.grasp_wrenches[i],
-        }
+        let n = self.team.model.ndof();
+        let mut s = LocalSensors {
+            tick: 0,
+            time_s: 0.0,
+            q: DVector::zeros(n),
+            qd: DVector::zeros(n),
+            grasp_wrench: Vec6::zeros(),
+        };
+        self.sense_into(robot, &mut s);
+        s
     }
 
     /// [`World::sense`] into `s` (its q and q̇ of the robot's size; no allocation).
