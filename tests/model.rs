@@ -231,6 +231,54 @@ fn model_agrees_with_rapier_multibody() {
     }
 }
 
+/// The vendored rapier skips a step's first forward kinematics while the multibody's link poses
+/// are still those of its coordinates (patches/README.md). Two worlds stepped alike, one of them
+/// told its own joint state again before the last step (which makes rapier run that forward
+/// kinematics): the steps must agree bit for bit, and the flag must follow the access.
+#[test]
+fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
+    let scene = common::hold_scene(&[]);
+    let mut a = comanip::setup::build(&scene).expect("scene builds").world;
+    let mut b = comanip::setup::build(&scene).expect("scene builds").world;
+    let n = a.team.model.ndof();
+    let step = |w: &mut comanip::world::World, k: usize| {
+        w.clear_forces();
+        for i in 0..w.robots.len() {
+            // Arbitrary torques that move every joint: a state far from rest.
+            let mut tau = DVector::from_fn(n, |j, _| 40.0 * ((k + 3 * i + j) as f64).sin());
+            w.actuate(i, &mut tau);
+        }
+        w.step().expect("finite step");
+    };
+    for k in 0..20 {
+        step(&mut a, k);
+        step(&mut b, k);
+    }
+    assert!((0..a.robots.len()).all(|i| a.multibody(i).kinematics_current()));
+    for i in 0..b.robots.len() {
+        let (q, qd) = b.joint_state(i);
+        b.set_joint_state(i, q.as_slice(), qd.as_slice());
+        assert!(
+            !b.multibody(i).kinematics_current(),
+            "a mutable access marks it stale"
+        );
+    }
+    step(&mut a, 20);
+    step(&mut b, 20);
+    let mut worst: f64 = 0.0;
+    for i in 0..a.robots.len() {
+        let ((qa, qda), (qb, qdb)) = (a.joint_state(i), b.joint_state(i));
+        worst = worst.max((qa - qb).amax()).max((qda - qdb).amax());
+        assert!(b.multibody(i).kinematics_current());
+    }
+    let (va, vb) = (a.object_velocity(), b.object_velocity());
+    worst = worst.max((va.0 - vb.0).amax()).max((va.1 - vb.1).amax());
+    println!(
+        "skipped vs run forward kinematics, one step: largest difference {worst:e} (expected 0)"
+    );
+    assert_eq!(worst, 0.0);
+}
+
 /// The Slotine-Li regressor: Y π = M q̈_r + C(q, q̇) q̇_r + g + F q̇_r with the Christoffel C,
 /// against CRBA, the analytic C and RNEA's gravity; and the O(n) pass against the same.
 #[test]

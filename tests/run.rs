@@ -340,11 +340,10 @@ fn report_renders_the_figures_of_a_run_and_of_a_sweep() {
             p.display()
         );
     };
-    let (_, _) = common::run_hold(
+    let (_, _, dir) = common::run_scene_kept(
+        common::hold_scene(&["duration_s=0.5", "human.desired_position_m=[0.2,-0.1,0.94]"]),
         "report_run",
-        &["duration_s=0.5", "human.desired_position_m=[0.2,-0.1,0.94]"],
     );
-    let dir = common::repo().join("target/test-runs/report_run");
     let files = comanip::record::report::report(&dir, None).unwrap();
     assert!(files.len() >= 4);
     files.iter().for_each(|f| png(f));
@@ -477,8 +476,7 @@ fn a_closed_stdout_pipe_ends_quietly() {
 /// error naming the row.
 #[test]
 fn report_reads_a_metrics_csv_with_a_cut_last_row() {
-    common::run_hold("report_cut", &["duration_s=0.3"]);
-    let dir = common::repo().join("target/test-runs/report_cut");
+    let (_, _, dir) = common::run_scene_kept(common::hold_scene(&["duration_s=0.3"]), "report_cut");
     let csv = dir.join("metrics.csv");
     let text = std::fs::read_to_string(&csv).unwrap();
     std::fs::write(&csv, &text[..text.len() - 40]).unwrap();

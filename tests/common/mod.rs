@@ -120,13 +120,29 @@ pub fn paper_default() -> &'static (comanip::run::Summary, Metrics) {
     RUN.get_or_init(|| run_paper("paper_default", &[]))
 }
 
-/// Runs a scene into `out_dir(name)` with metrics and without a recording.
+/// Runs a scene into `out_dir(name)` with metrics and without a recording; the directory is
+/// removed once read (see [`discard`]).
 pub fn run_scene(scene: Scene, name: &str) -> (comanip::run::Summary, Metrics) {
+    let (s, m, dir) = run_scene_kept(scene, name);
+    discard(&dir);
+    (s, m)
+}
+
+/// As [`run_scene`], keeping the run's directory (returned) for a test that reads its files.
+pub fn run_scene_kept(scene: Scene, name: &str) -> (comanip::run::Summary, Metrics, PathBuf) {
     let dir = out_dir(name);
     let outputs = comanip::record::Outputs::new(&dir, false, true);
     let s = comanip::run::run(&scene, &outputs, &comanip::run::RunOptions::default()).expect("run");
     let m = Metrics::read(outputs.metrics.as_ref().unwrap());
-    (s, m)
+    (s, m, dir)
+}
+
+/// Removes a test's output directory once the test has read it: a 20 s run's metrics.csv is
+/// 66 MB and CI's disk is shared. `COMANIP_KEEP_TEST_RUNS=1` keeps them for inspection.
+pub fn discard(dir: &std::path::Path) {
+    if std::env::var_os("COMANIP_KEEP_TEST_RUNS").is_none() {
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
 
 /// Steps the hold scene (with overrides) `ticks` times with the production tick

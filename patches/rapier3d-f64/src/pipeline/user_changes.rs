@@ -88,6 +88,23 @@ pub(crate) fn handle_user_changes_to_rigid_bodies(
 
             let rb = bodies.index_mut_internal(*handle);
 
+            // PATCH (comanip): a change that forward kinematics reads (a link's pose, in
+            // particular the root's, its type, its local center of mass) makes its multibody's
+            // cached link poses stale.
+            if changes.intersects(
+                RigidBodyChanges::POSITION
+                    | RigidBodyChanges::TYPE
+                    | RigidBodyChanges::LOCAL_MASS_PROPERTIES
+                    | RigidBodyChanges::COLLIDERS
+                    | RigidBodyChanges::ENABLED_OR_DISABLED,
+            ) {
+                if let Some(link) = multibody_joints.rigid_body_link(*handle).copied() {
+                    if let Some(mb) = multibody_joints.get_multibody_mut_internal(link.multibody) {
+                        mb.set_kinematics_current(false);
+                    }
+                }
+            }
+
             // Update the colliders' positions.
             if changes.contains(RigidBodyChanges::POSITION)
                 || changes.contains(RigidBodyChanges::COLLIDERS)

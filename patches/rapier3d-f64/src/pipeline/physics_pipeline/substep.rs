@@ -433,9 +433,15 @@ impl PhysicsPipeline {
         soft_bodies.island_events = sb_events;
         self.counters.stages.user_changes.pause();
 
-        // TODO: do this only on user-change.
         // TODO: do we want some kind of automatic inverse kinematics?
+        // PATCH (comanip): only on user change. After a step, the solver's last forward
+        // kinematics left the link poses and Jacobians of the current coordinates; nothing
+        // that this pass reads has changed unless the multibody was accessed mutably or one
+        // of its bodies was modified (see `Multibody::kinematics_current`).
         for multibody in &mut multibody_joints.multibodies {
+            if multibody.1.kinematics_current() {
+                continue;
+            }
             multibody.1.forward_kinematics(bodies, true);
             multibody
                 .1

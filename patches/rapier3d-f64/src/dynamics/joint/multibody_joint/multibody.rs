@@ -134,6 +134,13 @@ pub struct Multibody {
     coriolis_v: Vec<OMatrix<Real, Dim, Dyn>>,
     coriolis_w: Vec<OMatrix<Real, AngDim, Dyn>>,
     i_coriolis_dt: Jacobian<Real>,
+    /// PATCH (comanip): `true` while the links' poses and body Jacobians are those that
+    /// `forward_kinematics` gives for the current coordinates and root pose. Set by the solver
+    /// after its last substep's forward kinematics; cleared by any mutable access through the
+    /// `MultibodyJointSet` and by user changes to a link's rigid-body (pose, type, mass
+    /// properties, colliders, enabled state). The step's first forward kinematics is skipped
+    /// while it holds.
+    kinematics_current: bool,
 }
 impl Default for Multibody {
     fn default() -> Self {
@@ -167,6 +174,7 @@ impl Multibody {
             coriolis_v: Vec::new(),
             coriolis_w: Vec::new(),
             i_coriolis_dt: Jacobian::zeros(0),
+            kinematics_current: false,
             root_is_dynamic: false,
             self_contacts_enabled,
             couplings: Vec::new(),
@@ -1514,6 +1522,19 @@ impl Multibody {
          * Compute body jacobians.
          */
         self.update_body_jacobians();
+    }
+
+    /// PATCH (comanip): whether the links' poses and Jacobians are those of the current
+    /// coordinates, so that the next step skips its first forward kinematics: `true` after a
+    /// step, `false` after a mutable access through the `MultibodyJointSet` or a user change to
+    /// one of the links' rigid-bodies.
+    pub fn kinematics_current(&self) -> bool {
+        self.kinematics_current
+    }
+
+    /// PATCH (comanip): marks the links' poses and Jacobians up to date, or stale.
+    pub(crate) fn set_kinematics_current(&mut self, current: bool) {
+        self.kinematics_current = current;
     }
 
     /// Computes the ids of all the links between the root and the link identified by `link_id`.

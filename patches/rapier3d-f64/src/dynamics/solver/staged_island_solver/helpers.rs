@@ -141,6 +141,8 @@ impl VelocitySolver {
             multibody.integrate(params.dt);
             multibody.forward_kinematics(bodies, false);
             multibody.update_rigid_bodies_internal(bodies, !is_last_substep, true, false);
+            // PATCH (comanip): these poses are the next step's (see `kinematics_current`).
+            multibody.set_kinematics_current(is_last_substep);
 
             if !is_last_substep {
                 multibody.update_velocities(bodies);
