@@ -30,7 +30,7 @@ use rand::Rng;
 use super::agent::{Belief, LawTerms, LocalSensors};
 use super::trajectory_observer::Chi;
 use super::wrench_observer::WrenchEstimates;
-use crate::math::{Mat6, Vec6, mul_into, mul_tr_into, orientation_error, stack};
+use crate::math::{Mat6, Vec6, mul_tr_into, orientation_error, stack};
 use crate::model::kinematics::{FrameState, Kinematics};
 use crate::model::regressor::{
     PARAMS_PER_BODY, ReferencePass, parameters, regressor_products_into,
@@ -188,22 +188,26 @@ pub fn dynamically_consistent_null_torque(
 
 /// Room for [`dynamically_consistent_null_torque`] (n = the robot's DOF), reused each tick.
 struct Projection {
-    /// M (n × n), overwritten by its Cholesky factor.
+    /// M (n × n), overwritten by its Cholesky factor L (M = L Lᵀ, lower triangle).
     m: DMatrix<f64>,
-    /// M⁻¹ Jᵀ (n × 6).
-    m_inv_jt: DMatrix<f64>,
+    /// B = L⁻¹ Jᵀ (n × 6) and b = L⁻¹ τ₀ (n).
+    b_jt: DMatrix<f64>,
+    b_tau: DVector<f64>,
 }
 
 impl Projection {
     fn new(n: usize) -> Self {
         Projection {
             m: DMatrix::zeros(n, n),
-            m_inv_jt: DMatrix::zeros(n, 6),
+            b_jt: DMatrix::zeros(n, 6),
+            b_tau: DVector::zeros(n),
         }
     }
 
     /// N_dynᵀ τ₀ for the M in `self.m` into `out`; false (and `out` untouched) if M or Λ is
-    /// not positive definite.
+    /// not positive definite. With M = L Lᵀ, B = L⁻¹Jᵀ and b = L⁻¹τ₀: J M⁻¹ Jᵀ = BᵀB and
+    /// J M⁻¹ τ₀ = Bᵀb, so N_dynᵀ τ₀ = τ₀ − Jᵀ (BᵀB)⁻¹ Bᵀb, with one triangular solve per
+    /// column and no inverse formed.
     fn null_torque(
         &mut self,
         j: &DMatrix<f64>,
@@ -216,18 +220,19 @@ impl Projection {
             self.m = DMatrix::zeros(n, n);
             return false;
         };
-        j.transpose_to(&mut self.m_inv_jt);
-        chol.solve_mut(&mut self.m_inv_jt);
         self.m = chol.unpack_dirty();
-        // Λ = (J M⁻¹ Jᵀ)⁻¹ and N_dynᵀ τ₀ = τ₀ − Jᵀ Λ (M⁻¹Jᵀ)ᵀ τ₀.
-        let mut jmjt = Mat6::zeros();
-        mul_into(&mut jmjt, j, &self.m_inv_jt);
-        let Some(lambda) = jmjt.cholesky().map(|c| c.inverse()) else {
+        j.transpose_to(&mut self.b_jt);
+        self.b_tau.copy_from(tau0);
+        // The factor's diagonal is positive (Cholesky succeeded): the solves cannot fail.
+        self.m.solve_lower_triangular_mut(&mut self.b_jt);
+        self.m.solve_lower_triangular_mut(&mut self.b_tau);
+        let mut gram = Mat6::zeros();
+        gram.gemm_tr(1.0, &self.b_jt, &self.b_jt, 0.0);
+        let mut bt_b = Vec6::zeros();
+        bt_b.gemv_tr(1.0, &self.b_jt, &self.b_tau, 0.0);
+        let Some(w) = gram.cholesky().map(|c| c.solve(&bt_b)) else {
             return false;
         };
-        let mut jm_tau = Vec6::zeros();
-        jm_tau.gemv_tr(1.0, &self.m_inv_jt, tau0, 0.0);
-        let w = lambda * jm_tau;
         out.copy_from(tau0);
         out.gemv_tr(-1.0, j, &w, 1.0);
         true
@@ -243,15 +248,12 @@ pub struct NeighbourState {
 
 /// The adaptive law's per-tick quantities, allocated once (n = the robot's DOF).
 struct Workspace {
-    /// The damped pseudo-inverse J⁺ (n × 6) and null-space projector N = I − J⁺J (n × n),
-    /// this tick's and the previous one's (for q̈_r); `has_previous` once there is one.
-    pinv: DMatrix<f64>,
-    null: DMatrix<f64>,
-    /// Jᵀ (n × 6).
-    jt: DMatrix<f64>,
-    pinv_prev: DMatrix<f64>,
-    null_prev: DMatrix<f64>,
-    has_previous: bool,
+    /// The damped pseudo-inverse J⁺ = Jᵀ A⁻¹, A = J Jᵀ + εI, is never formed: it is applied
+    /// as Jᵀ times a solve with A's Cholesky factor, and N = I − J⁺J as v − J⁺(J v). The
+    /// previous tick's J (6 × n) and factor of A give J̇⁺ and Ṅ for q̈_r; `None` before the
+    /// first tick.
+    j_prev: DMatrix<f64>,
+    a_prev: Option<nalgebra::Cholesky<f64, nalgebra::U6>>,
     /// q̇_r, q̈_r, s_q, the posture term k₀(q − q_home), the damping torque d₀ s_q and its
     /// dynamically consistent projection (n).
     qd_r: DVector<f64>,
@@ -274,12 +276,8 @@ struct Workspace {
 impl Workspace {
     fn new(n: usize) -> Self {
         Workspace {
-            pinv: DMatrix::zeros(n, 6),
-            null: DMatrix::zeros(n, n),
-            jt: DMatrix::zeros(n, 6),
-            pinv_prev: DMatrix::zeros(n, 6),
-            null_prev: DMatrix::zeros(n, n),
-            has_previous: false,
+            j_prev: DMatrix::zeros(6, n),
+            a_prev: None,
             qd_r: DVector::zeros(n),
             qdd_r: DVector::zeros(n),
             s_q: DVector::zeros(n),
@@ -431,9 +429,7 @@ impl AdaptiveLaw {
         if ws.projection.null_torque(j, &ws.damping, &mut ws.scratch) {
             ws.tau += &ws.scratch;
         }
-        std::mem::swap(&mut ws.pinv, &mut ws.pinv_prev);
-        std::mem::swap(&mut ws.null, &mut ws.null_prev);
-        ws.has_previous = true;
+        ws.j_prev.copy_from(j);
         if self.adapt {
             for ((p, y), g) in self
                 .pi_hat
@@ -493,46 +489,50 @@ impl AdaptiveLaw {
     ) -> bool {
         let dt = belief.dt_s;
         let ws = &mut self.ws;
-        // Damped pseudo-inverse and null-space projector.
         let j = &frame.jacobian;
         let mut jjt = Mat6::zeros();
         mul_tr_into(&mut jjt, j, j);
         jjt += Mat6::identity() * 1e-4;
-        let Some(chol) = jjt.cholesky() else {
+        let Some(a) = jjt.cholesky() else {
             return false;
         };
-        // J⁺ = Jᵀ (J Jᵀ + εI)⁻¹.
-        j.transpose_to(&mut ws.jt);
-        mul_into(&mut ws.pinv, &ws.jt, &chol.inverse());
-        mul_into(&mut ws.null, &ws.pinv, j);
-        ws.null.neg_mut();
-        for d in 0..ws.null.nrows() {
-            ws.null[(d, d)] += 1.0;
-        }
+        // p = k₀(q − q_home), the posture term.
         ws.posture.copy_from(&sensors.q);
         ws.posture -= &self.q_home;
         ws.posture *= self.k_null;
-        // q̇_r = J⁺ρ − N k₀(q − q_home).
-        mul_into(&mut ws.qd_r, &ws.pinv, rho);
-        ws.qd_r.gemv(-1.0, &ws.null, &ws.posture, 1.0);
-        // q̈_r = d/dt q̇_r = J̇⁺ρ + J⁺ρ̇ − Ṅk₀(q − q₀) − Nk₀q̇, with J̇⁺ and Ṅ by a backward
-        // difference over the tick (the common J⁺(ρ̇ − J̇q̇) drops them; measured on the
-        // paper's circle with an exact model: 5.4 cm tracking error and 76 N internal wrench
-        // with it, 1.8 cm and 42 N with this). The first tick uses that approximation.
-        if ws.has_previous {
-            // The previous J⁺ and N become their differences over the tick, J̇⁺ dt and Ṅ dt
-            // (they are replaced by this tick's at the end of `torques`).
-            ws.pinv_prev.neg_mut();
-            ws.pinv_prev += &ws.pinv;
-            ws.null_prev.neg_mut();
-            ws.null_prev += &ws.null;
-            mul_into(&mut ws.qdd_r, &ws.pinv, rho_d);
-            ws.qdd_r.gemv(1.0 / dt, &ws.pinv_prev, rho, 1.0);
-            ws.qdd_r.gemv(-1.0 / dt, &ws.null_prev, &ws.posture, 1.0);
-        } else {
-            mul_into(&mut ws.qdd_r, &ws.pinv, &(rho_d - frame.jdot_qd));
-        }
-        ws.qdd_r.gemv(-self.k_null, &ws.null, &sensors.qd, 1.0);
+        let mut j_p = Vec6::zeros();
+        j_p.gemv(1.0, j, &ws.posture, 0.0);
+        // q̇_r = J⁺ρ − N p = Jᵀ A⁻¹ (ρ + J p) − p.
+        ws.qd_r.copy_from(&ws.posture);
+        ws.qd_r.gemv_tr(1.0, j, &a.solve(&(rho + j_p)), -1.0);
+        // q̈_r = d/dt q̇_r = J̇⁺ρ + J⁺ρ̇ − Ṅp − N k₀q̇, with J̇⁺ and Ṅ by a backward difference
+        // over the tick (the common J⁺(ρ̇ − J̇q̇) drops them; measured on the paper's circle with
+        // an exact model: 5.4 cm tracking error and 76 N internal wrench with it, 1.8 cm and
+        // 42 N with this). Written with J⁺ applied, not formed:
+        //   q̈_r = Jᵀ A⁻¹ [ρ̇ + (ρ + J p)/dt + k₀ J q̇] − J₋ᵀ A₋⁻¹ (ρ + J₋ p)/dt − k₀ q̇,
+        // J₋, A₋ the previous tick's. The first tick uses J⁺(ρ̇ − J̇q̇) − N k₀q̇.
+        let mut j_qd = Vec6::zeros();
+        j_qd.gemv(1.0, j, &sensors.qd, 0.0);
+        ws.qdd_r.copy_from(&sensors.qd);
+        let now = match &ws.a_prev {
+            Some(a_prev) => {
+                let mut jp_p = Vec6::zeros();
+                jp_p.gemv(1.0, &ws.j_prev, &ws.posture, 0.0);
+                ws.qdd_r.gemv_tr(
+                    -1.0 / dt,
+                    &ws.j_prev,
+                    &a_prev.solve(&(rho + jp_p)),
+                    -self.k_null,
+                );
+                rho_d + (rho + j_p) / dt + self.k_null * j_qd
+            }
+            None => {
+                ws.qdd_r *= -self.k_null;
+                rho_d - frame.jdot_qd + self.k_null * j_qd
+            }
+        };
+        ws.qdd_r.gemv_tr(1.0, j, &a.solve(&now), 1.0);
+        ws.a_prev = Some(a);
         // The URDF's joint speed limits: a q̇_r beyond them is scaled down as a whole (keeping
         // its direction, so the task-space path is kept and only slowed) and q̈_r with it.
         let scale = belief
