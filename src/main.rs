@@ -475,11 +475,13 @@ fn run_command(
     comanip::outln!("wrote {}", dir.display());
     if let Some(c) = &s.compare {
         comanip::outln!(
-            "rapier vs analytic, worst grasp (relative to its RMS wrench): force RMS {:.2e}, max {:.2e}; moment RMS {:.2e}, max {:.2e}; internal RMS {:.3e} N",
+            "rapier vs analytic, worst grasp (relative to its RMS wrench): force RMS {:.2e}, max {:.2e}; moment at Σ_h RMS {:.2e}, max {:.2e}; moment at the grasp RMS {:.2e}, max {:.2e}; internal RMS {:.3e} N",
             c.compare_force_rms_rel,
             c.compare_force_max_rel,
             c.compare_moment_rms_rel,
             c.compare_moment_max_rel,
+            c.compare_grasp_moment_rms_rel,
+            c.compare_grasp_moment_max_rel,
             c.compare_internal_rms_N
         );
     }

@@ -106,6 +106,7 @@ fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
         extras.compare = Some(crate::sim::compare::CompareTick {
             force_error: vec![0.0; n],
             moment_error: vec![0.0; n],
+            grasp_moment_error: vec![0.0; n],
             internal_error: 0.0,
         });
     }

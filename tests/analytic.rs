@@ -128,6 +128,7 @@ fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
             // The aim of the issue: RMS below 1 %, max below 5 % of the RMS wrench.
             assert!(c.compare_force_rms_rel < 0.01 && c.compare_moment_rms_rel < 0.01);
             assert!(c.compare_force_max_rel < 0.05 && c.compare_moment_max_rel < 0.05);
+            assert!(c.compare_grasp_moment_rms_rel < 0.01 && c.compare_grasp_moment_max_rel < 0.05);
             assert_eq!(c.compare_singular_ticks, 0);
         }
     }
@@ -312,4 +313,36 @@ fn the_structured_solve_is_the_dense_one() {
         a.rank, b.rank,
         "the structured solve fell back to the dense route"
     );
+}
+
+/// `comanip compare scenes/paper.toml` (issue 10, item 6), the whole 20 s study: rapier's grasp
+/// forces, and its moments about each grasp's own point, against Udwadia–Kalaba. The moments at
+/// Σ_h are printed: there a grasp's RMS moment is ~1 N·m and a 0.1 N force error at the grasp
+/// weighs ~0.1 N·m through the 1–2 m lever (src/sim/compare.rs); they are not met (docs/study.md).
+#[test]
+fn the_papers_study_rapier_wrenches_match_udwadia_kalaba() {
+    let scene = common::run_paper_scene(&[]);
+    let dir = common::out_dir("compare_paper");
+    let outputs = comanip::record::Outputs::new(&dir, false, false);
+    let opts = comanip::run::RunOptions {
+        compare: true,
+        ..Default::default()
+    };
+    let s = comanip::run::run(&scene, &outputs, &opts).unwrap();
+    common::discard(&dir);
+    assert_eq!(s.status, "completed");
+    let c = s.compare.unwrap();
+    println!(
+        "paper, 20 s: force RMS {:.2e} (limit 1e-2), max {:.2e} (5e-2); moment at the grasp RMS {:.2e} (1e-2), max {:.2e} (5e-2); at Σ_h RMS {:.2e}, max {:.2e}; internal RMS {:.3} N",
+        c.compare_force_rms_rel,
+        c.compare_force_max_rel,
+        c.compare_grasp_moment_rms_rel,
+        c.compare_grasp_moment_max_rel,
+        c.compare_moment_rms_rel,
+        c.compare_moment_max_rel,
+        c.compare_internal_rms_N
+    );
+    assert!(c.compare_force_rms_rel <= 0.01 && c.compare_force_max_rel <= 0.05);
+    assert!(c.compare_grasp_moment_rms_rel <= 0.01 && c.compare_grasp_moment_max_rel <= 0.05);
+    assert_eq!(c.compare_singular_ticks, 0);
 }

@@ -346,7 +346,7 @@ fn outputs_reference() -> (String, usize) {
     }
     md.push_str(
         "\nVectors are `{name}/x, /y, /z`, wrenches `{name}/fx … /mz`, π_h's entries\n\
-         `{name}/{d,k,kp}_{x,y,z}`; `plots/compare/robot_i/{force_error_N,moment_error_Nm}` with\n\
+         `{name}/{d,k,kp}_{x,y,z}`; `plots/compare/robot_i/{force_error_N,moment_error_Nm,grasp_moment_error_Nm}` with\n\
          `comanip compare` only; the leader's and the adaptive law's signals only when they run.\n",
     );
     (md, rows)

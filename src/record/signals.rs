@@ -232,10 +232,17 @@ impl Row {
 
     /// rapier against the analytic engine (`comanip compare`).
     fn fill_compare(&mut self, c: &crate::sim::compare::CompareTick) {
-        for (i, (f, m)) in c.force_error.iter().zip(&c.moment_error).enumerate() {
+        for (i, ((f, m), g)) in c
+            .force_error
+            .iter()
+            .zip(&c.moment_error)
+            .zip(&c.grasp_moment_error)
+            .enumerate()
+        {
             let r = i + 1;
             self.put(|| n::compare_robot(r, "force_error_N"), *f);
             self.put(|| n::compare_robot(r, "moment_error_Nm"), *m);
+            self.put(|| n::compare_robot(r, "grasp_moment_error_Nm"), *g);
         }
         self.put(|| n::COMPARE_INTERNAL.into(), c.internal_error);
     }

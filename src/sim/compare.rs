@@ -1,6 +1,12 @@
 //! rapier vs the analytic reference, tick by tick: at rapier's state and with the same torques
 //! and human force, the Udwadia–Kalaba grasp wrenches against the ones rapier's joint impulses
 //! give over the step that follows.
+//!
+//! The moments are compared at two points. At Σ_h, the common point of the paper's grasp
+//! matrix and of the internal wrench (7): there a grasp's moment is small (the robots' moments
+//! about the human's hand nearly cancel the object's weight, ~1 N·m RMS), and a force error Δf
+//! at the grasp shows as r × Δf with r ≈ 1–2 m. And at each grasp's own point, where the weld
+//! acts: that is the constraint solver's moment itself, free of the force error's lever.
 
 use serde::Serialize;
 
@@ -15,6 +21,8 @@ pub struct CompareTick {
     /// ‖f_rapier − f_analytic‖ [N] and ‖m_rapier − m_analytic‖ [N·m] at Σ_h, per grasp.
     pub force_error: Vec<f64>,
     pub moment_error: Vec<f64>,
+    /// ‖m_rapier − m_analytic‖ [N·m] about the grasp's own point, per grasp.
+    pub grasp_moment_error: Vec<f64>,
     /// ‖h_int,rapier − h_int,analytic‖ worst grasp.
     pub internal_error: f64,
 }
@@ -29,6 +37,9 @@ pub struct CompareStats {
     moment_sq: Vec<f64>,
     moment_max: Vec<f64>,
     moment_mag_sq: Vec<f64>,
+    grasp_moment_sq: Vec<f64>,
+    grasp_moment_max: Vec<f64>,
+    grasp_moment_mag_sq: Vec<f64>,
     internal_sq: f64,
     pub min_rank_deficit: usize,
 }
@@ -37,11 +48,14 @@ pub struct CompareStats {
 #[allow(non_snake_case)]
 pub struct CompareSummary {
     /// rapier against Udwadia–Kalaba, worst grasp, relative to its RMS wrench: force RMS and
-    /// max, moment RMS and max; the internal wrench's RMS difference [N].
+    /// max, moment (at Σ_h) RMS and max, the moment about the grasp's own point RMS and max;
+    /// the internal wrench's RMS difference [N].
     pub compare_force_rms_rel: f64,
     pub compare_force_max_rel: f64,
     pub compare_moment_rms_rel: f64,
     pub compare_moment_max_rel: f64,
+    pub compare_grasp_moment_rms_rel: f64,
+    pub compare_grasp_moment_max_rel: f64,
     pub compare_internal_rms_N: f64,
     /// Ticks at which the constraint Jacobian was rank deficient (a singular chain).
     pub compare_singular_ticks: u64,
@@ -107,19 +121,33 @@ impl Comparison {
                 &mut s.moment_sq,
                 &mut s.moment_max,
                 &mut s.moment_mag_sq,
+                &mut s.grasp_moment_sq,
+                &mut s.grasp_moment_max,
+                &mut s.grasp_moment_mag_sq,
             ] {
                 *v = vec![0.0; n];
             }
         }
         let top = |h: &Vec6| h.fixed_rows::<3>(0).into_owned();
         let bot = |h: &Vec6| h.fixed_rows::<3>(3).into_owned();
+        // m_G = m_h + (p_h − p_G) × f: the moment about grasp G's point.
+        let x_o = world.object_pose();
+        let at_grasp = |i: usize, h: &Vec6| {
+            let p_g = (x_o * self.chain.grasp_frames[i].1).translation.vector;
+            bot(h) + (p_h - p_g).cross(&top(h))
+        };
         let mut tick = CompareTick::default();
+        let mut grasp_moments = Vec::with_capacity(n);
         for i in 0..n {
             let fe = (top(&rapier[i]) - top(&analytic[i])).norm();
             let me = (bot(&rapier[i]) - bot(&analytic[i])).norm();
+            let (m_r, m_a) = (at_grasp(i, &rapier[i]), at_grasp(i, &analytic[i]));
             tick.force_error.push(fe);
             tick.moment_error.push(me);
+            tick.grasp_moment_error.push((m_r - m_a).norm());
+            grasp_moments.push(m_r.norm_squared());
         }
+
         let ir = internal_wrenches(rapier);
         let ia = internal_wrenches(&analytic);
         tick.internal_error = ir
@@ -138,6 +166,10 @@ impl Comparison {
             s.moment_max[i] = s.moment_max[i].max(me);
             s.force_mag_sq[i] += top(&rapier[i]).norm_squared();
             s.moment_mag_sq[i] += bot(&rapier[i]).norm_squared();
+            let ge = tick.grasp_moment_error[i];
+            s.grasp_moment_sq[i] += ge * ge;
+            s.grasp_moment_max[i] = s.grasp_moment_max[i].max(ge);
+            s.grasp_moment_mag_sq[i] += grasp_moments[i];
         }
         s.internal_sq += tick.internal_error * tick.internal_error;
         s.ticks += 1;
@@ -167,6 +199,8 @@ impl Comparison {
             compare_force_max_rel: worst(&s.force_max, &s.force_mag_sq, true),
             compare_moment_rms_rel: worst(&s.moment_sq, &s.moment_mag_sq, false),
             compare_moment_max_rel: worst(&s.moment_max, &s.moment_mag_sq, true),
+            compare_grasp_moment_rms_rel: worst(&s.grasp_moment_sq, &s.grasp_moment_mag_sq, false),
+            compare_grasp_moment_max_rel: worst(&s.grasp_moment_max, &s.grasp_moment_mag_sq, true),
             compare_internal_rms_N: (s.internal_sq / t).sqrt(),
             compare_singular_ticks: self.singular_ticks,
             compare_warmup_s: WARMUP_S,
