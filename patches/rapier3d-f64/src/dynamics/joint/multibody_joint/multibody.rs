@@ -48,6 +48,7 @@ fn concat_rb_mass_matrix(mass: Vector, inertia: Real) -> SMatrix<Real, SPATIAL_D
 }
 
 #[cfg(feature = "dim3")]
+#[allow(dead_code)] // PATCH (comanip): the M_b that `update_mass_matrix` applies block by block.
 fn concat_rb_mass_matrix(
     mass: Vector,
     inertia: na::Matrix3<Real>,
@@ -901,8 +902,11 @@ impl Multibody {
 
             // TODO: optimize that (knowing the structure of the augmented inertia matrix).
             // TODO: this could be better optimized in 2D.
+            // PATCH (comanip): done in 3D, below; 2D keeps the 6 × 6 route.
+            #[cfg(feature = "dim2")]
             #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
             let rb_mass_matrix_wo_gyro = concat_rb_mass_matrix(rb_mass, rb_inertia.into());
+            #[cfg(feature = "dim2")]
             #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
             let rb_mass_matrix = concat_rb_mass_matrix(rb_mass, augmented_inertia.into());
             // PATCH (comanip, patches/README.md): a link's Jacobian, and the Coriolis terms
@@ -913,6 +917,7 @@ impl Multibody {
             // (A root link that does not move, lead = 0, contributes nothing: `quadform` needs
             // a column.)
             let lead = link.assembly_id + link.joint.ndofs();
+            #[cfg(feature = "dim2")]
             if lead > 0 {
                 let body_jacobian_lead = body_jacobian.columns(0, lead);
                 self.augmented_mass.view_mut((0, 0), (lead, lead)).quadform(
@@ -924,6 +929,39 @@ impl Multibody {
                 self.acc_augmented_mass
                     .view_mut((0, 0), (lead, lead))
                     .quadform(1.0, &rb_mass_matrix, &body_jacobian_lead, 1.0);
+            }
+            // PATCH (comanip, the block-diagonal body mass): M_b = diag(m) ⊕ I is block
+            // diagonal (`concat_rb_mass_matrix`), and the gyroscopic M_b differs from it only in
+            // the angular block, A = I + G dt. So entry (a, b) of Jᵀ M_b J is
+            // J_v,aᵀ diag(m) J_v,b + J_ω,aᵀ I J_ω,b, and of the other J_ω,aᵀ A J_ω,b instead:
+            // both from 3-vectors, the linear part shared, about a third of the two `quadform`s'
+            // products (6 × 6 times each column, then a dot of 6). Same sums in another order:
+            // the results agree to rounding (patches/README.md).
+            #[cfg(feature = "dim3")]
+            if lead > 0 {
+                let i_b: na::Matrix3<Real> = rb_inertia.into();
+                let a_b: na::Matrix3<Real> = augmented_inertia.into();
+                let m = [rb_mass.x, rb_mass.y, rb_mass.z];
+                let js = &body_jacobian.as_slice()[..SPATIAL_DIM * lead];
+                let rows = self.augmented_mass.nrows();
+                let mass = self.augmented_mass.as_mut_slice();
+                let acc_mass = self.acc_augmented_mass.as_mut_slice();
+                for (b, jb) in js.chunks_exact(SPATIAL_DIM).enumerate() {
+                    let w_b = na::Vector3::new(jb[3], jb[4], jb[5]);
+                    let (i_w_b, a_w_b) = (i_b * w_b, a_b * w_b);
+                    let m_v_b = [m[0] * jb[0], m[1] * jb[1], m[2] * jb[2]];
+                    let col = &mut mass[rows * b..rows * b + lead];
+                    let acc_col = &mut acc_mass[rows * b..rows * b + lead];
+                    for ((o, acc_o), ja) in col
+                        .iter_mut()
+                        .zip(acc_col.iter_mut())
+                        .zip(js.chunks_exact(SPATIAL_DIM))
+                    {
+                        let lin = ja[0] * m_v_b[0] + ja[1] * m_v_b[1] + ja[2] * m_v_b[2];
+                        *o += lin + (ja[3] * i_w_b.x + ja[4] * i_w_b.y + ja[5] * i_w_b.z);
+                        *acc_o += lin + (ja[3] * a_w_b.x + ja[4] * a_w_b.y + ja[5] * a_w_b.z);
+                    }
+                }
             }
 
             /*
@@ -1129,16 +1167,18 @@ impl Multibody {
             .rearrange_rows(&mut self.augmented_mass, true);
 
         // TODO: avoid allocation inside LU at each timestep.
-        self.acc_inv_augmented_mass = LU::new(
-            self.acc_augmented_mass
-                .view((0, 0), (effective_dim, effective_dim))
-                .into_owned(),
-        );
-        self.inv_augmented_mass = LU::new(
-            self.augmented_mass
-                .view((0, 0), (effective_dim, effective_dim))
-                .into_owned(),
-        );
+        // PATCH (comanip): without kinematic DOFs the block is the whole matrix, and a clone
+        // (one copy of the storage) gives the same matrix as `view(..).into_owned()`, which
+        // copies it entry by entry through an iterator (10× the instructions here).
+        let owned_block = |m: &DMatrix<Real>| {
+            if effective_dim == m.nrows() && effective_dim == m.ncols() {
+                m.clone()
+            } else {
+                m.view((0, 0), (effective_dim, effective_dim)).into_owned()
+            }
+        };
+        self.acc_inv_augmented_mass = LU::new(owned_block(&self.acc_augmented_mass));
+        self.inv_augmented_mass = LU::new(owned_block(&self.augmented_mass));
     }
 
     /// Per-DoF inverse joint-space inertia `diag(M⁻¹)` at the current configuration, where `M`
