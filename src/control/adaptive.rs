@@ -207,8 +207,50 @@ impl Projection {
     /// N_dynᵀ τ₀ for the M in `self.m` into `out`; false (and `out` untouched) if M or Λ is
     /// not positive definite. With M = L Lᵀ, B = L⁻¹Jᵀ and b = L⁻¹τ₀: J M⁻¹ Jᵀ = BᵀB and
     /// J M⁻¹ τ₀ = Bᵀb, so N_dynᵀ τ₀ = τ₀ − Jᵀ (BᵀB)⁻¹ Bᵀb, with one triangular solve per
-    /// column and no inverse formed.
+    /// column and no inverse formed. An 8-DOF robot (the paper's mobile Smart SiX) takes the
+    /// same steps on stack matrices of fixed size, which the compiler unrolls.
     fn null_torque(
+        &mut self,
+        j: &DMatrix<f64>,
+        tau0: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> bool {
+        if self.m.nrows() == 8 {
+            return Self::null_torque_8(&self.m, j, tau0, out);
+        }
+        self.null_torque_any(j, tau0, out)
+    }
+
+    /// [`Self::null_torque`] with n = 8.
+    fn null_torque_8(
+        m: &DMatrix<f64>,
+        j: &DMatrix<f64>,
+        tau0: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) -> bool {
+        use nalgebra::{SMatrix, SVector};
+        let m = SMatrix::<f64, 8, 8>::from_column_slice(m.as_slice());
+        let Some(chol) = m.cholesky() else {
+            return false;
+        };
+        let l = chol.l_dirty();
+        let mut b_jt = SMatrix::<f64, 8, 6>::from_fn(|r, c| j[(c, r)]);
+        let mut b_tau = SVector::<f64, 8>::from_column_slice(tau0.as_slice());
+        // The factor's diagonal is positive (Cholesky succeeded): the solves cannot fail.
+        l.solve_lower_triangular_mut(&mut b_jt);
+        l.solve_lower_triangular_mut(&mut b_tau);
+        let gram: Mat6 = b_jt.tr_mul(&b_jt);
+        let bt_b: Vec6 = b_jt.tr_mul(&b_tau);
+        let Some(w) = gram.cholesky().map(|c| c.solve(&bt_b)) else {
+            return false;
+        };
+        out.copy_from(tau0);
+        out.gemv_tr(-1.0, j, &w, 1.0);
+        true
+    }
+
+    /// [`Self::null_torque`] for any n, in the workspace.
+    fn null_torque_any(
         &mut self,
         j: &DMatrix<f64>,
         tau0: &DVector<f64>,
@@ -584,5 +626,40 @@ impl AdaptiveLaw {
             let a = (dt / self.c_filter_s.max(dt)).min(1.0);
             self.c_term += a * (c_raw - self.c_term);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 8-DOF stack path of the projection is the general one: same N_dynᵀ τ₀ to rounding,
+    /// and both refuse a matrix that is not positive definite.
+    #[test]
+    fn the_fixed_size_projection_is_the_general_one() {
+        let b = DMatrix::from_fn(8, 8, |i, k| ((i * 5 + k * 3) % 7) as f64 * 0.3 - 0.8);
+        let m = &b * b.transpose() + DMatrix::identity(8, 8) * 0.5;
+        let j = DMatrix::from_fn(6, 8, |i, k| {
+            ((i * 31 + k * 17 + i * k * 7) % 23) as f64 / 23.0 - 0.5
+        });
+        let tau0 = DVector::from_fn(8, |i, _| (i as f64 * 0.9).sin() * 20.0);
+        let mut p = Projection::new(8);
+        let (mut fixed, mut any) = (DVector::zeros(8), DVector::zeros(8));
+        assert!(Projection::null_torque_8(&m, &j, &tau0, &mut fixed));
+        p.m.copy_from(&m);
+        assert!(p.null_torque_any(&j, &tau0, &mut any));
+        let e = (&fixed - &any).amax() / tau0.amax();
+        // The task-space acceleration it causes, J M⁻¹ N_dynᵀ τ₀, is zero.
+        let task = &j * m.clone().cholesky().unwrap().solve(&fixed);
+        println!(
+            "fixed vs general {e:.1e} (limit 1e-12), ‖J M⁻¹ τ‖ {:.1e}",
+            task.amax()
+        );
+        assert!(e < 1e-12 && task.amax() < 1e-9);
+        let mut not_pd = m.clone();
+        not_pd[(2, 2)] = -1.0;
+        assert!(!Projection::null_torque_8(&not_pd, &j, &tau0, &mut fixed));
+        p.m.copy_from(&not_pd);
+        assert!(!p.null_torque_any(&j, &tau0, &mut any));
     }
 }
