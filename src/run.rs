@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use crate::record::rrd::Frame;
 use crate::record::rrd::{RecordError, RrdWriter};
 use crate::record::signals::TickExtras;
-use crate::record::sink::{Background, CsvSink, RrdSink, Sample, Sink};
+use crate::record::sink::{Background, CsvSink, RrdSink, Sink};
 use crate::record::{Outputs, Row};
 use crate::scene::{Scene, SceneError};
 pub use crate::sim::health::{
@@ -221,12 +221,7 @@ fn record(
         .frame_every()
         .is_some_and(|k| world.tick.is_multiple_of(k))
         .then(|| Frame::of(world));
-    sinks.record(Sample {
-        tick: world.tick,
-        time_s: world.time_s(),
-        row: row.values.clone(),
-        frame,
-    })
+    sinks.record_row(world.tick, world.time_s(), &row.values, frame)
 }
 
 /// Runs a scene, writing its outputs into `outputs.dir` (which must exist). Returns the

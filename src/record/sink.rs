@@ -155,6 +155,11 @@ impl Sink for MemorySink {
 pub struct Background {
     tx: Option<SyncSender<Vec<Sample>>>,
     batch: Vec<Sample>,
+    /// Batches the writer thread has written come back here, and their samples wait in
+    /// `spare` to be filled again: the tick thread copies each row into a row buffer that
+    /// already exists instead of allocating one (which the writer thread then freed).
+    returned: Receiver<Vec<Sample>>,
+    spare: Vec<Sample>,
     thread: Option<JoinHandle<Result<(), String>>>,
     error: Arc<Mutex<Option<String>>>,
     failed: Arc<AtomicBool>,
@@ -170,15 +175,18 @@ impl Background {
     pub fn start(sinks: Vec<Box<dyn Sink>>, capacity: usize) -> std::io::Result<Background> {
         let frame_every = sinks.iter().filter_map(|s| s.frame_every()).min();
         let (tx, rx) = sync_channel::<Vec<Sample>>(capacity.max(1));
+        let (give_back, returned) = sync_channel::<Vec<Sample>>(capacity.max(1) + 1);
         let error = Arc::new(Mutex::new(None));
         let failed = Arc::new(AtomicBool::new(false));
         let (slot, flag) = (error.clone(), failed.clone());
         let thread = std::thread::Builder::new()
             .name("comanip-record".into())
-            .spawn(move || write_all(sinks, rx, slot, flag))?;
+            .spawn(move || write_all(sinks, rx, give_back, slot, flag))?;
         Ok(Background {
             tx: Some(tx),
             batch: Vec::with_capacity(BATCH),
+            returned,
+            spare: Vec::with_capacity(BATCH),
             thread: Some(thread),
             error,
             failed,
@@ -191,9 +199,20 @@ impl Background {
         self.error.lock().unwrap_or_else(|e| e.into_inner()).clone()
     }
 
-    /// Hands the batch over; `false` if the writer thread is gone.
+    /// Hands the batch over; `false` if the writer thread is gone. The next batch is one the
+    /// writer gave back, if any, its samples kept for reuse.
     fn send(&mut self) -> bool {
-        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        let next = match self.returned.try_recv() {
+            Ok(mut written) => {
+                if self.spare.len() < BATCH {
+                    self.spare.append(&mut written);
+                }
+                written.clear();
+                written
+            }
+            Err(_) => Vec::with_capacity(BATCH),
+        };
+        let batch = std::mem::replace(&mut self.batch, next);
         self.tx.as_ref().is_some_and(|tx| tx.send(batch).is_ok())
     }
 }
@@ -203,6 +222,7 @@ impl Background {
 fn write_all(
     mut sinks: Vec<Box<dyn Sink>>,
     rx: Receiver<Vec<Sample>>,
+    give_back: SyncSender<Vec<Sample>>,
     slot: Arc<Mutex<Option<String>>>,
     failed: Arc<AtomicBool>,
 ) -> Result<(), String> {
@@ -219,6 +239,8 @@ fn write_all(
                 }
             }
         }
+        // Written: back to the tick thread for reuse (dropped if it has enough).
+        let _ = give_back.try_send(batch);
     }
     let mut first = None;
     for s in sinks {
@@ -241,6 +263,37 @@ impl Background {
             self.reported = true;
             return Err(self.error().unwrap_or_default());
         }
+        self.push(sample)
+    }
+
+    /// Hands one tick's row over, copied into a row buffer the writer thread gave back (no
+    /// allocation in steady state).
+    pub fn record_row(
+        &mut self,
+        tick: u64,
+        time_s: f64,
+        row: &[f64],
+        frame: Option<Frame>,
+    ) -> Result<(), String> {
+        if self.failed.load(Ordering::Relaxed) {
+            self.reported = true;
+            return Err(self.error().unwrap_or_default());
+        }
+        let mut sample = self.spare.pop().unwrap_or_else(|| Sample {
+            tick,
+            time_s,
+            row: Vec::with_capacity(row.len()),
+            frame: None,
+        });
+        sample.tick = tick;
+        sample.time_s = time_s;
+        sample.row.clear();
+        sample.row.extend_from_slice(row);
+        sample.frame = frame;
+        self.push(sample)
+    }
+
+    fn push(&mut self, sample: Sample) -> Result<(), String> {
         self.batch.push(sample);
         if self.batch.len() >= BATCH && !self.send() {
             self.reported = true;
