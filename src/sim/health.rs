@@ -21,16 +21,20 @@ pub const DIVERGED_OBJECT_SPEED_MPS: f64 = 50.0;
 /// (a team that flies off together keeps its grasps closed). The message names the tick, the
 /// robot and the quantity.
 pub fn diverged(world: &World) -> Option<String> {
-    let at = format!(
-        "diverged at tick {} (t = {:.3} s)",
-        world.tick,
-        world.time_s()
-    );
+    // Checked every tick: the message is formatted only when something diverged.
+    let at = || {
+        format!(
+            "diverged at tick {} (t = {:.3} s)",
+            world.tick,
+            world.time_s()
+        )
+    };
     for (i, (d, _)) in world.truth.separations.iter().enumerate() {
         if *d > DIVERGED_SEPARATION_M {
             return Some(format!(
-                "{at}: the grasp of robot {} separated by {d:.3e} m (a rigid grasp holds to \
+                "{}: the grasp of robot {} separated by {d:.3e} m (a rigid grasp holds to \
                  ~1e-6 m; the limit is {DIVERGED_SEPARATION_M} m)",
+                at(),
                 i + 1
             ));
         }
@@ -38,19 +42,23 @@ pub fn diverged(world: &World) -> Option<String> {
     let (v, w) = world.object_velocity();
     if v.norm() > DIVERGED_OBJECT_SPEED_MPS || w.norm() > DIVERGED_OBJECT_SPEED_MPS {
         return Some(format!(
-            "{at}: the object moves at {:.3e} m/s and {:.3e} rad/s (the limit is \
+            "{}: the object moves at {:.3e} m/s and {:.3e} rad/s (the limit is \
              {DIVERGED_OBJECT_SPEED_MPS})",
+            at(),
             v.norm(),
             w.norm()
         ));
     }
-    for i in 0..world.robots.len() {
-        let (_, qd) = world.joint_state(i);
-        for (v, j) in qd.iter().zip(&world.team.model.joints) {
+    for (i, robot) in world.robots.iter().enumerate() {
+        // The joint speeds straight from rapier's generalized velocity (no copy).
+        let speeds = world.multibody(i).generalized_velocity();
+        for (&dof, j) in robot.dof.iter().zip(&world.team.model.joints) {
+            let v = speeds[dof];
             if v.abs() > DIVERGED_SPEED_FACTOR * j.velocity {
                 return Some(format!(
-                    "{at}: joint {} of robot {} moves at {v:.3e} (its URDF limit is {}, the \
+                    "{}: joint {} of robot {} moves at {v:.3e} (its URDF limit is {}, the \
                      limit here {DIVERGED_SPEED_FACTOR}× that)",
+                    at(),
                     j.name,
                     i + 1,
                     j.velocity
