@@ -473,11 +473,13 @@ impl AdaptiveLaw {
         }
         ws.j_prev.copy_from(j);
         if self.adapt {
+            // Over the storage's slices: nalgebra's matrix iterators step by strides.
             for ((p, y), g) in self
                 .pi_hat
+                .as_mut_slice()
                 .iter_mut()
-                .zip(ws.yt_s.iter())
-                .zip(self.gain.iter())
+                .zip(ws.yt_s.as_slice())
+                .zip(self.gain.as_slice())
             {
                 *p += y * g * dt;
             }
@@ -581,7 +583,7 @@ impl AdaptiveLaw {
             .model
             .joints
             .iter()
-            .zip(ws.qd_r.iter())
+            .zip(ws.qd_r.as_slice())
             .map(|(j, v)| {
                 if v.abs() > j.velocity {
                     j.velocity / v.abs()

@@ -123,7 +123,7 @@ pub fn crba_into(model: &Model, k: &Kinematics, ic: &mut Vec<RigidInertia>, m: &
             ic[p] += child;
         }
     }
-    m.fill(0.0);
+    m.as_mut_slice().fill(0.0); // the slice: nalgebra's `fill` steps a strided iterator
     for i in 0..n {
         let f = ic[i].times(&k.s[i]);
         m[(i, i)] = k.s[i].dot(&f);

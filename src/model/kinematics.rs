@@ -139,7 +139,7 @@ impl Kinematics {
         p_w: &Vec3,
         jac: &mut DMatrix<f64>,
     ) {
-        jac.fill(0.0);
+        jac.as_mut_slice().fill(0.0); // the slice: nalgebra's `fill` steps a strided iterator
         let Some(b) = body else { return };
         for i in 0..model.ndof() {
             if !model.supports(i, b) {

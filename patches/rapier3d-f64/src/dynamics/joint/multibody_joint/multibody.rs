@@ -539,7 +539,8 @@ impl Multibody {
             return; // Nothing to do.
         }
 
-        self.accelerations.fill(0.0);
+        // PATCH (comanip, the fills): through the storage's slice.
+        self.accelerations.as_mut_slice().fill(0.0);
 
         // If there is significant movement, the semi-implicit coriolis term
         // occasionally cause instabilities due to the matrix being near singular.
@@ -789,9 +790,10 @@ impl Multibody {
             // parents first), the leading `lead` ones: they are computed as before, in the
             // same order, and the others are set to the zeros they would have summed to.
             let lead = link.assembly_id + link.joint.ndofs();
-            self.body_jacobians[i]
-                .columns_mut(lead, self.ndofs - lead)
-                .fill(0.0);
+            // PATCH (comanip, the fills): zeroed through the owned storage's slice (the
+            // trailing columns are its tail): nalgebra's `fill` steps a strided element
+            // iterator, ~20 instructions per entry.
+            self.body_jacobians[i].as_mut_slice()[SPATIAL_DIM * lead..].fill(0.0);
 
             if i != 0 {
                 let parent_id = link.parent_internal_id;
@@ -811,7 +813,7 @@ impl Multibody {
                     link_j_v.gemm(1.0, &shift_tr, &parent_j_w, 1.0);
                 }
             } else {
-                self.body_jacobians[i].fill(0.0);
+                self.body_jacobians[i].as_mut_slice().fill(0.0);
                 parent_to_world = Pose::IDENTITY;
             }
 
@@ -845,8 +847,9 @@ impl Multibody {
             self.augmented_mass = DMatrix::zeros(self.ndofs, self.ndofs);
             self.acc_augmented_mass = DMatrix::zeros(self.ndofs, self.ndofs);
         } else {
-            self.augmented_mass.fill(0.0);
-            self.acc_augmented_mass.fill(0.0);
+            // PATCH (comanip, the fills): through the storage's slice.
+            self.augmented_mass.as_mut_slice().fill(0.0);
+            self.acc_augmented_mass.as_mut_slice().fill(0.0);
         }
 
         self.augmented_mass_indices.clear();
@@ -972,12 +975,9 @@ impl Multibody {
             // PATCH (comanip): the Coriolis terms of a link, like its Jacobian, are non-zero
             // only in the leading `lead` columns (see `update_body_jacobians`); the others are
             // set to the zeros they would have summed to.
-            self.coriolis_v[i]
-                .columns_mut(lead, self.ndofs - lead)
-                .fill(0.0);
-            self.coriolis_w[i]
-                .columns_mut(lead, self.ndofs - lead)
-                .fill(0.0);
+            // PATCH (comanip, the fills): the trailing columns are the storage's tail.
+            self.coriolis_v[i].as_mut_slice()[DIM * lead..].fill(0.0);
+            self.coriolis_w[i].as_mut_slice()[ANG_DIM * lead..].fill(0.0);
             let rb_j = &self.body_jacobians[i];
             let rb_j_w = rb_j.generic_view((DIM, 0), (na::Const::<ANG_DIM>, Dyn(lead)));
 
@@ -1049,8 +1049,8 @@ impl Multibody {
                     }
                 }
             } else {
-                self.coriolis_v[i].fill(0.0);
-                self.coriolis_w[i].fill(0.0);
+                self.coriolis_v[i].as_mut_slice().fill(0.0);
+                self.coriolis_w[i].as_mut_slice().fill(0.0);
             }
 
             let mut coriolis_v = self.coriolis_v[i].columns_mut(0, lead);
