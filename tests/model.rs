@@ -232,14 +232,18 @@ fn model_agrees_with_rapier_multibody() {
 }
 
 /// The vendored rapier skips a step's first forward kinematics while the multibody's link poses
-/// are still those of its coordinates (patches/README.md). Two worlds stepped alike, one of them
-/// told its own joint state again before the last step (which makes rapier run that forward
-/// kinematics): the steps must agree bit for bit, and the flag must follow the access.
+/// are still those of its coordinates (patches/README.md). Three worlds stepped alike, one of
+/// them told its own joint state again before the last step (which makes rapier run that
+/// forward kinematics), one its whole state through `World::set_state` (poses only, the
+/// Jacobians left stale): the steps must agree bit for bit, and the flag must follow.
 #[test]
 fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     let scene = common::hold_scene(&[]);
     let mut a = comanip::setup::build(&scene).expect("scene builds").world;
     let mut b = comanip::setup::build(&scene).expect("scene builds").world;
+    // `c` is told its state by `World::set_state` (the analytic engine's write-back), which
+    // updates rapier's link poses but not its body Jacobians and marks them stale.
+    let mut c = comanip::setup::build(&scene).expect("scene builds").world;
     let n = a.team.model.ndof();
     let step = |w: &mut comanip::world::World, k: usize| {
         w.clear_forces();
@@ -253,7 +257,16 @@ fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     for k in 0..20 {
         step(&mut a, k);
         step(&mut b, k);
+        step(&mut c, k);
     }
+    let state = c.state();
+    c.set_state(&state);
+    assert!((0..c.robots.len()).all(|i| !c.multibody(i).kinematics_current()));
+    let poses_equal = (0..a.robots.len()).all(|i| a.link_poses(i) == c.link_poses(i));
+    assert!(
+        poses_equal,
+        "set_state's poses-only kinematics gives the same link poses"
+    );
     assert!((0..a.robots.len()).all(|i| a.multibody(i).kinematics_current()));
     for i in 0..b.robots.len() {
         let (q, qd) = b.joint_state(i);
@@ -265,14 +278,17 @@ fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     }
     step(&mut a, 20);
     step(&mut b, 20);
+    step(&mut c, 20);
     let mut worst: f64 = 0.0;
-    for i in 0..a.robots.len() {
-        let ((qa, qda), (qb, qdb)) = (a.joint_state(i), b.joint_state(i));
-        worst = worst.max((qa - qb).amax()).max((qda - qdb).amax());
-        assert!(b.multibody(i).kinematics_current());
+    for other in [&b, &c] {
+        for i in 0..a.robots.len() {
+            let ((qa, qda), (qb, qdb)) = (a.joint_state(i), other.joint_state(i));
+            worst = worst.max((qa - qb).amax()).max((qda - qdb).amax());
+            assert!(other.multibody(i).kinematics_current());
+        }
+        let (va, vb) = (a.object_velocity(), other.object_velocity());
+        worst = worst.max((va.0 - vb.0).amax()).max((va.1 - vb.1).amax());
     }
-    let (va, vb) = (a.object_velocity(), b.object_velocity());
-    worst = worst.max((va.0 - vb.0).amax()).max((va.1 - vb.1).amax());
     println!(
         "skipped vs run forward kinematics, one step: largest difference {worst:e} (expected 0)"
     );

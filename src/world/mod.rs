@@ -472,10 +472,17 @@ impl World {
         }
     }
 
-    /// Writes a chain state into the rapier bodies (an engine's step, a test's initial state).
+    /// Writes a chain state into the rapier bodies (an engine's step, a test's initial state):
+    /// the coordinates and the links' poses, not rapier's body Jacobians, which only rapier's
+    /// own step reads (and recomputes first after this, see patches/README.md).
     pub fn set_state(&mut self, state: &TeamState) {
         for i in 0..self.robots.len() {
-            self.set_joint_state(i, state.q[i].as_slice(), state.qd[i].as_slice());
+            self.write_joint_state(
+                RobotId(i),
+                state.q[i].as_slice(),
+                state.qd[i].as_slice(),
+                false,
+            );
         }
         self.set_object_state(&state.x_wo, &state.v_o, &state.w_o);
     }
@@ -494,9 +501,15 @@ impl World {
         (rb.mass(), vec_to_na(rb.center_of_mass()))
     }
 
-    /// Sets the joint state of robot `i`.
+    /// Sets the joint state of robot `i` (rapier's link poses and body Jacobians follow).
     pub fn set_joint_state(&mut self, robot: impl Into<RobotId>, q: &[f64], qd: &[f64]) {
-        let rb = &self.robots[robot.into().0];
+        self.write_joint_state(robot.into(), q, qd, true);
+    }
+
+    /// [`World::set_joint_state`]; with `jacobians = false` rapier's body Jacobians are left
+    /// stale (its next step recomputes them).
+    fn write_joint_state(&mut self, robot: RobotId, q: &[f64], qd: &[f64], jacobians: bool) {
+        let rb = &self.robots[robot.0];
         let mb = self
             .multibody_joints
             .get_multibody_mut(rb.multibody)
@@ -511,7 +524,11 @@ impl World {
         for (k, &d) in rb.dof.iter().enumerate() {
             v[d] = qd[k];
         }
-        mb.forward_kinematics(&self.bodies, false);
+        if jacobians {
+            mb.forward_kinematics(&self.bodies, false);
+        } else {
+            mb.forward_kinematics_poses(&self.bodies, false);
+        }
         mb.update_rigid_bodies(&mut self.bodies, true);
     }
 }

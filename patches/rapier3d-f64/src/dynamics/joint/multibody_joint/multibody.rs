@@ -1523,6 +1523,31 @@ impl Multibody {
         bodies: &RigidBodySet,
         read_root_pose_from_rigid_body: bool,
     ) {
+        self.update_link_poses(bodies, read_root_pose_from_rigid_body);
+
+        /*
+         * Compute body jacobians.
+         */
+        self.update_body_jacobians();
+    }
+
+    /// PATCH (comanip): [`Self::forward_kinematics`] without the body Jacobians, for a caller
+    /// that sets the coordinates and needs only the links' poses (an external integrator
+    /// writing its state back, then `update_rigid_bodies`). The Jacobians are left as they
+    /// were, so the multibody is marked stale (`kinematics_current` is `false`) and the next
+    /// step runs the full forward kinematics first.
+    pub fn forward_kinematics_poses(
+        &mut self,
+        bodies: &RigidBodySet,
+        read_root_pose_from_rigid_body: bool,
+    ) {
+        self.update_link_poses(bodies, read_root_pose_from_rigid_body);
+        self.kinematics_current = false;
+    }
+
+    /// The link poses and shifts of [`Self::forward_kinematics`] (PATCH (comanip): split out
+    /// of it, unchanged).
+    fn update_link_poses(&mut self, bodies: &RigidBodySet, read_root_pose_from_rigid_body: bool) {
         // Be sure the degrees of freedom match and take the root position if needed.
         self.update_root_type(bodies, read_root_pose_from_rigid_body);
 
@@ -1557,11 +1582,6 @@ impl Multibody {
                 "A rigid-body that is not at the root of a multibody must be dynamic."
             );
         }
-
-        /*
-         * Compute body jacobians.
-         */
-        self.update_body_jacobians();
     }
 
     /// PATCH (comanip): whether the links' poses and Jacobians are those of the current
