@@ -163,26 +163,10 @@ where
     }
 }
 
-/// `out = a b` by plain loops over the column-major storage. nalgebra's product of dynamic
+/// `out = a bᵀ` by plain loops over the column-major storage. nalgebra's product of dynamic
 /// matrices above 5 × 5 goes to matrixmultiply, which allocates a packing buffer on every
 /// call; the control loop's matrices are a few rows of 6 and 8, where this is as fast and
 /// allocates nothing. Each entry sums its terms in index order, as the textbook product.
-pub fn mul_into(out: &mut impl DenseMut, a: &impl Dense, b: &impl Dense) {
-    let ((m, k), (kb, n)) = (a.shape(), b.shape());
-    assert!(
-        kb == k && out.shape() == (m, n),
-        "mul_into: {:?} = {:?} {:?}",
-        out.shape(),
-        a.shape(),
-        b.shape()
-    );
-    let b = b.entries();
-    product_into(out.entries_mut(), a.entries(), (m, k, n), |kk, j| {
-        b[j * k + kk]
-    });
-}
-
-/// `out = a bᵀ` by plain loops (see [`mul_into`]).
 pub fn mul_tr_into(out: &mut impl DenseMut, a: &impl Dense, b: &impl Dense) {
     let ((m, k), (n, kb)) = (a.shape(), b.shape());
     assert!(
@@ -198,7 +182,7 @@ pub fn mul_tr_into(out: &mut impl DenseMut, a: &impl Dense, b: &impl Dense) {
     });
 }
 
-/// The loops of [`mul_into`] and [`mul_tr_into`]: `out` (m × n) = `a` (m × k) times the
+/// The loops of [`mul_tr_into`]: `out` (m × n) = `a` (m × k) times the
 /// k × n matrix whose entry (kk, j) is `b(kk, j)`, all column-major.
 fn product_into(
     out: &mut [f64],
@@ -305,15 +289,12 @@ mod tests {
     #[test]
     fn the_loop_products_are_nalgebras() {
         let a = nalgebra::DMatrix::from_fn(6, 8, |i, j| (i as f64 + 1.0) * 0.3 - j as f64 * 0.7);
-        let b = nalgebra::DMatrix::from_fn(8, 7, |i, j| (i * j) as f64 * 0.1 - 1.0);
         let c = nalgebra::DMatrix::from_fn(7, 8, |i, j| (i + 2 * j) as f64 * 0.05);
-        let mut ab = nalgebra::DMatrix::zeros(6, 7);
         let mut act = nalgebra::DMatrix::zeros(6, 7);
-        mul_into(&mut ab, &a, &b);
         mul_tr_into(&mut act, &a, &c);
-        let (e1, e2) = ((ab - &a * &b).amax(), (act - &a * c.transpose()).amax());
-        println!("a b: {e1:.1e}, a cᵀ: {e2:.1e} (limit 1e-12)");
-        assert!(e1 < 1e-12 && e2 < 1e-12);
+        let e = (act - &a * c.transpose()).amax();
+        println!("a cᵀ: {e:.1e} (limit 1e-12)");
+        assert!(e < 1e-12);
     }
 
     #[test]
