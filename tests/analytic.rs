@@ -89,6 +89,21 @@ fn circle(r: f64, t: f64) -> Vec<String> {
     ]
 }
 
+/// `comanip compare` on `scene` (into `out_dir(name)`, removed afterwards): the run must
+/// complete; its comparison figures.
+fn compared(scene: comanip::scene::Scene, name: &str) -> comanip::sim::compare::CompareSummary {
+    let dir = common::out_dir(name);
+    let outputs = comanip::record::Outputs::new(&dir, false, false);
+    let opts = comanip::run::RunOptions {
+        compare: true,
+        ..Default::default()
+    };
+    let s = comanip::run::run(&scene, &outputs, &opts).unwrap();
+    common::discard(&dir);
+    assert_eq!(s.status, "completed", "{name}");
+    s.compare.expect("a comparison")
+}
+
 #[test]
 fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
     println!(
@@ -107,16 +122,7 @@ fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
                 o.push("object.mass_kg=10.0".into());
             }
             let o: Vec<&str> = o.iter().map(String::as_str).collect();
-            let scene = common::hold_scene(&o);
-            let dir = common::out_dir(&format!("compare_{n}_{r}"));
-            let outputs = comanip::record::Outputs::new(&dir, false, false);
-            let opts = comanip::run::RunOptions {
-                compare: true,
-                ..Default::default()
-            };
-            let s = comanip::run::run(&scene, &outputs, &opts).unwrap();
-            assert_eq!(s.status, "completed");
-            let c = s.compare.unwrap();
+            let c = compared(common::hold_scene(&o), &format!("compare_{n}_{r}"));
             println!(
                 "{n:>2} {label:>22} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>11.3e}",
                 c.compare_force_rms_rel,
@@ -321,17 +327,7 @@ fn the_structured_solve_is_the_dense_one() {
 /// weighs ~0.1 N·m through the 1–2 m lever (src/sim/compare.rs); they are not met (docs/study.md).
 #[test]
 fn the_papers_study_rapier_wrenches_match_udwadia_kalaba() {
-    let scene = common::run_paper_scene(&[]);
-    let dir = common::out_dir("compare_paper");
-    let outputs = comanip::record::Outputs::new(&dir, false, false);
-    let opts = comanip::run::RunOptions {
-        compare: true,
-        ..Default::default()
-    };
-    let s = comanip::run::run(&scene, &outputs, &opts).unwrap();
-    common::discard(&dir);
-    assert_eq!(s.status, "completed");
-    let c = s.compare.unwrap();
+    let c = compared(common::run_paper_scene(&[]), "compare_paper");
     println!(
         "paper, 20 s: force RMS {:.2e} (limit 1e-2), max {:.2e} (5e-2); moment at the grasp RMS {:.2e} (1e-2), max {:.2e} (5e-2); at Σ_h RMS {:.2e}, max {:.2e}; internal RMS {:.3} N",
         c.compare_force_rms_rel,

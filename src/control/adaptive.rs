@@ -471,7 +471,6 @@ impl AdaptiveLaw {
         if ws.projection.null_torque(j, &ws.damping, &mut ws.scratch) {
             ws.tau += &ws.scratch;
         }
-        ws.j_prev.copy_from(j);
         if self.adapt {
             // Over the storage's slices: nalgebra's matrix iterators step by strides.
             for ((p, y), g) in self
@@ -577,6 +576,7 @@ impl AdaptiveLaw {
         };
         ws.qdd_r.gemv_tr(1.0, j, &a.solve(&now), 1.0);
         ws.a_prev = Some(a);
+        ws.j_prev.copy_from(j);
         // The URDF's joint speed limits: a q̇_r beyond them is scaled down as a whole (keeping
         // its direction, so the task-space path is kept and only slowed) and q̈_r with it.
         let scale = belief

@@ -259,10 +259,6 @@ impl Background {
 
     /// Hands one tick's sample over (it is moved, not copied, to the writer thread).
     pub fn record(&mut self, sample: Sample) -> Result<(), String> {
-        if self.failed.load(Ordering::Relaxed) {
-            self.reported = true;
-            return Err(self.error().unwrap_or_default());
-        }
         self.push(sample)
     }
 
@@ -275,10 +271,6 @@ impl Background {
         row: &[f64],
         frame: Option<Frame>,
     ) -> Result<(), String> {
-        if self.failed.load(Ordering::Relaxed) {
-            self.reported = true;
-            return Err(self.error().unwrap_or_default());
-        }
         let mut sample = self.spare.pop().unwrap_or_else(|| Sample {
             tick,
             time_s,
@@ -293,7 +285,12 @@ impl Background {
         self.push(sample)
     }
 
+    /// Into the batch, handed over when full; the writer thread's error once it has failed.
     fn push(&mut self, sample: Sample) -> Result<(), String> {
+        if self.failed.load(Ordering::Relaxed) {
+            self.reported = true;
+            return Err(self.error().unwrap_or_default());
+        }
         self.batch.push(sample);
         if self.batch.len() >= BATCH && !self.send() {
             self.reported = true;

@@ -31,17 +31,50 @@ pub struct CompareTick {
 #[derive(Clone, Debug, Default)]
 pub struct CompareStats {
     ticks: u64,
-    force_sq: Vec<f64>,
-    force_max: Vec<f64>,
-    force_mag_sq: Vec<f64>,
-    moment_sq: Vec<f64>,
-    moment_max: Vec<f64>,
-    moment_mag_sq: Vec<f64>,
-    grasp_moment_sq: Vec<f64>,
-    grasp_moment_max: Vec<f64>,
-    grasp_moment_mag_sq: Vec<f64>,
+    /// The force, the moment at Σ_h and the moment about the grasp's own point.
+    force: ErrorStats,
+    moment: ErrorStats,
+    grasp_moment: ErrorStats,
     internal_sq: f64,
     pub min_rank_deficit: usize,
+}
+
+/// One compared quantity, per grasp: Σ error², max error and Σ ‖rapier's value‖².
+#[derive(Clone, Debug, Default)]
+struct ErrorStats {
+    sq: Vec<f64>,
+    max: Vec<f64>,
+    mag_sq: Vec<f64>,
+}
+
+impl ErrorStats {
+    fn add(&mut self, grasps: usize, i: usize, error: f64, magnitude_sq: f64) {
+        if self.sq.is_empty() {
+            *self = ErrorStats {
+                sq: vec![0.0; grasps],
+                max: vec![0.0; grasps],
+                mag_sq: vec![0.0; grasps],
+            };
+        }
+        self.sq[i] += error * error;
+        self.max[i] = self.max[i].max(error);
+        self.mag_sq[i] += magnitude_sq;
+    }
+
+    /// The worst grasp's RMS (`max = false`) or maximum error over `ticks`, relative to its
+    /// RMS value.
+    fn worst(&self, ticks: f64, max: bool) -> f64 {
+        (0..self.sq.len())
+            .map(|i| {
+                let rms_mag = (self.mag_sq[i] / ticks).sqrt().max(1e-12);
+                if max {
+                    self.max[i] / rms_mag
+                } else {
+                    (self.sq[i] / ticks).sqrt() / rms_mag
+                }
+            })
+            .fold(0.0, f64::max)
+    }
 }
 
 #[derive(Clone, Debug, Serialize, serde::Deserialize)]
@@ -113,21 +146,8 @@ impl Comparison {
         let rapier = &world.truth.grasp_wrenches;
         let n = rapier.len();
         let s = &mut self.stats;
-        if s.force_sq.is_empty() {
-            for v in [
-                &mut s.force_sq,
-                &mut s.force_max,
-                &mut s.force_mag_sq,
-                &mut s.moment_sq,
-                &mut s.moment_max,
-                &mut s.moment_mag_sq,
-                &mut s.grasp_moment_sq,
-                &mut s.grasp_moment_max,
-                &mut s.grasp_moment_mag_sq,
-            ] {
-                *v = vec![0.0; n];
-            }
-        }
+        // The statistics skip the warm-up; the ticks' errors are plotted from the start.
+        let counted = world.time_s() > WARMUP_S;
         let top = |h: &Vec6| h.fixed_rows::<3>(0).into_owned();
         let bot = |h: &Vec6| h.fixed_rows::<3>(3).into_owned();
         // m_G = m_h + (p_h − p_G) × f: the moment about grasp G's point.
@@ -137,15 +157,19 @@ impl Comparison {
             bot(h) + (p_h - p_g).cross(&top(h))
         };
         let mut tick = CompareTick::default();
-        let mut grasp_moments = Vec::with_capacity(n);
         for i in 0..n {
             let fe = (top(&rapier[i]) - top(&analytic[i])).norm();
             let me = (bot(&rapier[i]) - bot(&analytic[i])).norm();
             let (m_r, m_a) = (at_grasp(i, &rapier[i]), at_grasp(i, &analytic[i]));
+            let ge = (m_r - m_a).norm();
             tick.force_error.push(fe);
             tick.moment_error.push(me);
-            tick.grasp_moment_error.push((m_r - m_a).norm());
-            grasp_moments.push(m_r.norm_squared());
+            tick.grasp_moment_error.push(ge);
+            if counted {
+                s.force.add(n, i, fe, top(&rapier[i]).norm_squared());
+                s.moment.add(n, i, me, bot(&rapier[i]).norm_squared());
+                s.grasp_moment.add(n, i, ge, m_r.norm_squared());
+            }
         }
 
         let ir = internal_wrenches(rapier);
@@ -155,24 +179,10 @@ impl Comparison {
             .zip(&ia)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
-        if world.time_s() <= WARMUP_S {
-            return tick;
+        if counted {
+            s.internal_sq += tick.internal_error * tick.internal_error;
+            s.ticks += 1;
         }
-        for i in 0..n {
-            let (fe, me) = (tick.force_error[i], tick.moment_error[i]);
-            s.force_sq[i] += fe * fe;
-            s.moment_sq[i] += me * me;
-            s.force_max[i] = s.force_max[i].max(fe);
-            s.moment_max[i] = s.moment_max[i].max(me);
-            s.force_mag_sq[i] += top(&rapier[i]).norm_squared();
-            s.moment_mag_sq[i] += bot(&rapier[i]).norm_squared();
-            let ge = tick.grasp_moment_error[i];
-            s.grasp_moment_sq[i] += ge * ge;
-            s.grasp_moment_max[i] = s.grasp_moment_max[i].max(ge);
-            s.grasp_moment_mag_sq[i] += grasp_moments[i];
-        }
-        s.internal_sq += tick.internal_error * tick.internal_error;
-        s.ticks += 1;
         tick
     }
 
@@ -182,25 +192,13 @@ impl Comparison {
             return None;
         }
         let t = s.ticks as f64;
-        let worst = |err: &[f64], mag: &[f64], max: bool| {
-            (0..err.len())
-                .map(|i| {
-                    let rms_mag = (mag[i] / t).sqrt().max(1e-12);
-                    if max {
-                        err[i] / rms_mag
-                    } else {
-                        (err[i] / t).sqrt() / rms_mag
-                    }
-                })
-                .fold(0.0, f64::max)
-        };
         Some(CompareSummary {
-            compare_force_rms_rel: worst(&s.force_sq, &s.force_mag_sq, false),
-            compare_force_max_rel: worst(&s.force_max, &s.force_mag_sq, true),
-            compare_moment_rms_rel: worst(&s.moment_sq, &s.moment_mag_sq, false),
-            compare_moment_max_rel: worst(&s.moment_max, &s.moment_mag_sq, true),
-            compare_grasp_moment_rms_rel: worst(&s.grasp_moment_sq, &s.grasp_moment_mag_sq, false),
-            compare_grasp_moment_max_rel: worst(&s.grasp_moment_max, &s.grasp_moment_mag_sq, true),
+            compare_force_rms_rel: s.force.worst(t, false),
+            compare_force_max_rel: s.force.worst(t, true),
+            compare_moment_rms_rel: s.moment.worst(t, false),
+            compare_moment_max_rel: s.moment.worst(t, true),
+            compare_grasp_moment_rms_rel: s.grasp_moment.worst(t, false),
+            compare_grasp_moment_max_rel: s.grasp_moment.worst(t, true),
             compare_internal_rms_N: (s.internal_sq / t).sqrt(),
             compare_singular_ticks: self.singular_ticks,
             compare_warmup_s: WARMUP_S,
