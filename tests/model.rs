@@ -295,6 +295,72 @@ fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     assert_eq!(worst, 0.0);
 }
 
+/// The vendored rapier factors its mass matrices with its own `MassLu` (patches/README.md),
+/// written to do nalgebra's `LU` arithmetic in the same order: the packed factors, the row
+/// swaps and the solutions must be nalgebra's to the bit, for matrices that pivot, for the
+/// sizes it specialises (6, 8) and others, for a leading block of a larger matrix, and for a
+/// column with no pivot (nalgebra skips it, and its solve reports the zero diagonal).
+#[test]
+fn rapiers_mass_lu_is_nalgebras_lu_to_the_bit() {
+    use rapier3d_f64::dynamics::MassLu;
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut lu = MassLu::default();
+    let mut swapped = 0;
+    for (case, n) in [1usize, 2, 3, 6, 8, 8, 9, 14, 20].into_iter().enumerate() {
+        let mut m = DMatrix::from_fn(n + 2, n + 1, |_, _| next());
+        let singular = case == 5;
+        if singular {
+            for r in 0..n {
+                m[(r, 2)] = 0.0;
+            }
+        }
+        let block = m.view((0, 0), (n, n)).into_owned();
+        let theirs = nalgebra::LU::new(block.clone());
+        lu.factor(&m, n);
+        swapped += lu.swaps().len();
+        let (l, u) = (theirs.l(), theirs.u());
+        let mut packed = u.clone();
+        for c in 0..n {
+            for r in c + 1..n {
+                packed[(r, c)] = l[(r, c)];
+            }
+        }
+        let same = |a: &DMatrix<f64>, b: &DMatrix<f64>| {
+            a.shape() == b.shape()
+                && a.iter()
+                    .zip(b.iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        assert!(same(&packed, lu.packed()), "factors differ, n = {n}");
+        let b = DMatrix::from_fn(n, 3, |_, _| next());
+        let (mut x_theirs, mut x_mine) = (b.clone(), b.clone());
+        let (ok_theirs, ok_mine) = (theirs.solve_mut(&mut x_theirs), lu.solve_mut(&mut x_mine));
+        assert_eq!(ok_theirs, ok_mine, "n = {n}");
+        assert_eq!(ok_mine, !singular, "n = {n}");
+        assert!(same(&x_theirs, &x_mine), "solutions differ, n = {n}");
+        // A view of a longer vector, as rapier solves into its Jacobian buffer.
+        let mut v = DVector::from_fn(n + 4, |_, _| next());
+        let mut v_theirs = v.rows(2, n).into_owned();
+        theirs.solve_mut(&mut v_theirs);
+        lu.solve_mut(&mut v.rows_mut(2, n));
+        assert!(
+            v.rows(2, n)
+                .iter()
+                .zip(v_theirs.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits()),
+            "vector solve differs, n = {n}"
+        );
+    }
+    println!("MassLu vs nalgebra's LU: 9 matrices, {swapped} row swaps, all bit-identical");
+    assert!(swapped > 10, "the cases pivot");
+}
+
 /// The Slotine-Li regressor: Y π = M q̈_r + C(q, q̇) q̇_r + g + F q̇_r with the Christoffel C,
 /// against CRBA, the analytic C and RNEA's gravity; and the O(n) pass against the same.
 #[test]

@@ -1,5 +1,8 @@
 //! MultibodyJoints using the reduced-coordinates formalism or using constraints.
 
+// PATCH (comanip, the mass matrices' LU in place).
+#[cfg(feature = "alloc")]
+pub use self::mass_lu::MassLu;
 #[cfg(feature = "alloc")]
 pub use self::multibody::{Multibody, MultibodyDofCoupling};
 #[cfg(feature = "alloc")]
@@ -16,6 +19,8 @@ pub use self::unit_multibody_joint::{
     unit_joint_friction_constraint, unit_joint_limit_constraint, unit_joint_motor_constraint,
 };
 
+#[cfg(feature = "alloc")]
+mod mass_lu;
 #[cfg(feature = "alloc")]
 mod multibody;
 mod multibody_joint_handle;

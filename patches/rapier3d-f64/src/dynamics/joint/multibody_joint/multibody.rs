@@ -14,9 +14,9 @@ use crate::prelude::MultibodyJoint;
 #[cfg(feature = "dim3")]
 use crate::utils::mat_to_na;
 use crate::utils::{AngularInertiaOps, CrossProduct, CrossProductMatrix, IndexMut2, vect_to_na};
-use na::{
-    self, DMatrix, DVectorView, DVectorViewMut, Dyn, LU, OMatrix, SMatrix, SVector, StorageMut,
-};
+use na::{self, DMatrix, DVectorView, DVectorViewMut, Dyn, OMatrix, SMatrix, SVector, StorageMut};
+// PATCH (comanip, the mass matrices' LU in place).
+use super::MassLu;
 
 #[cfg(doc)]
 use crate::prelude::{GenericJoint, RigidBody};
@@ -111,13 +111,14 @@ pub struct Multibody {
     //       move dofs from/to a format that matches the augmented mass.
     // TODO: use sparse matrices?
     augmented_mass: DMatrix<Real>,
-    inv_augmented_mass: LU<Real, Dyn, Dyn>,
+    // PATCH (comanip, the mass matrices' LU in place): was `LU<Real, Dyn, Dyn>`.
+    inv_augmented_mass: MassLu,
     // The indexing sequence for moving all kinematics degrees of
     // freedoms to the end of the generalized coordinates vector.
     augmented_mass_indices: IndexSequence,
 
     acc_augmented_mass: DMatrix<Real>,
-    acc_inv_augmented_mass: LU<Real, Dyn, Dyn>,
+    acc_inv_augmented_mass: MassLu,
 
     ndofs: usize,
     pub(crate) root_is_dynamic: bool,
@@ -165,9 +166,9 @@ impl Multibody {
             accelerations: DVector::zeros(0),
             body_jacobians: Vec::new(),
             augmented_mass: DMatrix::zeros(0, 0),
-            inv_augmented_mass: LU::new(DMatrix::zeros(0, 0)),
+            inv_augmented_mass: MassLu::default(),
             acc_augmented_mass: DMatrix::zeros(0, 0),
-            acc_inv_augmented_mass: LU::new(DMatrix::zeros(0, 0)),
+            acc_inv_augmented_mass: MassLu::default(),
             augmented_mass_indices: IndexSequence::new(),
             ndofs: 0,
             solver_id: 0,
@@ -372,7 +373,7 @@ impl Multibody {
     }
 
     /// The inverse augmented mass matrix of this multibody.
-    pub fn inv_augmented_mass(&self) -> &LU<Real, Dyn, Dyn> {
+    pub fn inv_augmented_mass(&self) -> &MassLu {
         &self.inv_augmented_mass
     }
 
@@ -1166,19 +1167,13 @@ impl Multibody {
         self.augmented_mass_indices
             .rearrange_rows(&mut self.augmented_mass, true);
 
-        // TODO: avoid allocation inside LU at each timestep.
-        // PATCH (comanip): without kinematic DOFs the block is the whole matrix, and a clone
-        // (one copy of the storage) gives the same matrix as `view(..).into_owned()`, which
-        // copies it entry by entry through an iterator (10× the instructions here).
-        let owned_block = |m: &DMatrix<Real>| {
-            if effective_dim == m.nrows() && effective_dim == m.ncols() {
-                m.clone()
-            } else {
-                m.view((0, 0), (effective_dim, effective_dim)).into_owned()
-            }
-        };
-        self.acc_inv_augmented_mass = LU::new(owned_block(&self.acc_augmented_mass));
-        self.inv_augmented_mass = LU::new(owned_block(&self.augmented_mass));
+        // PATCH (comanip, the mass matrices' LU in place): factored into storage kept between
+        // steps, with nalgebra's arithmetic (bit-identical), instead of `LU::new` on a copy of
+        // the block (two clones and four allocations per multibody and step).
+        self.acc_inv_augmented_mass
+            .factor(&self.acc_augmented_mass, effective_dim);
+        self.inv_augmented_mass
+            .factor(&self.augmented_mass, effective_dim);
     }
 
     /// Per-DoF inverse joint-space inertia `diag(M⁻¹)` at the current configuration, where `M`
