@@ -277,6 +277,16 @@ impl GenericJointConstraint {
         solver_vels: &mut SolverBodies,
         generic_solver_vels: &mut DVector,
     ) {
+        // PATCH (comanip, the one-axis solve on slices; patches/README.md): a joint between a
+        // multibody link and a rigid body (a grasp) touches two disjoint velocity vectors, so
+        // both can be borrowed once as slices; the arithmetic is nalgebra's, in its order.
+        if self.is_rigid_body1 != self.is_rigid_body2
+            && self.solver_vel1 != u32::MAX
+            && self.solver_vel2 != u32::MAX
+        {
+            self.solve_link_and_body(jacobians.as_slice(), solver_vels, generic_solver_vels);
+            return;
+        }
         let jacobians = jacobians.as_slice();
 
         let solver_vel1 = self.solver_vel1(solver_vels, generic_solver_vels);
@@ -305,6 +315,48 @@ impl GenericJointConstraint {
         solver_vel2.axpy(-delta_impulse, &wj2, 1.0);
     }
 
+    // PATCH (comanip, the one-axis solve on slices): `solve` for one multibody link and one
+    // rigid body. The Jacobian of each side is followed by its M⁻¹-weighted copy (`wj_id`).
+    #[inline]
+    fn solve_link_and_body(
+        &mut self,
+        jacobians: &[Real],
+        solver_vels: &mut SolverBodies,
+        generic_solver_vels: &mut DVector,
+    ) {
+        let (n1, n2) = (self.ndofs1, self.ndofs2);
+        let (j1, wj1) = jacobians[self.j_id1..self.j_id1 + 2 * n1].split_at(n1);
+        let (j2, wj2) = jacobians[self.j_id2..self.j_id2 + 2 * n2].split_at(n2);
+        let generic = generic_solver_vels.as_mut_slice();
+        let (v1, v2): (&mut [Real], &mut [Real]) = if self.is_rigid_body1 {
+            let s2 = self.solver_vel2 as usize;
+            (
+                &mut solver_vels.vels[self.solver_vel1 as usize].as_mut_slice()[..],
+                &mut generic[s2..s2 + n2],
+            )
+        } else {
+            let s1 = self.solver_vel1 as usize;
+            (
+                &mut generic[s1..s1 + n1],
+                &mut solver_vels.vels[self.solver_vel2 as usize].as_mut_slice()[..],
+            )
+        };
+        let vel1 = dot_sized(j1, v1);
+        let vel2 = dot_sized(j2, v2);
+
+        let dvel = self.rhs + (vel2 - vel1);
+        let total_impulse = na::clamp(
+            self.impulse + self.inv_lhs * (dvel - self.cfm_gain * self.impulse),
+            self.impulse_bounds[0],
+            self.impulse_bounds[1],
+        );
+        let delta_impulse = total_impulse - self.impulse;
+        self.impulse = total_impulse;
+
+        axpy_sized(v1, delta_impulse, wj1);
+        axpy_sized(v2, -delta_impulse, wj2);
+    }
+
     pub fn writeback_impulses(&self, joints_all: &mut [JointGraphEdge]) {
         // TODO: we don’t support impulse writeback for internal constraints yet.
         if self.joint_id != JointIndex::MAX {
@@ -321,5 +373,74 @@ impl GenericJointConstraint {
 
     pub fn remove_bias_from_rhs(&mut self) {
         self.rhs = self.rhs_wo_bias;
+    }
+}
+
+// PATCH (comanip, the one-axis solve on slices): nalgebra 0.35's `dot` of two column vectors
+// (`Matrix::dotx`) term for term, so that the result is the same to the bit: eight
+// accumulators over the blocks of eight, folded into the sum as (0 + 4), (1 + 5), (2 + 6),
+// (3 + 7), then the remaining terms one by one.
+#[inline(always)]
+fn dot_like_nalgebra(a: &[Real], b: &[Real]) -> Real {
+    assert_eq!(a.len(), b.len(), "dot: mismatched lengths");
+    let mut acc = [0.0; 8];
+    let blocks = a.len() / 8;
+    for (x, y) in a[..8 * blocks]
+        .chunks_exact(8)
+        .zip(b[..8 * blocks].chunks_exact(8))
+    {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut res: Real = 0.0;
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for (x, y) in a[8 * blocks..].iter().zip(&b[8 * blocks..]) {
+        res += x * y;
+    }
+    res
+}
+
+// PATCH (comanip, the one-axis solve on slices): nalgebra's `y.axpy(a, x, 1)` computes
+// `a · x · 1 + 1 · y` per entry (`array_axcpy`); both factors of one are exact, so this is
+// `y + a · x`, to the bit.
+#[inline(always)]
+fn axpy_like_nalgebra(y: &mut [Real], a: Real, x: &[Real]) {
+    assert_eq!(y.len(), x.len(), "axpy: mismatched lengths");
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
+}
+
+// PATCH (comanip, the one-axis solve on slices): the same functions with the length a
+// constant for a rigid body (6) and an 8-DOF multibody, which the compiler unrolls.
+#[inline(always)]
+fn dot_sized(a: &[Real], b: &[Real]) -> Real {
+    #[inline(always)]
+    fn fixed<const N: usize>(a: &[Real], b: &[Real]) -> Real {
+        let (a, b): (&[Real; N], &[Real; N]) = (a.try_into().unwrap(), b.try_into().unwrap());
+        dot_like_nalgebra(a, b)
+    }
+    match a.len() {
+        6 => fixed::<6>(a, b),
+        8 => fixed::<8>(a, b),
+        _ => dot_like_nalgebra(a, b),
+    }
+}
+
+#[inline(always)]
+fn axpy_sized(y: &mut [Real], a: Real, x: &[Real]) {
+    #[inline(always)]
+    fn fixed<const N: usize>(y: &mut [Real], a: Real, x: &[Real]) {
+        let (y, x): (&mut [Real; N], &[Real; N]) = (y.try_into().unwrap(), x.try_into().unwrap());
+        axpy_like_nalgebra(y, a, x)
+    }
+    match x.len() {
+        6 => fixed::<6>(y, a, x),
+        8 => fixed::<8>(y, a, x),
+        _ => axpy_like_nalgebra(y, a, x),
     }
 }
