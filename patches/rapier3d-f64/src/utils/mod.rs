@@ -21,11 +21,14 @@ mod rotation_ops;
 mod scalar_type;
 mod simd_real_copy;
 mod simd_select;
+// PATCH (comanip, slice versions of nalgebra's dot and axpy).
+mod slice_blas;
 
 pub use component_mul::ComponentMul;
 pub use copysign::CopySign;
 pub use index_mut2::IndexMut2;
 pub use matrix_column::MatrixColumn;
+// PATCH (comanip, slice versions of nalgebra's dot and axpy).
 pub use orthonormal_basis::OrthonormalBasis;
 #[cfg(not(target_arch = "spirv"))]
 pub use pos_ops::PoseOps;
@@ -37,6 +40,7 @@ pub use rotation_ops::RotationOps;
 pub use scalar_type::ScalarType;
 pub use simd_real_copy::SimdRealCopy;
 pub use simd_select::SimdSelect;
+pub(crate) use slice_blas::{axpy_sized, dot_sized};
 
 #[cfg(not(target_arch = "spirv"))]
 pub use angular_inertia_ops::AngularInertiaOps;

@@ -14,6 +14,8 @@ use crate::prelude::MultibodyJoint;
 #[cfg(feature = "dim3")]
 use crate::utils::mat_to_na;
 use crate::utils::{AngularInertiaOps, CrossProduct, CrossProductMatrix, IndexMut2, vect_to_na};
+// PATCH (comanip, fill_jacobians on slices).
+use crate::utils::dot_sized;
 use na::{self, DMatrix, DVectorView, DVectorViewMut, Dyn, OMatrix, SMatrix, SVector, StorageMut};
 // PATCH (comanip, the mass matrices' LU in place).
 use super::MassLu;
@@ -1756,12 +1758,23 @@ impl Multibody {
         };
 
         let link = &self.links[link_id];
-        let mut out_j = jacobians.rows_mut(*j_id, self.ndofs);
-        self.body_jacobians[link.internal_id].tr_mul_to(force.as_vector(), &mut out_j);
-
-        // TODO: Optimize with a copy_nonoverlapping?
-        for i in 0..self.ndofs {
-            jacobians[wj_id + i] = jacobians[*j_id + i];
+        // PATCH (comanip, fill_jacobians on slices; patches/README.md): `J = Jᵀ_b f` is one
+        // 6-vector dot product per DOF, and the two dot products at the end are of length
+        // ndofs: on slices with nalgebra's arithmetic in its order (`tr_mul_to` and `dot`
+        // compute each entry as `dot`), the same bits without the views.
+        let n = self.ndofs;
+        {
+            let body_jacobian = self.body_jacobians[link.internal_id].as_slice();
+            let f = force.as_vector().as_slice();
+            let js = &mut jacobians.as_mut_slice()[*j_id..*j_id + 2 * n];
+            let (out_j, out_wj) = js.split_at_mut(n);
+            for (o, column) in out_j
+                .iter_mut()
+                .zip(body_jacobian.chunks_exact(SPATIAL_DIM))
+            {
+                *o = dot_sized(column, f);
+            }
+            out_wj.copy_from_slice(out_j);
         }
 
         {
@@ -1772,11 +1785,13 @@ impl Multibody {
                 });
         }
 
-        let j = jacobians.rows(*j_id, self.ndofs);
-        let invm_j = jacobians.rows(wj_id, self.ndofs);
-        *j_id += self.ndofs * 2;
+        let (j, invm_j) = jacobians.as_slice()[*j_id..*j_id + 2 * n].split_at(n);
+        *j_id += n * 2;
 
-        (j.dot(&invm_j), j.dot(&self.generalized_velocity()))
+        (
+            dot_sized(j, invm_j),
+            dot_sized(j, &self.velocities.as_slice()[..n]),
+        )
     }
 
     /// Fills `jacobians` with the relative jacobian `J = J2ᵀ·f2 − J1ᵀ·f1` of two links of `self`, then `M⁻¹·J`
