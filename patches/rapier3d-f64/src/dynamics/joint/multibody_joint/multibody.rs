@@ -552,11 +552,14 @@ impl Multibody {
         let check_implicit_coriolis_divergence = dt * self.velocities.amax() >= 1.0e-3;
         // Generalized forces that derive from positions or external inputs
         // (gravity, user forces, spring position terms).
-        let mut pos_forces = DVector::zeros(if check_implicit_coriolis_divergence {
-            self.ndofs
-        } else {
-            0
-        });
+        // PATCH (comanip, the energy guard's buffers kept; patches/README.md): the vectors of
+        // the guard below live in the workspace between steps instead of being allocated
+        // (nine allocations per multibody and step while the guard runs); their contents and
+        // every operation on them are as before.
+        let mut pos_forces = core::mem::replace(&mut self.workspace.pos_forces, DVector::zeros(0));
+        if check_implicit_coriolis_divergence {
+            zeroed(&mut pos_forces, self.ndofs);
+        }
 
         // Eqn 42 to 45
         for i in 0..self.links.len() {
@@ -612,20 +615,21 @@ impl Multibody {
                 rb.forces.force - rb_mass * acc.linvel,
                 rb.forces.torque - gyroscopic - rb_inertia * acc.angvel,
             );
-            self.accelerations.gemv_tr(
-                1.0,
-                &self.body_jacobians[i],
-                external_forces.as_vector(),
-                1.0,
+            // PATCH (comanip, the generalized forces on slices; patches/README.md): `gemv_tr`
+            // with α = β = 1, that is `1·dot(J_:j, f) + 1·y_j` per DOF, on slices.
+            let body_jacobian = self.body_jacobians[i].as_slice();
+            add_tr_mul(
+                self.accelerations.as_mut_slice(),
+                body_jacobian,
+                external_forces.as_vector().as_slice(),
             );
 
             if check_implicit_coriolis_divergence {
                 let applied_forces = Force::new(rb.forces.force, rb.forces.torque);
-                pos_forces.gemv_tr(
-                    1.0,
-                    &self.body_jacobians[i],
-                    applied_forces.as_vector(),
-                    1.0,
+                add_tr_mul(
+                    pos_forces.as_mut_slice(),
+                    body_jacobian,
+                    applied_forces.as_vector().as_slice(),
                 );
             }
         }
@@ -658,11 +662,10 @@ impl Multibody {
 
         // Snapshot the full generalized forces: the energy guard may need them
         // for a re-solve with the plain mass matrix.
-        let gen_forces = if check_implicit_coriolis_divergence {
-            self.accelerations.clone()
-        } else {
-            DVector::zeros(0)
-        };
+        let mut gen_forces = core::mem::replace(&mut self.workspace.gen_forces, DVector::zeros(0));
+        if check_implicit_coriolis_divergence {
+            copied(&mut gen_forces, &self.accelerations);
+        }
 
         self.augmented_mass_indices
             .with_rearranged_rows_mut(&mut self.accelerations, |accs| {
@@ -672,6 +675,8 @@ impl Multibody {
         if check_implicit_coriolis_divergence {
             self.free_velocity_energy_guard(dt, &gen_forces, &pos_forces);
         }
+        self.workspace.pos_forces = pos_forces;
+        self.workspace.gen_forces = gen_forces;
     }
 
     // If the semi-implicit coriolis solve introduces more energy than the external
@@ -691,36 +696,51 @@ impl Multibody {
 
         // Move all quantities to the kinematic-reduced ordering of the
         // factorized matrices (no-op when there is no kinematic dof).
-        let mut v = self.velocities.clone();
-        let mut f = gen_forces.clone();
-        let mut f_pos = pos_forces.clone();
+        // PATCH (comanip, the energy guard's buffers kept): copies into the workspace's
+        // vectors where there were clones.
+        let take = |buf: &mut DVector| core::mem::replace(buf, DVector::zeros(0));
+        let ws = &mut self.workspace;
+        let (mut v, mut f, mut f_pos) = (take(&mut ws.v), take(&mut ws.f), take(&mut ws.f_pos));
+        let (mut a_full, mut m_a, mut m_v) =
+            (take(&mut ws.a), take(&mut ws.m_a), take(&mut ws.m_v));
+        copied(&mut v, &self.velocities);
+        copied(&mut f, gen_forces);
+        copied(&mut f_pos, pos_forces);
         self.augmented_mass_indices.rearrange_rows(&mut v, true);
         self.augmented_mass_indices.rearrange_rows(&mut f, true);
         self.augmented_mass_indices.rearrange_rows(&mut f_pos, true);
 
         let m = self.augmented_mass.view((0, 0), (eff_dim, eff_dim));
-        let v = v.rows(0, eff_dim);
-        let f = f.rows(0, eff_dim);
-        let f_pos = f_pos.rows(0, eff_dim);
+        let v_eff = v.rows(0, eff_dim);
+        let f_eff = f.rows(0, eff_dim);
+        let f_pos_eff = f_pos.rows(0, eff_dim);
+        zeroed(&mut m_a, eff_dim);
+        zeroed(&mut m_v, eff_dim);
 
-        let energy_delta_minus_work = |accelerations: &DVector| -> Option<Real> {
-            let mut a = accelerations.clone();
-            self.augmented_mass_indices.rearrange_rows(&mut a, true);
-            let a = a.rows(0, eff_dim).into_owned();
+        // (`m * x` is `gemv` with α = 1 and β = 0, here into a kept vector.)
+        let mut energy_delta_minus_work = |accelerations: &DVector| -> Option<Real> {
+            copied(&mut a_full, accelerations);
+            self.augmented_mass_indices
+                .rearrange_rows(&mut a_full, true);
+            let a = a_full.rows(0, eff_dim);
             if !a.iter().all(|x| x.is_finite()) {
                 return None;
             }
-            let m_a = m * &a;
-            let energy_delta = dt * v.dot(&m_a) + 0.5 * dt * dt * a.dot(&m_a);
-            let work = dt * v.dot(&f) + 0.5 * dt * dt * a.dot(&f_pos);
+            m_a.gemv(1.0, &m, &a, 0.0);
+            let energy_delta = dt * v_eff.dot(&m_a) + 0.5 * dt * dt * a.dot(&m_a);
+            let work = dt * v_eff.dot(&f_eff) + 0.5 * dt * dt * a.dot(&f_pos_eff);
             // Margin: a small fraction of the current kinetic energy to absorb
             // discretization error on healthy steps.
-            let kinetic_energy = 0.5 * v.dot(&(m * v));
+            m_v.gemv(1.0, &m, &v_eff, 0.0);
+            let kinetic_energy = 0.5 * v_eff.dot(&m_v);
             let energy_margin = 1.0e-2 * kinetic_energy + 1.0e-8;
             Some(energy_delta - work - energy_margin)
         };
+        let excess = energy_delta_minus_work(&self.accelerations);
+        let ws = &mut self.workspace;
+        (ws.v, ws.f, ws.f_pos, ws.a, ws.m_a, ws.m_v) = (v, f, f_pos, a_full, m_a, m_v);
 
-        match energy_delta_minus_work(&self.accelerations) {
+        match excess {
             Some(excess) if excess <= 0.0 => (), // Implicit update didn’t introduce too much extra energy.
             _ => {
                 // The implicit solve injected energy (or produced non-finite
@@ -2190,5 +2210,39 @@ mod test {
             vec,
             DVector::from(vec![0.0, 10.0, 0.0, 0.0, 0.0, 50.0, 60.0, 0.0, 80.0, 0.0])
         );
+    }
+}
+
+/// PATCH (comanip, the generalized forces on slices): `y.gemv_tr(1, J, f, 1)` for a 6 × n body
+/// Jacobian `J` (column-major) and a 6-vector `f`, as nalgebra 0.35 computes it: each entry
+/// `1 · dot(J_:j, f) + 1 · y_j` (`gemv_xx`).
+#[inline]
+fn add_tr_mul(y: &mut [Real], jacobian: &[Real], f: &[Real]) {
+    assert_eq!(
+        y.len() * SPATIAL_DIM,
+        jacobian.len(),
+        "gemv_tr: dimensions mismatch"
+    );
+    for (o, column) in y.iter_mut().zip(jacobian.chunks_exact(SPATIAL_DIM)) {
+        *o = 1.0 * dot_sized(column, f) + 1.0 * *o;
+    }
+}
+
+/// PATCH (comanip, the energy guard's buffers kept): `buf` as `n` zeros, reusing its storage.
+fn zeroed(buf: &mut DVector, n: usize) {
+    if buf.len() == n {
+        buf.as_mut_slice().fill(0.0);
+    } else {
+        *buf = DVector::zeros(n);
+    }
+}
+
+/// PATCH (comanip, the energy guard's buffers kept): `buf` as a copy of `src` (a clone's
+/// contents), reusing its storage.
+fn copied(buf: &mut DVector, src: &DVector) {
+    if buf.len() == src.len() {
+        buf.copy_from(src);
+    } else {
+        *buf = src.clone();
     }
 }

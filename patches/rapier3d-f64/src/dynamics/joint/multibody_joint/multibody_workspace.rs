@@ -8,6 +8,16 @@ use crate::math::{DVector, Real};
 pub(crate) struct MultibodyWorkspace {
     pub accs: Vec<RigidBodyVelocity<Real>>,
     pub ndofs_vec: DVector,
+    // PATCH (comanip, the energy guard's buffers kept): `update_acceleration`'s generalized
+    // forces and the guard's copies and products, kept between steps.
+    pub pos_forces: DVector,
+    pub gen_forces: DVector,
+    pub v: DVector,
+    pub f: DVector,
+    pub f_pos: DVector,
+    pub a: DVector,
+    pub m_a: DVector,
+    pub m_v: DVector,
 }
 
 impl MultibodyWorkspace {
@@ -16,6 +26,14 @@ impl MultibodyWorkspace {
         MultibodyWorkspace {
             accs: Vec::new(),
             ndofs_vec: DVector::zeros(0),
+            pos_forces: DVector::zeros(0),
+            gen_forces: DVector::zeros(0),
+            v: DVector::zeros(0),
+            f: DVector::zeros(0),
+            f_pos: DVector::zeros(0),
+            a: DVector::zeros(0),
+            m_a: DVector::zeros(0),
+            m_v: DVector::zeros(0),
         }
     }
 
