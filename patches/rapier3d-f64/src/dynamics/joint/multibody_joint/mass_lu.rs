@@ -83,6 +83,18 @@ impl MassLu {
         for &(i1, i2) in &self.swaps {
             b.swap_rows(i1, i2);
         }
+        if b.ncols() == 1 && b.strides().0 == 1 {
+            // One column whose entries are adjacent (rapier's Jacobian buffer and its
+            // generalized forces): solved in place.
+            // SAFETY: the column's `n` entries are adjacent (row stride 1) and `b` is
+            // borrowed mutably for the slice's lifetime.
+            let x = unsafe { core::slice::from_raw_parts_mut(b.as_mut_ptr(), n) };
+            return match n {
+                6 => solve_packed(a, 6, x, true),
+                8 => solve_packed(a, 8, x, true),
+                n => solve_packed(a, n, x, true),
+            };
+        }
         // Each column through a buffer on the stack: a strided view's indexing costs more
         // than the arithmetic. nalgebra solves L for every column, then U column by column
         // until a zero on U's diagonal; after such a failure the later columns get only L here
