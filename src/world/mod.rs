@@ -95,6 +95,11 @@ impl World {
             dt: solver.dt_s,
             num_solver_iterations: solver.substeps,
             num_internal_pgs_iterations: solver.pgs_iterations,
+            // No colliders exist (bodies interact through joints only), so continuous
+            // collision detection can never act; 0 skips its per-body bookkeeping (the fast-
+            // motion test of every body each step: 7 k of the 518 k instructions of a tick at
+            // N = 3, callgrind; metrics.csv of the reference runs byte-identical).
+            max_ccd_substeps: 0,
             ..IntegrationParameters::default()
         };
         let mut world = World {
