@@ -74,6 +74,10 @@ pub struct World {
     pub tick: u64,
     pub dt: f64,
     substeps: usize,
+    /// Per grasp, the joint's two world frames and the wrench it applied: kept between steps so
+    /// that a step allocates nothing.
+    frames: Vec<(Pose, Pose)>,
+    wrenches: Vec<JointWrench>,
 }
 
 /// Rapier's solver settings (`physics.*`).
@@ -122,6 +126,8 @@ impl World {
             tick: 0,
             dt: solver.dt_s,
             substeps: solver.substeps,
+            frames: vec![],
+            wrenches: vec![],
             team,
         };
         world.insert_object(&initial.x_wo);
@@ -262,17 +268,22 @@ impl World {
     }
 
     /// Joint frames (f1, f2) of every grasp at the current poses.
-    fn grasp_frames(&self) -> Vec<(rapier3d_f64::math::Pose, rapier3d_f64::math::Pose)> {
-        self.grasps
-            .iter()
-            .map(|&h| {
-                let j = self.impulse_joints.get(h).expect("grasp joint");
-                (
-                    *self.bodies[j.body1()].position() * j.data.local_frame1,
-                    *self.bodies[j.body2()].position() * j.data.local_frame2,
-                )
-            })
-            .collect()
+    /// Per grasp, the joint's frame on the robot and on the object, in the world, into `out`.
+    fn grasp_frames_into(&self, out: &mut Vec<(Pose, Pose)>) {
+        out.clear();
+        out.extend(self.grasps.iter().map(|&h| {
+            let j = self.impulse_joints.get(h).expect("grasp joint");
+            (
+                *self.bodies[j.body1()].position() * j.data.local_frame1,
+                *self.bodies[j.body2()].position() * j.data.local_frame2,
+            )
+        }));
+    }
+
+    fn grasp_frames(&self) -> Vec<(Pose, Pose)> {
+        let mut frames = Vec::with_capacity(self.grasps.len());
+        self.grasp_frames_into(&mut frames);
+        frames
     }
 
     /// World positions of the grasp points (the object-side joint frames) [m].
@@ -298,7 +309,8 @@ impl World {
     /// One rapier step; updates the grasp-wrench sensors and the truth, then checks that the
     /// state is finite.
     pub fn step(&mut self) -> Result<(), NonFinite> {
-        let frames = self.grasp_frames();
+        let mut frames = std::mem::take(&mut self.frames);
+        self.grasp_frames_into(&mut frames);
         let start = self.step_start();
         self.pipeline.step(
             vec_from_na(&self.team.gravity),
@@ -317,16 +329,16 @@ impl World {
         );
         self.tick += 1;
         let h_sub = self.dt / self.substeps as f64;
-        let wrenches: Vec<JointWrench> = self
-            .grasps
-            .iter()
-            .zip(&frames)
-            .map(|(&h, (f1, f2))| {
-                let imp = self.impulse_joints.get(h).expect("grasp joint").impulses;
-                wrench_from_impulses(&imp, f1, f2, h_sub)
-            })
-            .collect();
-        self.finish_step(&start, &wrenches)
+        let mut wrenches = std::mem::take(&mut self.wrenches);
+        wrenches.clear();
+        wrenches.extend(self.grasps.iter().zip(&frames).map(|(&h, (f1, f2))| {
+            let imp = self.impulse_joints.get(h).expect("grasp joint").impulses;
+            wrench_from_impulses(&imp, f1, f2, h_sub)
+        }));
+        self.frames = frames;
+        let result = self.finish_step(&start, &wrenches);
+        self.wrenches = wrenches;
+        result
     }
 
     /// A step integrated outside rapier (the analytic engine): `state` after it and what each
@@ -364,12 +376,17 @@ impl World {
         wrenches: &[JointWrench],
     ) -> Result<(), NonFinite> {
         let StepStart { x0, v0, w0, p_h0 } = start;
-        self.truth.grasp_wrenches = wrenches.iter().map(|w| w.about(p_h0)).collect();
-        self.truth.separations = self
-            .grasp_frames()
-            .iter()
-            .map(|(a, b)| separation(a, b))
-            .collect();
+        self.truth.grasp_wrenches.clear();
+        self.truth
+            .grasp_wrenches
+            .extend(wrenches.iter().map(|w| w.about(p_h0)));
+        let mut frames = std::mem::take(&mut self.frames);
+        self.grasp_frames_into(&mut frames);
+        self.truth.separations.clear();
+        self.truth
+            .separations
+            .extend(frames.iter().map(|(a, b)| separation(a, b)));
+        self.frames = frames;
         let com0 = x0.translation.vector;
         let (v1, w1) = self.object_velocity();
         let spec = &self.team.object;
