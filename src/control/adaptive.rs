@@ -100,11 +100,20 @@ crate::choice! {
 
 /// x_a − x_b for poses as `[p; rotation vector]`: position difference and log map.
 pub fn pose_difference(a: &Vec6, b: &Vec6) -> Vec6 {
-    let qa = crate::math::Quat::from_scaled_axis(a.fixed_rows::<3>(3).into_owned());
-    let qb = crate::math::Quat::from_scaled_axis(b.fixed_rows::<3>(3).into_owned());
+    pose_difference_to(a, b, &rotation_of(b))
+}
+
+/// The orientation of a pose vector `[p; rotation vector]`.
+fn rotation_of(x: &Vec6) -> crate::math::Quat {
+    crate::math::Quat::from_scaled_axis(x.fixed_rows::<3>(3).into_owned())
+}
+
+/// [`pose_difference`] with `b`'s orientation already made (`rotation_of(b)`): a robot
+/// compares several poses with its own.
+fn pose_difference_to(a: &Vec6, b: &Vec6, qb: &crate::math::Quat) -> Vec6 {
     stack(
         &(a.fixed_rows::<3>(0) - b.fixed_rows::<3>(0)),
-        &orientation_error(&qa, &qb),
+        &orientation_error(&rotation_of(a), qb),
     )
 }
 
@@ -499,15 +508,16 @@ impl AdaptiveLaw {
     ) -> (Vec6, Vec6) {
         let x_i = crate::math::pose_vector(&frame.pose);
         let xd_i = frame.twist;
+        let q_i = rotation_of(&x_i);
         let sync: Vec6 = neighbours
             .iter()
-            .map(|nb| pose_difference(&nb.x, &x_i))
+            .map(|nb| pose_difference_to(&nb.x, &x_i, &q_i))
             .sum();
         let sync_d: Vec6 = neighbours.iter().map(|nb| nb.xd - xd_i).sum();
         self.sync_integral += dt * sync;
         let e_int = h_int_desired - est.internal;
         self.du_f += dt * self.k_f * e_int;
-        let e_x = pose_difference(&chi[0], &x_i) + self.k_c * self.sync_integral;
+        let e_x = pose_difference_to(&chi[0], &x_i, &q_i) + self.k_c * self.sync_integral;
         // Δ̂u_f is an integral of a force: in the velocity reference ρ it enters through the
         // admittance `k_fv` [m/(N·s)] (the paper adds it with unit weight, which in SI turns a
         // 10 N·s integral into 5 m/s and destabilises the chain: measured).
