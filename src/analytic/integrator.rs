@@ -4,7 +4,7 @@
 
 use nalgebra::DVector;
 
-use super::{Baumgarte, TeamModel, TeamState, UkSolution, solve};
+use super::{Baumgarte, SolveScratch, TeamModel, TeamState, UkSolution, solve_with};
 use crate::math::{Quat, Vec3};
 use crate::model::dynamics::{kinetic_energy, potential_energy};
 
@@ -13,6 +13,8 @@ pub struct AnalyticSim {
     pub state: TeamState,
     pub dt: f64,
     pub stabilisation: Baumgarte,
+    /// The robots' blocks, kept between steps.
+    scratch: SolveScratch,
 }
 
 impl AnalyticSim {
@@ -26,18 +28,22 @@ impl AnalyticSim {
                 omega: 0.2 / dt,
                 zeta: 1.0,
             },
+            scratch: SolveScratch::default(),
         }
     }
 
     /// One step with joint torques `tau` (per robot) and the human force `f_h`.
     pub fn step(&mut self, tau: &[DVector<f64>], f_h: &Vec3) -> UkSolution {
-        let sol = solve(&self.chain, &self.state, tau, f_h, Some(self.stabilisation));
+        let stab = Some(self.stabilisation);
+        let sol = solve_with(&mut self.scratch, &self.chain, &self.state, tau, f_h, stab);
         let dt = self.dt;
         let s = &mut self.state;
         for i in 0..s.q.len() {
-            s.qd[i] += &sol.qdd[i] * dt;
-            let qd = s.qd[i].clone();
-            s.q[i] += qd * dt;
+            // q̇ += q̈ dt, then q += q̇ dt, without temporaries: `axpy` computes
+            // (dt·x)·1 + 1·y, the same numbers as y + x·dt.
+            s.qd[i].axpy(dt, &sol.qdd[i], 1.0);
+            let (q, qd) = (&mut s.q[i], &s.qd[i]);
+            q.axpy(dt, qd, 1.0);
         }
         s.v_o += sol.a_o * dt;
         s.w_o += sol.alpha_o * dt;

@@ -17,8 +17,9 @@ pub mod integrator;
 
 use nalgebra::{DMatrix, DVector, Matrix6};
 
+use crate::math::RigidInertia;
 use crate::math::{Iso3, Mat3, Vec3, Vec6, orientation_error, skew, stack, transport_wrench};
-use crate::model::dynamics::{crba_from, rnea_from};
+use crate::model::dynamics::{crba_into, rnea_into};
 use crate::model::kinematics::Kinematics;
 use crate::team::JointWrench;
 pub use crate::team::{TeamModel, TeamState};
@@ -94,6 +95,7 @@ fn grasp_poses(cm: &TeamModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3, 
 
 /// Robot i's part of the constrained system: its mass matrix and forces, and grasp i's six
 /// constraint rows J_i q̈_i + C_i ν̇_o = b_i (C_i the object's columns).
+#[derive(Clone, Debug)]
 struct RobotBlock {
     /// M_i (n × n) and Q_i = τ_i − C q̇ − g − η q̇ (n).
     m: DMatrix<f64>,
@@ -108,27 +110,104 @@ struct RobotBlock {
     separation: (f64, f64),
 }
 
-/// Robot `i`'s block (with Baumgarte's terms in b_i when `stab`).
-fn robot_block(
+impl RobotBlock {
+    fn empty(n: usize) -> RobotBlock {
+        RobotBlock {
+            m: DMatrix::zeros(n, n),
+            q: DVector::zeros(n),
+            j: DMatrix::zeros(6, n),
+            c: Matrix6::zeros(),
+            b: Vec6::zeros(),
+            point: Vec3::zeros(),
+            separation: (0.0, 0.0),
+        }
+    }
+}
+
+/// One robot's room for its block: the kinematic pass, the composite inertias, RNEA's
+/// per-body force and moment and its result, and q̈ = 0.
+#[derive(Clone, Debug)]
+struct RobotScratch {
+    k: Kinematics,
+    ic: Vec<RigidInertia>,
+    force: Vec<Vec3>,
+    moment: Vec<Vec3>,
+    bias: DVector<f64>,
+    zero: Vec<f64>,
+}
+
+impl RobotScratch {
+    fn new(n: usize) -> RobotScratch {
+        RobotScratch {
+            k: Kinematics::empty(n),
+            ic: Vec::with_capacity(n),
+            force: Vec::with_capacity(n),
+            moment: Vec::with_capacity(n),
+            bias: DVector::zeros(n),
+            zero: vec![0.0; n],
+        }
+    }
+}
+
+/// What [`solve_with`] keeps between calls: every robot's block and the room to make it, so
+/// that a step of the analytic engine makes them without allocating.
+#[derive(Clone, Debug, Default)]
+pub struct SolveScratch {
+    robots: Vec<RobotScratch>,
+    blocks: Vec<RobotBlock>,
+}
+
+impl SolveScratch {
+    /// The robots' blocks at `state` (with Baumgarte's terms in b_i when `stab`).
+    fn blocks(
+        &mut self,
+        cm: &TeamModel,
+        state: &TeamState,
+        tau: &[DVector<f64>],
+        stab: Option<Baumgarte>,
+    ) -> &[RobotBlock] {
+        let (nr, n) = (cm.robots(), cm.model.ndof());
+        self.robots.resize_with(nr, || RobotScratch::new(n));
+        self.blocks.resize_with(nr, || RobotBlock::empty(n));
+        for (i, (room, block)) in self.robots.iter_mut().zip(&mut self.blocks).enumerate() {
+            robot_block_into(cm, state, tau, stab, i, room, block);
+        }
+        &self.blocks
+    }
+}
+
+/// Robot `i`'s block (with Baumgarte's terms in b_i when `stab`), made in `room` into `out`
+/// (both sized for the model's n).
+fn robot_block_into(
     cm: &TeamModel,
     state: &TeamState,
     tau: &[DVector<f64>],
     stab: Option<Baumgarte>,
     i: usize,
-) -> RobotBlock {
-    let n = cm.model.ndof();
+    room: &mut RobotScratch,
+    out: &mut RobotBlock,
+) {
     let c = state.x_wo.translation.vector;
     let w = state.w_o;
-    let zero = vec![0.0; n];
     let qi = state.q[i].as_slice();
     let qdi = state.qd[i].as_slice();
-    let k = Kinematics::new(&cm.model, &cm.placements[i], qi, qdi, &zero);
-    let m = crba_from(&cm.model, &k);
-    let bias = rnea_from(&cm.model, &k);
-    let q = &tau[i] - bias - &state.qd[i] * cm.joint_friction;
-    let (x_r, x_o) = grasp_poses(cm, &k, &state.x_wo, i);
+    let k = &mut room.k;
+    k.update(&cm.model, &cm.placements[i], qi, qdi, Some(&room.zero));
+    crba_into(&cm.model, k, &mut room.ic, &mut out.m);
+    rnea_into(
+        &cm.model,
+        k,
+        &mut room.force,
+        &mut room.moment,
+        &mut room.bias,
+    );
+    // Q_i = τ_i − bias − η q̇_i, entry by entry as `&τ − bias − &q̇ * η` computes it.
+    for (r, q) in out.q.iter_mut().enumerate() {
+        *q = (tau[i][r] - room.bias[r]) - state.qd[i][r] * cm.joint_friction;
+    }
+    let (x_r, x_o) = grasp_poses(cm, k, &state.x_wo, i);
     let p = x_r.translation.vector;
-    let jac = k.point_jacobian(&cm.model, Some(cm.ee_body), &p);
+    k.point_jacobian_into(&cm.model, Some(cm.ee_body), &p, &mut out.j);
     let jdqd = k.point_acceleration(Some(cm.ee_body), &p);
     let r = x_o.translation.vector - c;
     // −[a_c + α × r; α] = −[I, −[r]×; 0, I] ν̇_o.
@@ -145,23 +224,20 @@ fn robot_block(
             &(p - x_o.translation.vector),
             &orientation_error(&x_r.rotation, &x_o.rotation),
         );
-        let twist_r = &jac * &state.qd[i];
+        // J q̇ (`gemv` with α = 1, β = 0, as `&J * &q̇` computes it).
+        let mut twist_r = Vec6::zeros();
+        twist_r.gemv(1.0, &out.j, &state.qd[i], 0.0);
         let twist_o = stack(&(state.v_o + w.cross(&r)), &w);
-        let ed = Vec6::from_column_slice(twist_r.as_slice()) - twist_o;
+        let ed = twist_r - twist_o;
         bi -= 2.0 * st.zeta * st.omega * ed + st.omega * st.omega * e;
     }
-    RobotBlock {
-        m,
-        q,
-        j: jac,
-        c: c_i,
-        b: bi,
-        point: x_o.translation.vector,
-        separation: (
-            (p - x_o.translation.vector).norm(),
-            x_r.rotation.angle_to(&x_o.rotation),
-        ),
-    }
+    out.c = c_i;
+    out.b = bi;
+    out.point = x_o.translation.vector;
+    out.separation = (
+        (p - x_o.translation.vector).norm(),
+        x_r.rotation.angle_to(&x_o.rotation),
+    );
 }
 
 /// The object's block at its COM: M_o = blockdiag(m_o I, I_w) and Q_o = [m_o g + f_h;
@@ -199,11 +275,21 @@ pub fn solve(
     f_h: &Vec3,
     stab: Option<Baumgarte>,
 ) -> UkSolution {
-    let blocks: Vec<RobotBlock> = (0..cm.robots())
-        .map(|i| robot_block(cm, state, tau, stab, i))
-        .collect();
+    solve_with(&mut SolveScratch::default(), cm, state, tau, f_h, stab)
+}
+
+/// [`solve`] with the robots' blocks made in `scratch` (kept by the caller between steps).
+pub fn solve_with(
+    scratch: &mut SolveScratch,
+    cm: &TeamModel,
+    state: &TeamState,
+    tau: &[DVector<f64>],
+    f_h: &Vec3,
+    stab: Option<Baumgarte>,
+) -> UkSolution {
+    let blocks = scratch.blocks(cm, state, tau, stab);
     let object = object_block(cm, state, f_h);
-    structured(&blocks, &object).unwrap_or_else(|| dense(&blocks, &object, cm.model.ndof()))
+    structured(blocks, &object).unwrap_or_else(|| dense(blocks, &object, cm.model.ndof()))
 }
 
 /// Ratio of the smallest to the largest squared Cholesky pivot of D_i (≈ its inverse condition
@@ -321,15 +407,20 @@ pub fn residuals(
     sol: &UkSolution,
 ) -> (f64, f64) {
     let nu_o = stack(&sol.a_o, &sol.alpha_o);
-    (0..cm.robots()).fold((0.0, 0.0), |(rc, rd), i| {
-        let bl = robot_block(cm, state, tau, stab, i);
-        let g = &sol.grasp[i];
-        let lambda = -stack(&g.force, &g.couple);
-        let c = &bl.j * &sol.qdd[i] + DVector::from_column_slice((bl.c * nu_o - bl.b).as_slice());
-        let lam = DVector::from_column_slice(lambda.as_slice());
-        let d = &bl.m * &sol.qdd[i] - &bl.q - bl.j.transpose() * lam;
-        (rc.max(c.amax()), rd.max(d.amax()))
-    })
+    let mut scratch = SolveScratch::default();
+    let blocks = scratch.blocks(cm, state, tau, stab);
+    blocks
+        .iter()
+        .enumerate()
+        .fold((0.0, 0.0), |(rc, rd), (i, bl)| {
+            let g = &sol.grasp[i];
+            let lambda = -stack(&g.force, &g.couple);
+            let c =
+                &bl.j * &sol.qdd[i] + DVector::from_column_slice((bl.c * nu_o - bl.b).as_slice());
+            let lam = DVector::from_column_slice(lambda.as_slice());
+            let d = &bl.m * &sol.qdd[i] - &bl.q - bl.j.transpose() * lam;
+            (rc.max(c.amax()), rd.max(d.amax()))
+        })
 }
 
 /// [`solve`] by the dense route: the whole chain's M = L Lᵀ, the SVD of A L⁻ᵀ (its rank and
@@ -342,10 +433,9 @@ pub fn solve_dense(
     f_h: &Vec3,
     stab: Option<Baumgarte>,
 ) -> UkSolution {
-    let blocks: Vec<RobotBlock> = (0..cm.robots())
-        .map(|i| robot_block(cm, state, tau, stab, i))
-        .collect();
-    dense(&blocks, &object_block(cm, state, f_h), cm.model.ndof())
+    let mut scratch = SolveScratch::default();
+    let blocks = scratch.blocks(cm, state, tau, stab);
+    dense(blocks, &object_block(cm, state, f_h), cm.model.ndof())
 }
 
 fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> UkSolution {

@@ -34,10 +34,26 @@ pub fn rnea(model: &Model, x_wr: &Iso3, q: &[f64], qd: &[f64], qdd: &[f64]) -> D
 
 /// Same as [`rnea`] on an existing kinematic pass.
 pub fn rnea_from(model: &Model, k: &Kinematics) -> DVector<f64> {
+    let mut tau = DVector::zeros(model.ndof());
+    rnea_into(model, k, &mut vec![], &mut vec![], &mut tau);
+    tau
+}
+
+/// [`rnea_from`] into `tau` (n), with `force` and `moment` as room for each body's joint
+/// force and moment: allocation-free once they have held n (the analytic engine's, each tick).
+pub fn rnea_into(
+    model: &Model,
+    k: &Kinematics,
+    force: &mut Vec<Vec3>,
+    moment: &mut Vec<Vec3>,
+    tau: &mut DVector<f64>,
+) {
     let n = model.ndof();
     // Force and moment (about the body origin) each body's joint transmits, world frame.
-    let mut force = vec![Vec3::zeros(); n];
-    let mut moment = vec![Vec3::zeros(); n];
+    force.clear();
+    force.resize(n, Vec3::zeros());
+    moment.clear();
+    moment.resize(n, Vec3::zeros());
     for b in 0..n {
         let (c, i_w) = world_inertia(model, k, b);
         let w = top(&k.v[b]);
@@ -49,7 +65,11 @@ pub fn rnea_from(model: &Model, k: &Kinematics) -> DVector<f64> {
         force[b] = f;
         moment[b] = n_c + (c - k.x_wb[b].translation.vector).cross(&f);
     }
-    let mut tau = DVector::zeros(n);
+    assert_eq!(
+        tau.len(),
+        n,
+        "rnea_into: tau must have the model's n entries"
+    );
     // Children come after parents (depth-first order): sweep backwards.
     for b in (0..n).rev() {
         let s = &k.s[b];
@@ -64,7 +84,6 @@ pub fn rnea_from(model: &Model, k: &Kinematics) -> DVector<f64> {
             moment[p] += mb + (o - op).cross(&fb);
         }
     }
-    tau
 }
 
 /// Generalized gravity g(q) [N·m or N], n.
