@@ -125,7 +125,7 @@ impl RobotBlock {
 }
 
 /// One robot's room for its block: the kinematic pass, the composite inertias, RNEA's
-/// per-body force and moment and its result, and q̈ = 0.
+/// per-body force and moment and its result.
 #[derive(Clone, Debug)]
 struct RobotScratch {
     k: Kinematics,
@@ -133,7 +133,6 @@ struct RobotScratch {
     force: Vec<Vec3>,
     moment: Vec<Vec3>,
     bias: DVector<f64>,
-    zero: Vec<f64>,
 }
 
 impl RobotScratch {
@@ -144,7 +143,6 @@ impl RobotScratch {
             force: Vec::with_capacity(n),
             moment: Vec::with_capacity(n),
             bias: DVector::zeros(n),
-            zero: vec![0.0; n],
         }
     }
 }
@@ -192,7 +190,8 @@ fn robot_block_into(
     let qi = state.q[i].as_slice();
     let qdi = state.qd[i].as_slice();
     let k = &mut room.k;
-    k.update(&cm.model, &cm.placements[i], qi, qdi, Some(&room.zero));
+    // q̈ = 0 (`None`): the pass gives the bias J̇q̇ terms RNEA needs.
+    k.update(&cm.model, &cm.placements[i], qi, qdi, None);
     crba_into(&cm.model, k, &mut room.ic, &mut out.m);
     rnea_into(
         &cm.model,

@@ -267,8 +267,8 @@ impl World {
         self.truth.human_wrench = stack(&f, &Vec3::zeros());
     }
 
-    /// Joint frames (f1, f2) of every grasp at the current poses.
-    /// Per grasp, the joint's frame on the robot and on the object, in the world, into `out`.
+    /// Joint frames (f1, f2) of every grasp at the current poses (on the robot and on the
+    /// object, world), into `out`.
     fn grasp_frames_into(&self, out: &mut Vec<(Pose, Pose)>) {
         out.clear();
         out.extend(self.grasps.iter().map(|&h| {
@@ -280,6 +280,7 @@ impl World {
         }));
     }
 
+    /// [`World::grasp_frames_into`] into a new vector.
     fn grasp_frames(&self) -> Vec<(Pose, Pose)> {
         let mut frames = Vec::with_capacity(self.grasps.len());
         self.grasp_frames_into(&mut frames);

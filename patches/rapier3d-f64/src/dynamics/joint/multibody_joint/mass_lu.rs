@@ -30,11 +30,6 @@ impl Default for MassLu {
 }
 
 impl MassLu {
-    /// The dimension of the factored matrix.
-    pub fn dim(&self) -> usize {
-        self.lu.nrows()
-    }
-
     /// The factors packed as nalgebra's `LU` keeps them: `U` on and above the diagonal, `L`
     /// (without its unit diagonal) below.
     pub fn packed(&self) -> &DMatrix<Real> {

@@ -299,14 +299,7 @@ impl GenericJointConstraint {
         let j2 = DVectorView::from_slice(&jacobians[self.j_id2..], self.ndofs2);
         let vel2 = j2.dot(&solver_vel2);
 
-        let dvel = self.rhs + (vel2 - vel1);
-        let total_impulse = na::clamp(
-            self.impulse + self.inv_lhs * (dvel - self.cfm_gain * self.impulse),
-            self.impulse_bounds[0],
-            self.impulse_bounds[1],
-        );
-        let delta_impulse = total_impulse - self.impulse;
-        self.impulse = total_impulse;
+        let delta_impulse = self.update_impulse(vel1, vel2);
 
         let mut solver_vel1 = self.solver_vel1_mut(solver_vels, generic_solver_vels);
         let wj1 = DVectorView::from_slice(&jacobians[self.wj_id1()..], self.ndofs1);
@@ -315,6 +308,21 @@ impl GenericJointConstraint {
         let mut solver_vel2 = self.solver_vel2_mut(solver_vels, generic_solver_vels);
         let wj2 = DVectorView::from_slice(&jacobians[self.wj_id2()..], self.ndofs2);
         solver_vel2.axpy(-delta_impulse, &wj2, 1.0);
+    }
+
+    // PATCH (comanip, the one-axis solve on slices): the projected impulse update of both
+    // paths of `solve`, from the two sides' velocities along the axis; returns its change.
+    #[inline(always)]
+    fn update_impulse(&mut self, vel1: Real, vel2: Real) -> Real {
+        let dvel = self.rhs + (vel2 - vel1);
+        let total_impulse = na::clamp(
+            self.impulse + self.inv_lhs * (dvel - self.cfm_gain * self.impulse),
+            self.impulse_bounds[0],
+            self.impulse_bounds[1],
+        );
+        let delta_impulse = total_impulse - self.impulse;
+        self.impulse = total_impulse;
+        delta_impulse
     }
 
     // PATCH (comanip, the one-axis solve on slices): `solve` for one multibody link and one
@@ -346,14 +354,7 @@ impl GenericJointConstraint {
         let vel1 = dot_sized(j1, v1);
         let vel2 = dot_sized(j2, v2);
 
-        let dvel = self.rhs + (vel2 - vel1);
-        let total_impulse = na::clamp(
-            self.impulse + self.inv_lhs * (dvel - self.cfm_gain * self.impulse),
-            self.impulse_bounds[0],
-            self.impulse_bounds[1],
-        );
-        let delta_impulse = total_impulse - self.impulse;
-        self.impulse = total_impulse;
+        let delta_impulse = self.update_impulse(vel1, vel2);
 
         axpy_sized(v1, delta_impulse, wj1);
         axpy_sized(v2, -delta_impulse, wj2);
