@@ -19,9 +19,29 @@ pub fn skew(v: &Vec3) -> Mat3 {
     Mat3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
-/// Rotation log map: the rotation vector (axis · angle, rad) of `r`.
+/// Rotation log map: the rotation vector (axis · angle, rad, angle in [0, π]) of `r`,
+/// nalgebra's `scaled_axis` in one pass. With q = [w; v] taken with w ≥ 0 (q and −q are the
+/// same rotation), s = |v|: θ = 2 atan2(s, w) and the vector is v θ/s. Near the identity, where
+/// the controllers call it most (relative rotations of a tick or between robots seeing the same
+/// frame), θ/s = (2/w)·atan(x)/x with x = s/w comes from atan's series: for x² < 10⁻⁴ the
+/// first omitted term, x¹⁰/11, is below 10⁻²¹ of the result, and no square root or atan2 is
+/// needed.
 pub fn rotation_log(r: &Quat) -> Vec3 {
-    r.scaled_axis()
+    let q = r.quaternion();
+    let (w, v) = if q.w >= 0.0 {
+        (q.w, q.imag())
+    } else {
+        (-q.w, -q.imag())
+    };
+    let s2 = v.norm_squared();
+    let x2 = s2 / (w * w);
+    let theta_over_s = if x2 < 1e-4 {
+        (2.0 / w) * (1.0 - x2 * (1.0 / 3.0 - x2 * (1.0 / 5.0 - x2 * (1.0 / 7.0 - x2 / 9.0))))
+    } else {
+        let s = s2.sqrt();
+        2.0 * s.atan2(w) / s
+    };
+    v * theta_over_s
 }
 
 /// Orientation error `log(R_b R_aᵀ)` (world frame, rad): the rotation vector taking `a` to `b`.
@@ -130,75 +150,27 @@ pub fn nearest_rank(sorted: &[f64], q: f64) -> Option<f64> {
         .copied()
 }
 
-/// A matrix stored contiguously, column-major (nalgebra's owned matrices and vectors): its
-/// shape and its entries, for the loop products.
-pub trait Dense {
-    fn shape(&self) -> (usize, usize);
-    fn entries(&self) -> &[f64];
-}
-
-/// A [`Dense`] matrix that can be written.
-pub trait DenseMut: Dense {
-    fn entries_mut(&mut self) -> &mut [f64];
-}
-
-impl<R: nalgebra::Dim, C: nalgebra::Dim, S> Dense for nalgebra::Matrix<f64, R, C, S>
-where
-    S: nalgebra::RawStorage<f64, R, C> + nalgebra::IsContiguous,
-{
-    fn shape(&self) -> (usize, usize) {
-        nalgebra::Matrix::shape(self)
-    }
-    fn entries(&self) -> &[f64] {
-        self.as_slice()
-    }
-}
-
-impl<R: nalgebra::Dim, C: nalgebra::Dim, S> DenseMut for nalgebra::Matrix<f64, R, C, S>
-where
-    S: nalgebra::RawStorageMut<f64, R, C> + nalgebra::IsContiguous,
-{
-    fn entries_mut(&mut self) -> &mut [f64] {
-        self.as_mut_slice()
-    }
-}
-
-/// `out = a bᵀ` by plain loops over the column-major storage. nalgebra's product of dynamic
-/// matrices above 5 × 5 goes to matrixmultiply, which allocates a packing buffer on every
-/// call; the control loop's matrices are a few rows of 6 and 8, where this is as fast and
-/// allocates nothing. Each entry sums its terms in index order, as the textbook product.
-pub fn mul_tr_into(out: &mut impl DenseMut, a: &impl Dense, b: &impl Dense) {
-    let ((m, k), (n, kb)) = (a.shape(), b.shape());
-    assert!(
-        kb == k && out.shape() == (m, n),
-        "mul_tr_into: {:?} = {:?} {:?}ᵀ",
-        out.shape(),
-        a.shape(),
-        b.shape()
-    );
-    let b = b.entries();
-    product_into(out.entries_mut(), a.entries(), (m, k, n), |kk, j| {
-        b[kk * n + j]
-    });
-}
-
-/// The loops of [`mul_tr_into`]: `out` (m × n) = `a` (m × k) times the
-/// k × n matrix whose entry (kk, j) is `b(kk, j)`, all column-major.
-fn product_into(
-    out: &mut [f64],
-    a: &[f64],
-    (m, k, n): (usize, usize, usize),
-    b: impl Fn(usize, usize) -> f64,
-) {
-    for (j, col) in out.chunks_exact_mut(m.max(1)).enumerate().take(n) {
-        col.fill(0.0);
-        for (kk, a_col) in a.chunks_exact(m.max(1)).enumerate().take(k) {
-            let b_kj = b(kk, j);
-            for (o, a_ik) in col.iter_mut().zip(a_col) {
-                *o += a_ik * b_kj;
+/// J Jᵀ (6 × 6) of a 6-row matrix J (a task Jacobian, 6 × n) by plain loops over its
+/// column-major storage: the lower triangle summed column by column of J, in index order as
+/// the textbook product, then mirrored (the product is symmetric: 21 entries, not 36).
+/// nalgebra's product of dynamic matrices above 5 × 5 goes to matrixmultiply, which allocates
+/// a packing buffer on every call.
+pub fn gram_6(j: &nalgebra::DMatrix<f64>) -> Mat6 {
+    assert_eq!(j.nrows(), 6, "gram_6: J has {} rows, not 6", j.nrows());
+    let mut g = Mat6::zeros();
+    for col in j.as_slice().chunks_exact(6) {
+        for c in 0..6 {
+            for r in c..6 {
+                g[(r, c)] += col[r] * col[c];
             }
         }
     }
+    for c in 0..6 {
+        for r in c + 1..6 {
+            g[(c, r)] = g[(r, c)];
+        }
+    }
+    g
 }
 
 /// A rigid body's spatial inertia about a point O as (m, h = m c, I_O) — ten numbers instead
@@ -261,6 +233,48 @@ pub fn force_cross_times(v: &Vec6, f: &Vec6) -> Vec6 {
 mod tests {
     use super::*;
 
+    /// The one-pass log map is nalgebra's `scaled_axis`, for angles from 10⁻¹² rad to π,
+    /// both signs of w, on both sides of the series' threshold, and inverts `from_scaled_axis`.
+    #[test]
+    fn the_rotation_log_is_nalgebras_scaled_axis() {
+        let axes = [
+            Vec3::new(0.3, -1.2, 0.7),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(-0.2, 0.1, -2.0),
+        ];
+        let mut worst: f64 = 0.0;
+        for axis in axes {
+            let axis = axis.normalize();
+            for e in 0..=120 {
+                // 10⁻¹² … 1 rad, then up to π.
+                let angle = if e <= 100 {
+                    10f64.powf(-12.0 + 0.12 * e as f64)
+                } else {
+                    1.0 + (std::f64::consts::PI - 1.0) * (e - 100) as f64 / 20.0
+                };
+                let r = Quat::from_scaled_axis(axis * angle);
+                for q in [r, Quat::new_unchecked(-r.into_inner())] {
+                    let (ours, theirs) = (rotation_log(&q), q.scaled_axis());
+                    let e = (ours - theirs).norm() / angle;
+                    // At π the axis sign is a choice: the two agree up to it.
+                    let e = if angle > std::f64::consts::PI - 1e-9 {
+                        e.min((ours + theirs).norm() / angle)
+                    } else {
+                        e
+                    };
+                    worst = worst.max(e);
+                    let back = (Quat::from_scaled_axis(ours).rotation_to(&q)).angle();
+                    assert!(
+                        back < 1e-14,
+                        "exp(log q) ≠ q by {back:.1e} at {angle:.3e} rad"
+                    );
+                }
+            }
+        }
+        println!("log map against nalgebra's: worst relative difference {worst:.1e} (limit 1e-14)");
+        assert!(worst < 1e-14);
+    }
+
     #[test]
     fn force_cross_is_dual_of_motion_cross() {
         // (a × m) · f = −m · (a ×* f) for any motion a, m and force f.
@@ -287,13 +301,10 @@ mod tests {
     }
 
     #[test]
-    fn the_loop_products_are_nalgebras() {
-        let a = nalgebra::DMatrix::from_fn(6, 8, |i, j| (i as f64 + 1.0) * 0.3 - j as f64 * 0.7);
-        let c = nalgebra::DMatrix::from_fn(7, 8, |i, j| (i + 2 * j) as f64 * 0.05);
-        let mut act = nalgebra::DMatrix::zeros(6, 7);
-        mul_tr_into(&mut act, &a, &c);
-        let e = (act - &a * c.transpose()).amax();
-        println!("a cᵀ: {e:.1e} (limit 1e-12)");
+    fn the_gram_loops_are_nalgebras_product() {
+        let j = nalgebra::DMatrix::from_fn(6, 8, |i, k| (i as f64 + 1.0) * 0.3 - k as f64 * 0.7);
+        let e = (gram_6(&j) - &j * j.transpose()).amax();
+        println!("J Jᵀ: {e:.1e} (limit 1e-12)");
         assert!(e < 1e-12);
     }
 

@@ -30,7 +30,7 @@ use rand::Rng;
 use super::agent::{Belief, LawTerms, LocalSensors};
 use super::trajectory_observer::Chi;
 use super::wrench_observer::WrenchEstimates;
-use crate::math::{Mat6, Vec6, mul_tr_into, orientation_error, stack};
+use crate::math::{Mat6, Quat, Vec3, Vec6, gram_6, orientation_error, stack};
 use crate::model::kinematics::{FrameState, Kinematics};
 use crate::model::regressor::{
     PARAMS_PER_BODY, ReferencePass, parameters, regressor_products_into,
@@ -98,23 +98,11 @@ crate::choice! {
     }
 }
 
-/// x_a − x_b for poses as `[p; rotation vector]`: position difference and log map.
-pub fn pose_difference(a: &Vec6, b: &Vec6) -> Vec6 {
-    pose_difference_to(a, b, &rotation_of(b))
-}
-
-/// The orientation of a pose vector `[p; rotation vector]`.
-fn rotation_of(x: &Vec6) -> crate::math::Quat {
-    crate::math::Quat::from_scaled_axis(x.fixed_rows::<3>(3).into_owned())
-}
-
-/// [`pose_difference`] with `b`'s orientation already made (`rotation_of(b)`): a robot
-/// compares several poses with its own.
-fn pose_difference_to(a: &Vec6, b: &Vec6, qb: &crate::math::Quat) -> Vec6 {
-    stack(
-        &(a.fixed_rows::<3>(0) - b.fixed_rows::<3>(0)),
-        &orientation_error(&rotation_of(a), qb),
-    )
+/// x_a − x_i for a pose `a` as `[p; rotation vector]` and the robot's own pose
+/// (position, orientation): position difference and log map.
+fn pose_difference_to(a: &Vec6, p_i: &Vec3, q_i: &Quat) -> Vec6 {
+    let q_a = Quat::from_scaled_axis(a.fixed_rows::<3>(3).into_owned());
+    stack(&(a.fixed_rows::<3>(0) - p_i), &orientation_error(&q_a, q_i))
 }
 
 /// The diagonal of K_π⁻¹ for (47): `k` times the square of each parameter's natural scale
@@ -290,11 +278,29 @@ impl Projection {
     }
 }
 
-/// A neighbour's pose `[p; rotation vector]` and twist.
+/// A neighbour's pose and twist as its last message gave them, and that message's age.
 #[derive(Clone, Copy, Debug)]
 pub struct NeighbourState {
-    pub x: Vec6,
+    /// Σ_h through neighbour j's chain when it sent: position [m] and orientation, world.
+    pub position: Vec3,
+    pub rotation: Quat,
+    /// Its twist `[v; ω]` [m/s, rad/s], world.
     pub xd: Vec6,
+    /// How long ago it was sent [s].
+    pub age_s: f64,
+}
+
+impl NeighbourState {
+    /// x_j − x_i now, for the robot's own pose (p_i, q_i): the message's pose carried forward
+    /// by its age with ẋ_j to first order. The rotation part is log(q_j q_iᵀ) + ω_j·age, the
+    /// first-order change of the relative rotation, which is small (both robots see the same
+    /// frame Σ_h), so no exponential of the aged pose is needed.
+    fn difference_to(&self, p_i: &Vec3, q_i: &Quat) -> Vec6 {
+        stack(
+            &(self.position + self.xd.fixed_rows::<3>(0) * self.age_s - p_i),
+            &(orientation_error(&self.rotation, q_i) + self.xd.fixed_rows::<3>(3) * self.age_s),
+        )
+    }
 }
 
 /// The adaptive law's per-tick quantities, allocated once (n = the robot's DOF).
@@ -506,18 +512,17 @@ impl AdaptiveLaw {
         est: &WrenchEstimates,
         h_int_desired: &Vec6,
     ) -> (Vec6, Vec6) {
-        let x_i = crate::math::pose_vector(&frame.pose);
+        let (p_i, q_i) = (frame.pose.translation.vector, frame.pose.rotation);
         let xd_i = frame.twist;
-        let q_i = rotation_of(&x_i);
         let sync: Vec6 = neighbours
             .iter()
-            .map(|nb| pose_difference_to(&nb.x, &x_i, &q_i))
+            .map(|nb| nb.difference_to(&p_i, &q_i))
             .sum();
         let sync_d: Vec6 = neighbours.iter().map(|nb| nb.xd - xd_i).sum();
         self.sync_integral += dt * sync;
         let e_int = h_int_desired - est.internal;
         self.du_f += dt * self.k_f * e_int;
-        let e_x = pose_difference_to(&chi[0], &x_i, &q_i) + self.k_c * self.sync_integral;
+        let e_x = pose_difference_to(&chi[0], &p_i, &q_i) + self.k_c * self.sync_integral;
         // Δ̂u_f is an integral of a force: in the velocity reference ρ it enters through the
         // admittance `k_fv` [m/(N·s)] (the paper adds it with unit weight, which in SI turns a
         // 10 N·s integral into 5 m/s and destabilises the chain: measured).
@@ -543,9 +548,7 @@ impl AdaptiveLaw {
         let dt = belief.dt_s;
         let ws = &mut self.ws;
         let j = &frame.jacobian;
-        let mut jjt = Mat6::zeros();
-        mul_tr_into(&mut jjt, j, j);
-        jjt += Mat6::identity() * 1e-4;
+        let jjt = gram_6(j) + Mat6::identity() * 1e-4;
         let Some(a) = jjt.cholesky() else {
             return false;
         };

@@ -227,13 +227,12 @@ impl RobotAgent {
                     log.record(m.chi_valid_tick, c);
                 }
             }
-            // x_j is valid at the tick it was sent: carry it forward by its age with ẋ_j
-            // (first order; the rotation-vector part is exact for the small rotations of a
-            // tick or two).
-            let age = s.tick.saturating_sub(m.sent_tick) as f64 * self.belief.dt_s;
+            // x_j is valid at the tick it was sent: the law carries it forward by its age.
             self.heard_state[k] = Some(NeighbourState {
-                x: crate::math::pose_vector(&m.pose) + m.twist * age,
+                position: m.pose.translation.vector,
+                rotation: m.pose.rotation,
                 xd: m.twist,
+                age_s: s.tick.saturating_sub(m.sent_tick) as f64 * self.belief.dt_s,
             });
         }
     }

@@ -8,7 +8,7 @@
 use nalgebra::DMatrix;
 
 use super::{JointKind, Model};
-use crate::math::{Iso3, Vec3, Vec6, bottom, motion_cross_times, stack, top};
+use crate::math::{Iso3, Quat, Vec3, Vec6, bottom, motion_cross_times, stack, top};
 
 /// Kinematic state of one robot at (q, q̇, q̈): Pinocchio's `Data` for the kinematic pass.
 #[derive(Clone, Debug)]
@@ -21,6 +21,8 @@ pub struct Kinematics {
     pub s: Vec<Vec6>,
     /// Plücker velocity of every body, world `[rad/s; m/s]`, n.
     pub v: Vec<Vec6>,
+    /// Ṡ_i = v_i × S_i, each joint's motion subspace's rate, world, n.
+    pub s_dot: Vec<Vec6>,
     /// Plücker (spatial) acceleration of every body, world, without gravity, n.
     pub a: Vec<Vec6>,
 }
@@ -36,14 +38,19 @@ pub fn body_poses(model: &Model, x_wr: &Iso3, q: &[f64]) -> Vec<Iso3> {
 fn body_poses_into(model: &Model, x_wr: &Iso3, q: &[f64], x: &mut Vec<Iso3>) {
     x.clear();
     for (i, j) in model.joints.iter().enumerate() {
-        let parent = j.parent.map_or(*x_wr, |p| x[p]);
-        let motion = match j.kind {
-            JointKind::Revolute => Iso3::rotation(j.axis * q[i]),
-            JointKind::Prismatic => {
-                Iso3::translation(j.axis.x * q[i], j.axis.y * q[i], j.axis.z * q[i])
+        let joint_frame = j.parent.map_or(*x_wr, |p| x[p]) * j.x_pj;
+        // The joint's motion composed without a general isometry product: a revolute one only
+        // turns the frame (the unit quaternion [cos(q/2); sin(q/2) axis], the axis being
+        // unit), a prismatic one only moves its origin.
+        let (t, r) = (joint_frame.translation.vector, joint_frame.rotation);
+        x.push(match j.kind {
+            JointKind::Revolute => {
+                let (sin, cos) = (0.5 * q[i]).sin_cos();
+                let turn = nalgebra::Quaternion::from_parts(cos, j.axis * sin);
+                Iso3::from_parts(t.into(), r * Quat::new_unchecked(turn))
             }
-        };
-        x.push(parent * j.x_pj * motion);
+            JointKind::Prismatic => Iso3::from_parts((t + r * (j.axis * q[i])).into(), r),
+        });
     }
 }
 
@@ -72,6 +79,7 @@ impl Kinematics {
             x_wb: Vec::with_capacity(n),
             s: Vec::with_capacity(n),
             v: Vec::with_capacity(n),
+            s_dot: Vec::with_capacity(n),
             a: Vec::with_capacity(n),
         }
     }
@@ -93,6 +101,7 @@ impl Kinematics {
         s.extend((0..model.ndof()).map(|i| subspace(model, i, &x_wb[i])));
         v.clear();
         a.clear();
+        self.s_dot.clear();
         for (i, j) in model.joints.iter().enumerate() {
             let (vp, ap) = j
                 .parent
@@ -100,9 +109,11 @@ impl Kinematics {
             let vi = vp + s[i] * qd[i];
             let qdd_i = qdd.map_or(0.0, |qdd| qdd[i]);
             // Ṡ_i = v_i × S_i in world Plücker coordinates.
-            let ai = ap + s[i] * qdd_i + motion_cross_times(&vi, &s[i]) * qd[i];
+            let s_dot = motion_cross_times(&vi, &s[i]);
+            let ai = ap + s[i] * qdd_i + s_dot * qd[i];
             v.push(vi);
             a.push(ai);
+            self.s_dot.push(s_dot);
         }
     }
 

@@ -133,7 +133,7 @@ impl ReferencePass {
         for (i, j) in model.joints.iter().enumerate() {
             let (vp, ap) = j.parent.map_or((Vec6::zeros(), a0), |p| (v_r[p], a_r[p]));
             v_r.push(vp + k.s[i] * qd_r[i]);
-            a_r.push(ap + k.s[i] * qdd_r[i] + motion_cross_times(&k.v[i], &k.s[i]) * qd_r[i]);
+            a_r.push(ap + k.s[i] * qdd_r[i] + k.s_dot[i] * qd_r[i]);
         }
         // The spatial cross products commute with Plücker transforms, so the body-frame
         // evaluation equals the world one with I_w = Xᵀ I X, at a tenth of the cost per
