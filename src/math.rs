@@ -151,14 +151,19 @@ pub fn nearest_rank(sorted: &[f64], q: f64) -> Option<f64> {
 }
 
 /// J Jᵀ (6 × 6) of a 6-row matrix J (a task Jacobian, 6 × n) by plain loops over its
-/// column-major storage: the lower triangle summed column by column of J, in index order as
+/// column-major storage `j` (6 n entries): the lower triangle summed column by column of J, in index order as
 /// the textbook product, then mirrored (the product is symmetric: 21 entries, not 36).
 /// nalgebra's product of dynamic matrices above 5 × 5 goes to matrixmultiply, which allocates
 /// a packing buffer on every call.
-pub fn gram_6(j: &nalgebra::DMatrix<f64>) -> Mat6 {
-    assert_eq!(j.nrows(), 6, "gram_6: J has {} rows, not 6", j.nrows());
+pub fn gram_6(j: &[f64]) -> Mat6 {
+    assert_eq!(
+        j.len() % 6,
+        0,
+        "gram_6: {} entries are not columns of 6",
+        j.len()
+    );
     let mut g = Mat6::zeros();
-    for col in j.as_slice().chunks_exact(6) {
+    for col in j.chunks_exact(6) {
         for c in 0..6 {
             for r in c..6 {
                 g[(r, c)] += col[r] * col[c];
@@ -303,7 +308,7 @@ mod tests {
     #[test]
     fn the_gram_loops_are_nalgebras_product() {
         let j = nalgebra::DMatrix::from_fn(6, 8, |i, k| (i as f64 + 1.0) * 0.3 - k as f64 * 0.7);
-        let e = (gram_6(&j) - &j * j.transpose()).amax();
+        let e = (gram_6(j.as_slice()) - &j * j.transpose()).amax();
         println!("J Jᵀ: {e:.1e} (limit 1e-12)");
         assert!(e < 1e-12);
     }

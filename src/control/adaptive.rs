@@ -231,12 +231,12 @@ impl Projection {
             return false;
         };
         let l = chol.l_dirty();
-        let mut b_jt = SMatrix::<f64, 8, 6>::from_fn(|r, c| j[(c, r)]);
+        let mut b_jt = SMatrix::<f64, 6, 8>::from_column_slice(j.as_slice()).transpose();
         let mut b_tau = SVector::<f64, 8>::from_column_slice(tau0.as_slice());
         // The factor's diagonal is positive (Cholesky succeeded): the solves cannot fail.
         l.solve_lower_triangular_mut(&mut b_jt);
         l.solve_lower_triangular_mut(&mut b_tau);
-        let gram: Mat6 = b_jt.tr_mul(&b_jt);
+        let gram = gram_6(b_jt.transpose().as_slice());
         let bt_b: Vec6 = b_jt.tr_mul(&b_tau);
         let Some(w) = gram.cholesky().map(|c| c.solve(&bt_b)) else {
             return false;
@@ -548,7 +548,7 @@ impl AdaptiveLaw {
         let dt = belief.dt_s;
         let ws = &mut self.ws;
         let j = &frame.jacobian;
-        let jjt = gram_6(j) + Mat6::identity() * 1e-4;
+        let jjt = gram_6(j.as_slice()) + Mat6::identity() * 1e-4;
         let Some(a) = jjt.cholesky() else {
             return false;
         };
