@@ -144,30 +144,35 @@ pub fn reference_coefficients(
     }
 }
 
-/// Solves AᵀV + V S + G = 0 for V (2 × 3) by its Kronecker form.
-fn axis_sylvester(
-    acl: &Matrix2<f64>,
-    s: &Matrix3<f64>,
-    g: &Matrix2x3<f64>,
-) -> Option<Matrix2x3<f64>> {
-    let mut big = nalgebra::Matrix6::<f64>::zeros();
-    let at = acl.transpose();
-    // vec(AᵀV) = (I₃ ⊗ Aᵀ)vec V; vec(VS) = (Sᵀ ⊗ I₂)vec V (column-major vec).
-    for c in 0..3 {
-        for i in 0..2 {
-            for k in 0..2 {
-                big[(2 * c + i, 2 * c + k)] += at[(i, k)];
-            }
-        }
-        for c2 in 0..3 {
-            for i in 0..2 {
-                big[(2 * c + i, 2 * c2 + i)] += s[(c2, c)];
-            }
-        }
+/// Solves AᵀV + V S + G = 0 for V (2 × 3), S the exosystem's [`Exosystem::s_w`] of rate ω,
+/// in closed form. S's first column is zero and its other two are (0, 0, ω) and (0, −ω, 0),
+/// so with B = Aᵀ the columns decouple into B v₀ = −g₀ and the pair B v₁ + ω v₂ = −g₁,
+/// B v₂ − ω v₁ = −g₂, which is one complex 2 × 2 system (B − iω I)(v₁ + i v₂) = −(g₁ + i g₂).
+/// Both by Cramer's rule: a few dozen flops where the Kronecker form's 6 × 6 LU took ~1,200
+/// instructions, six times per tick in the leader (the test keeps that form as the reference).
+/// `None` if a system is singular.
+fn axis_sylvester(acl: &Matrix2<f64>, omega: f64, g: &Matrix2x3<f64>) -> Option<Matrix2x3<f64>> {
+    use nalgebra::Complex;
+    let b = acl.transpose();
+    let det = b[(0, 0)] * b[(1, 1)] - b[(0, 1)] * b[(1, 0)];
+    if det == 0.0 || !det.is_finite() {
+        return None;
     }
-    let rhs = nalgebra::Vector6::from_column_slice((-g).as_slice());
-    let v = big.lu().solve(&rhs)?;
-    Some(Matrix2x3::from_column_slice(v.as_slice()))
+    let (g0, g1, g2) = (g.column(0), g.column(1), g.column(2));
+    let v0 = Vector2::new(
+        -(b[(1, 1)] * g0[0] - b[(0, 1)] * g0[1]) / det,
+        -(-b[(1, 0)] * g0[0] + b[(0, 0)] * g0[1]) / det,
+    );
+    let shift = Complex::new(0.0, omega);
+    let (p, q) = (b[(0, 0)] - shift, b[(1, 1)] - shift);
+    let det_c = p * q - Complex::from(b[(0, 1)] * b[(1, 0)]);
+    if det_c.norm_sqr() == 0.0 || !det_c.norm_sqr().is_finite() {
+        return None;
+    }
+    let r = [Complex::new(g1[0], g2[0]), Complex::new(g1[1], g2[1])];
+    let z0 = -(q * r[0] - r[1] * b[(0, 1)]) / det_c;
+    let z1 = -(p * r[1] - r[0] * b[(1, 0)]) / det_c;
+    Some(Matrix2x3::new(v0[0], z0.re, z0.im, v0[1], z1.re, z1.im))
 }
 
 crate::choice! {
@@ -278,7 +283,7 @@ impl Lqt {
             g[(0, 0)] += t2[0];
             g[(1, 0)] += t2[1];
             let v = match mode {
-                Feedforward::Exosystem => axis_sylvester(&acl, &exo.s_w(), &g)
+                Feedforward::Exosystem => axis_sylvester(&acl, exo.omega, &g)
                     .ok_or_else(|| format!("coordinate {j}: Sylvester equation singular"))?,
                 Feedforward::QuasiStatic => Matrix2x3::zeros(),
             };
@@ -383,6 +388,52 @@ mod tests {
             println!("axis CARE: residual {res:.2e}, vs general solver {diff:.2e}");
             assert!(res < 1e-12 && diff < 1e-9);
         }
+    }
+
+    /// The closed-form Sylvester solve against the Kronecker form's 6 × 6 LU, and its residual
+    /// AᵀV + V S + G, for closed loops like the LQT's and others, ω from 0 to 10 rad/s.
+    #[test]
+    fn the_closed_form_sylvester_is_the_kronecker_solve() {
+        let kronecker = |acl: &Matrix2<f64>, s: &Matrix3<f64>, g: &Matrix2x3<f64>| {
+            let mut big = nalgebra::Matrix6::<f64>::zeros();
+            let at = acl.transpose();
+            // vec(AᵀV) = (I₃ ⊗ Aᵀ)vec V; vec(VS) = (Sᵀ ⊗ I₂)vec V (column-major vec).
+            for c in 0..3 {
+                for i in 0..2 {
+                    for k in 0..2 {
+                        big[(2 * c + i, 2 * c + k)] += at[(i, k)];
+                    }
+                }
+                for c2 in 0..3 {
+                    for i in 0..2 {
+                        big[(2 * c + i, 2 * c2 + i)] += s[(c2, c)];
+                    }
+                }
+            }
+            let rhs = nalgebra::Vector6::from_column_slice((-g).as_slice());
+            Matrix2x3::from_column_slice(big.lu().solve(&rhs).unwrap().as_slice())
+        };
+        let (mut worst_diff, mut worst_res): (f64, f64) = (0.0, 0.0);
+        for (acl, omega) in [
+            (Matrix2::new(0.0, 1.0, -50.0, -14.1), 0.5),
+            (Matrix2::new(0.0, 1.0, -3.2, -2.5), 0.0),
+            (Matrix2::new(0.3, -1.2, 0.7, -2.0), 10.0),
+            (Matrix2::new(-1.0, 0.2, 0.1, -1e-3), 2.0),
+        ] {
+            let g = Matrix2x3::new(1.0, -2.0, 0.5, 3.0, 0.25, -4.0) * 10.0;
+            let exo = Exosystem { omega };
+            let v = axis_sylvester(&acl, omega, &g).unwrap();
+            let reference = kronecker(&acl, &exo.s_w(), &g);
+            worst_diff = worst_diff.max((v - reference).amax() / reference.amax());
+            let res = acl.transpose() * v + v * exo.s_w() + g;
+            worst_res = worst_res.max(res.amax() / g.amax());
+        }
+        println!(
+            "Sylvester closed form vs Kronecker LU {worst_diff:.1e}, residual {worst_res:.1e} \
+             (limits 1e-12)"
+        );
+        assert!(worst_diff < 1e-12 && worst_res < 1e-12);
+        assert!(axis_sylvester(&Matrix2::zeros(), 1.0, &Matrix2x3::zeros()).is_none());
     }
 
     #[test]
