@@ -79,8 +79,23 @@ impl BodyFrame {
 
     /// A world motion `[ω; v_O]` in body coordinates: `[Rᵀω; Rᵀ(v_O − p × ω)]`.
     fn motion_to_body(&self, m: &Vec6) -> Vec6 {
-        let (w, v) = (top(m), bottom(m));
-        stack(&self.r.tr_mul(&w), &self.r.tr_mul(&(v - self.p.cross(&w))))
+        // Written out, in nalgebra's order of operations (the same numbers as
+        // `stack(&Rᵀω, &Rᵀ(v − p × ω))`), so that the six components stay in registers.
+        let (r, p) = (&self.r, &self.p);
+        let (w0, w1, w2) = (m[0], m[1], m[2]);
+        let v0 = m[3] - (p.y * w2 - p.z * w1);
+        let v1 = m[4] - (p.z * w0 - p.x * w2);
+        let v2 = m[5] - (p.x * w1 - p.y * w0);
+        let rt =
+            |c: usize, x0: f64, x1: f64, x2: f64| r[(0, c)] * x0 + r[(1, c)] * x1 + r[(2, c)] * x2;
+        Vec6::new(
+            rt(0, w0, w1, w2),
+            rt(1, w0, w1, w2),
+            rt(2, w0, w1, w2),
+            rt(0, v0, v1, v2),
+            rt(1, v0, v1, v2),
+            rt(2, v0, v1, v2),
+        )
     }
 
     /// A body force `[n; f]` in world coordinates about the origin: `[R n + p × R f; R f]`
@@ -323,29 +338,53 @@ pub fn regressor_products_into(
     yt_w: &mut DVector<f64>,
 ) {
     let n = model.ndof();
-    pass.run(model, k, qd_r, qdd_r);
-    // Y π: the modified RNEA with π's inertias, plus the friction columns.
-    pass.joint_torques(model, k, pi, y_pi);
-    for b in 0..n {
-        y_pi[b] += pi[PARAMS_PER_BODY * n + b] * qd_r[b];
-    }
-    // Yᵀ w: W_b outwards from the root, then each body's ten coefficients in its own frame:
-    // f_b(e_p) = Xᵀ[I_p a + ½(V ×* I_p V_r + V_r ×* I_p V)], so with ω = X W_b,
-    // f_b(e_p)·W_b = ωᵀI_p a + ½ (V ×*ᵀω)ᵀ I_p V_r + ½ (V_r ×*ᵀω)ᵀ I_p V.
-    let big_w = &mut pass.big_w;
+    // One pass outwards does every body: its reference motion and W_b (world), their body
+    // coordinates, its force for π̂_b and its ten coefficients of Yᵀw; then the forces go
+    // inwards to the joints. The same arithmetic as [`ReferencePass::run`] and
+    // [`ReferencePass::force`], without keeping the body terms between loops.
+    let a0 = stack(&Vec3::zeros(), &(-model.gravity));
+    let (v_r, a_r, big_w, f) = (&mut pass.v_r, &mut pass.a_r, &mut pass.big_w, &mut pass.f);
+    v_r.clear();
+    a_r.clear();
     big_w.clear();
+    f.clear();
     for (b, joint) in model.joints.iter().enumerate() {
-        let parent = joint.parent.map_or(Vec6::zeros(), |p| big_w[p]);
-        big_w.push(parent + k.s[b] * w[b]);
-        let t = &pass.body[b];
-        let omega = t.frame.motion_to_body(&big_w[b]);
+        let (vp, ap, wp) = joint
+            .parent
+            .map_or((Vec6::zeros(), a0, Vec6::zeros()), |p| {
+                (v_r[p], a_r[p], big_w[p])
+            });
+        let s = &k.s[b];
+        v_r.push(vp + s * qd_r[b]);
+        a_r.push(ap + s * qdd_r[b] + k.s_dot[b] * qd_r[b]);
+        big_w.push(wp + s * w[b]);
+        let frame = BodyFrame::of(&k.x_wb[b]);
+        let (v, vr) = (frame.motion_to_body(&k.v[b]), frame.motion_to_body(&v_r[b]));
+        let a = frame.motion_to_body(&a_r[b]) - 0.5 * motion_cross_times(&v, &vr);
+        // Y π̂: f_b = I a + ½[V ×* (I V_r) + V_r ×* (I V)] for π̂_b, in world coordinates.
+        let i_b = body_inertia(&pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)]);
+        let f_b = i_b.times(&a)
+            + 0.5
+                * (force_cross_times(&v, &i_b.times(&vr)) + force_cross_times(&vr, &i_b.times(&v)));
+        f.push(frame.force_to_world(&f_b));
+        // Yᵀ w: f_b(e_p) = Xᵀ[I_p a + ½(V ×* I_p V_r + V_r ×* I_p V)], so with ω = X W_b,
+        // f_b(e_p)·W_b = ωᵀI_p a + ½ (V ×*ᵀω)ᵀ I_p V_r + ½ (V_r ×*ᵀω)ᵀ I_p V.
+        let omega = frame.motion_to_body(&big_w[b]);
         // (V ×*)ᵀ ω = −V × ω, since V ×* = −(V ×)ᵀ.
-        let c1 = bilinear_coefficients(&omega, &t.a);
-        let c2 = bilinear_coefficients(&-motion_cross_times(&t.v, &omega), &t.v_r);
-        let c3 = bilinear_coefficients(&-motion_cross_times(&t.v_r, &omega), &t.v);
+        let c1 = bilinear_coefficients(&omega, &a);
+        let c2 = bilinear_coefficients(&-motion_cross_times(&v, &omega), &vr);
+        let c3 = bilinear_coefficients(&-motion_cross_times(&vr, &omega), &v);
         for p in 0..PARAMS_PER_BODY {
             yt_w[PARAMS_PER_BODY * b + p] = c1[p] + 0.5 * (c2[p] + c3[p]);
         }
         yt_w[PARAMS_PER_BODY * n + b] = qd_r[b] * w[b];
+    }
+    // Y π̂: the forces summed towards the root, projected on the joint axes, plus friction.
+    for b in (0..n).rev() {
+        y_pi[b] = k.s[b].dot(&f[b]) + pi[PARAMS_PER_BODY * n + b] * qd_r[b];
+        if let Some(p) = model.joints[b].parent {
+            let fb = f[b];
+            f[p] += fb;
+        }
     }
 }
