@@ -233,7 +233,8 @@ fn analytic_engine_runs_the_scene_like_rapier() {
 /// torques and human forces (with and without Baumgarte's terms), for N = 3, 6 and 12, to
 /// 1e-9. (The dense route once left residuals of 5e-6 at N = 12 and 1e-4 at one N = 3 state:
 /// nalgebra's SVD occasionally returns factors that miss the matrix, dimforge/nalgebra#1172;
-/// `accurate_svd` checks the reconstruction and then uses the SVD of the transpose.) At a
+/// `accurate_svd` checks the reconstruction and then tries the SVD of the transpose and of
+/// the matrix with its rows or its columns reversed.) At a
 /// singular configuration the structured solve falls back to the dense route, which reports
 /// the rank deficit.
 #[test]

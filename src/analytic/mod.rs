@@ -370,28 +370,77 @@ fn max_separation(blocks: &[RobotBlock]) -> (f64, f64) {
 
 /// The SVD of `b`, checked: nalgebra's occasionally returns factors that do not reconstruct
 /// the matrix (dimforge/nalgebra#1172; met here at 1 of 20 random states of the paper's team,
-/// ‖UΣVᵀ − B‖ = 2.2e-3 against 1e-12 for Bᵀ's). When UΣVᵀ misses B by more than 1e-10 of its
-/// largest entry, the SVD of Bᵀ is used instead (B = V'ΣU'ᵀ), whichever reconstructs better.
-fn accurate_svd(b: &DMatrix<f64>) -> nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn> {
-    let miss = |s: &nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>| match (&s.u, &s.v_t) {
+/// ‖UΣVᵀ − B‖ = 2.2e-3 against 1e-12 for Bᵀ's; and, after a change of rounding in the bodies'
+/// inertias, at an N = 12 state for both B and Bᵀ, 1.4e-6 and 2.3e-6, where B with its rows
+/// reversed reconstructs to rounding). When
+/// UΣVᵀ misses B by more than 1e-10 of its largest entry, the SVD of the same matrix with its
+/// rows or columns in another order is tried, each a different path through nalgebra's
+/// iteration (the permutation is undone in the factors, exactly): Bᵀ (B = V'ΣU'ᵀ), then B with
+/// its rows reversed (B = (P U')ΣVᵀ), then with its columns reversed (B = UΣ(V'ᵀ P)); the first
+/// that reconstructs B within the bound, else the one that misses least.
+fn accurate_svd(b: &DMatrix<f64>) -> Svd {
+    let bound = 1e-10 * b.amax().max(1.0);
+    let mut best: Option<(f64, Svd)> = None;
+    for k in 0..SVD_ORDERS {
+        let s = svd_in_order(b, k);
+        let e = reconstruction_miss(b, &s);
+        if e <= bound {
+            return s;
+        }
+        if best.as_ref().is_none_or(|(m, _)| e < *m) {
+            best = Some((e, s));
+        }
+    }
+    best.map(|(_, s)| s).expect("at least one order")
+}
+
+type Svd = nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>;
+
+/// The orders [`svd_in_order`] tries: as given, transposed, rows reversed, columns reversed.
+const SVD_ORDERS: usize = 4;
+
+/// max |UΣVᵀ − B| (∞ without factors).
+fn reconstruction_miss(b: &DMatrix<f64>, s: &Svd) -> f64 {
+    match (&s.u, &s.v_t) {
         (Some(u), Some(v_t)) => (u * DMatrix::from_diagonal(&s.singular_values) * v_t - b).amax(),
         _ => f64::INFINITY,
-    };
-    let direct = b.clone().svd(true, true);
-    let e_direct = miss(&direct);
-    if e_direct <= 1e-10 * b.amax().max(1.0) {
-        return direct;
     }
-    let t = b.transpose().svd(true, true);
-    let transposed = nalgebra::SVD {
-        u: t.v_t.as_ref().map(|v_t| v_t.transpose()),
-        v_t: t.u.as_ref().map(|u| u.transpose()),
-        singular_values: t.singular_values.clone(),
-    };
-    if miss(&transposed) < e_direct {
-        transposed
-    } else {
-        direct
+}
+
+/// The SVD of `b` computed on `b` in order `k` of [`SVD_ORDERS`], its factors put back in
+/// `b`'s order (a transpose swaps U and V; a reversal P, P = Pᵀ, moves to U's rows or Vᵀ's
+/// columns): exact, so each is an SVD of `b` itself.
+fn svd_in_order(b: &DMatrix<f64>, k: usize) -> Svd {
+    let reverse_rows =
+        |m: &DMatrix<f64>| DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(m.nrows() - 1 - i, j)]);
+    let reverse_cols =
+        |m: &DMatrix<f64>| DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, m.ncols() - 1 - j)]);
+    match k {
+        0 => b.clone().svd(true, true),
+        1 => {
+            let t = b.transpose().svd(true, true);
+            Svd {
+                u: t.v_t.as_ref().map(|v_t| v_t.transpose()),
+                v_t: t.u.as_ref().map(|u| u.transpose()),
+                singular_values: t.singular_values,
+            }
+        }
+        2 => {
+            let r = reverse_rows(b).svd(true, true);
+            Svd {
+                u: r.u.as_ref().map(reverse_rows),
+                v_t: r.v_t,
+                singular_values: r.singular_values,
+            }
+        }
+        _ => {
+            let c = reverse_cols(b).svd(true, true);
+            Svd {
+                u: c.u,
+                v_t: c.v_t.as_ref().map(reverse_cols),
+                singular_values: c.singular_values,
+            }
+        }
     }
 }
 
@@ -512,4 +561,44 @@ fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> 
 pub fn internal_wrenches(h: &[Vec6]) -> Vec<Vec6> {
     let mean: Vec6 = h.iter().sum::<Vec6>() / h.len() as f64;
     h.iter().map(|hi| hi - mean).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every order of [`svd_in_order`] is an SVD of the matrix itself: its factors reconstruct
+    /// it and are orthonormal, and the singular values are the same, for a wide and a tall
+    /// matrix like the dense route's A L⁻ᵀ.
+    #[test]
+    fn each_order_of_the_svd_is_an_svd_of_the_matrix() {
+        for (r, c) in [(7, 10), (10, 7)] {
+            let b = DMatrix::from_fn(r, c, |i, j| {
+                ((i * 7 + j * 13 + i * j) % 17) as f64 / 8.0 - 1.0
+            });
+            let reference = svd_in_order(&b, 0).singular_values;
+            for k in 0..SVD_ORDERS {
+                let s = svd_in_order(&b, k);
+                let (u, v_t) = (s.u.as_ref().unwrap(), s.v_t.as_ref().unwrap());
+                let miss = reconstruction_miss(&b, &s);
+                let orth_u = (u.transpose() * u - DMatrix::identity(u.ncols(), u.ncols())).amax();
+                let orth_v =
+                    (v_t * v_t.transpose() - DMatrix::identity(v_t.nrows(), v_t.nrows())).amax();
+                let mut sv = s.singular_values.as_slice().to_vec();
+                let mut sr = reference.as_slice().to_vec();
+                sv.sort_by(f64::total_cmp);
+                sr.sort_by(f64::total_cmp);
+                let dsv = sv
+                    .iter()
+                    .zip(&sr)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                println!(
+                    "{r} × {c}, order {k}: ‖UΣVᵀ − B‖ {miss:.1e}, ‖UᵀU − I‖ {orth_u:.1e}, \
+                     ‖VᵀV − I‖ {orth_v:.1e}, σ against order 0 {dsv:.1e} (limits 1e-12)"
+                );
+                assert!(miss < 1e-12 && orth_u < 1e-12 && orth_v < 1e-12 && dsv < 1e-12);
+            }
+        }
+    }
 }
