@@ -106,9 +106,10 @@ impl BodyFrame {
     }
 }
 
-/// Room for the modified pass: per body V_r,b, a_r,b (world Plücker), the body-frame terms of
-/// [`ReferencePass::force`], the bodies' forces and W_b of [`regressor_products`]. Reused
-/// across ticks, the pass allocates nothing (the control loop's).
+/// Room for the modified pass: per body V_r,b, a_r,b (world Plücker), the body-frame terms
+/// [`BodyTerms`] (for the full regressor), the bodies' forces and W_b of
+/// [`regressor_products`]. Reused across ticks, the pass allocates nothing (the control
+/// loop's).
 pub struct ReferencePass {
     v_r: Vec<Vec6>,
     a_r: Vec<Vec6>,
@@ -127,6 +128,52 @@ struct BodyTerms {
     v_r: Vec6,
 }
 
+impl BodyTerms {
+    /// Body `b`'s terms on the kinematics `k`, from its V_r and a_r (world Plücker). The
+    /// spatial cross products commute with Plücker transforms, so the body-frame evaluation
+    /// equals the world one with I_w = Xᵀ I X, at a tenth of the cost per parameter (no 6 × 6
+    /// congruence for each of the 10 n basis inertias).
+    #[inline(always)] // the control loop's pass: 39.8 M → 37.6 M instructions per 1000 ticks
+    fn of(k: &Kinematics, b: usize, v_r: &Vec6, a_r: &Vec6) -> Self {
+        let frame = BodyFrame::of(&k.x_wb[b]);
+        let (v, vr) = (frame.motion_to_body(&k.v[b]), frame.motion_to_body(v_r));
+        BodyTerms {
+            frame,
+            a: frame.motion_to_body(a_r) - 0.5 * motion_cross_times(&v, &vr),
+            v,
+            v_r: vr,
+        }
+    }
+
+    /// f_b = I a + ½[V ×* (I V_r) + V_r ×* (I V)] for the body-frame parameters `params`
+    /// (10), in world Plücker coordinates.
+    #[inline(always)] // the control loop's pass: 39.8 M → 37.6 M instructions per 1000 ticks
+    fn force(&self, params: &[f64]) -> Vec6 {
+        let i_b = body_inertia(params);
+        let f_b = i_b.times(&self.a)
+            + 0.5
+                * (force_cross_times(&self.v, &i_b.times(&self.v_r))
+                    + force_cross_times(&self.v_r, &i_b.times(&self.v)));
+        self.frame.force_to_world(&f_b)
+    }
+}
+
+/// V_r,b and a_r,b (world Plücker) of body `b` from its parent's `(V_r, a_r)`:
+/// V_r,b = V_r,λ + S_b q̇_r,b and a_r,b = a_r,λ + S_b q̈_r,b + Ṡ_b q̇_r,b.
+#[inline(always)] // the control loop's pass: 39.8 M → 37.6 M instructions per 1000 ticks
+fn reference_motion(
+    k: &Kinematics,
+    b: usize,
+    (vp, ap): (Vec6, Vec6),
+    qd_r: &[f64],
+    qdd_r: &[f64],
+) -> (Vec6, Vec6) {
+    (
+        vp + k.s[b] * qd_r[b],
+        ap + k.s[b] * qdd_r[b] + k.s_dot[b] * qd_r[b],
+    )
+}
+
 impl ReferencePass {
     /// Room for an n-body pass.
     pub fn new(n: usize) -> Self {
@@ -139,62 +186,30 @@ impl ReferencePass {
         }
     }
 
-    /// The pass at (q̇_r, q̈_r) on the kinematics `k` at (q, q̇) (its q̈ is not used).
+    /// The pass at (q̇_r, q̈_r) on the kinematics `k` at (q, q̇) (its q̈ is not used), with
+    /// every body's terms kept (the full regressor evaluates each for ten basis inertias).
     fn run(&mut self, model: &Model, k: &Kinematics, qd_r: &[f64], qdd_r: &[f64]) {
         let a0 = stack(&Vec3::zeros(), &(-model.gravity));
         let (v_r, a_r) = (&mut self.v_r, &mut self.a_r);
         v_r.clear();
         a_r.clear();
         for (i, j) in model.joints.iter().enumerate() {
-            let (vp, ap) = j.parent.map_or((Vec6::zeros(), a0), |p| (v_r[p], a_r[p]));
-            v_r.push(vp + k.s[i] * qd_r[i]);
-            a_r.push(ap + k.s[i] * qdd_r[i] + k.s_dot[i] * qd_r[i]);
+            let parent = j.parent.map_or((Vec6::zeros(), a0), |p| (v_r[p], a_r[p]));
+            let (vr, ar) = reference_motion(k, i, parent, qd_r, qdd_r);
+            v_r.push(vr);
+            a_r.push(ar);
         }
-        // The spatial cross products commute with Plücker transforms, so the body-frame
-        // evaluation equals the world one with I_w = Xᵀ I X, at a tenth of the cost per
-        // parameter (no 6 × 6 congruence for each of the 10 n basis inertias).
         self.body.clear();
-        self.body.extend((0..model.ndof()).map(|b| {
-            let frame = BodyFrame::of(&k.x_wb[b]);
-            let (v, vr) = (frame.motion_to_body(&k.v[b]), frame.motion_to_body(&v_r[b]));
-            BodyTerms {
-                frame,
-                a: frame.motion_to_body(&a_r[b]) - 0.5 * motion_cross_times(&v, &vr),
-                v,
-                v_r: vr,
-            }
-        }));
+        self.body
+            .extend((0..model.ndof()).map(|b| BodyTerms::of(k, b, &v_r[b], &a_r[b])));
     }
 }
 
-/// The kinematics at (q, q̇) and the modified pass at (q̇_r, q̈_r), freshly allocated.
-fn reference_pass(
-    model: &Model,
-    x_wr: &Iso3,
-    q: &[f64],
-    qd: &[f64],
-    qd_r: &[f64],
-    qdd_r: &[f64],
-) -> (Kinematics, ReferencePass) {
-    let n = model.ndof();
-    let mut k = Kinematics::empty(n);
+/// The kinematic pass at (q, q̇) (q̈ zero, not used by the modified pass), freshly allocated.
+fn kinematics_at(model: &Model, x_wr: &Iso3, q: &[f64], qd: &[f64]) -> Kinematics {
+    let mut k = Kinematics::empty(model.ndof());
     k.update(model, x_wr, q, qd, None);
-    let mut pass = ReferencePass::new(n);
-    pass.run(model, &k, qd_r, qdd_r);
-    (k, pass)
-}
-
-impl ReferencePass {
-    /// f_b of body `b` for the body-frame parameters `params` (10), world Plücker.
-    fn force(&self, b: usize, params: &[f64]) -> Vec6 {
-        let t = &self.body[b];
-        let i_b = body_inertia(params);
-        let f_b = i_b.times(&t.a)
-            + 0.5
-                * (force_cross_times(&t.v, &i_b.times(&t.v_r))
-                    + force_cross_times(&t.v_r, &i_b.times(&t.v)));
-        t.frame.force_to_world(&f_b)
-    }
+    k
 }
 
 /// The regressor Y (n × 11 n) at (q, q̇, q̇_r, q̈_r).
@@ -207,7 +222,9 @@ pub fn regressor(
     qdd_r: &[f64],
 ) -> DMatrix<f64> {
     let n = model.ndof();
-    let (k, pass) = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let k = kinematics_at(model, x_wr, q, qd);
+    let mut pass = ReferencePass::new(n);
+    pass.run(model, &k, qd_r, qdd_r);
     let mut y = DMatrix::zeros(n, 11 * n);
     let mut basis = [0.0; PARAMS_PER_BODY];
     for b in 0..n {
@@ -215,7 +232,7 @@ pub fn regressor(
             basis.fill(0.0);
             basis[p] = 1.0;
             // Off-diagonal inertia entries appear twice in I_O: the basis has both.
-            let f = pass.force(b, &basis);
+            let f = pass.body[b].force(&basis);
             let col = PARAMS_PER_BODY * b + p;
             // τ_j = S_jᵀ f for every joint j supporting b.
             let mut j = Some(b);
@@ -241,41 +258,8 @@ pub fn slotine_li_torques(
     qd_r: &[f64],
     qdd_r: &[f64],
 ) -> DVector<f64> {
-    let (k, mut pass) = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
-    let pi = parameters(model, 0.0);
-    let mut tau = DVector::zeros(model.ndof());
-    pass.joint_torques(model, &k, &pi, &mut tau);
-    tau
-}
-
-impl ReferencePass {
-    /// The inertial part of Y π (no friction) into `tau`: each body's force for its
-    /// parameters in π, accumulated towards the root, projected on the joint axes.
-    fn joint_torques(
-        &mut self,
-        model: &Model,
-        k: &Kinematics,
-        pi: &DVector<f64>,
-        tau: &mut DVector<f64>,
-    ) {
-        let n = model.ndof();
-        self.f.clear();
-        for b in 0..n {
-            let f_b = self.force(
-                b,
-                &pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)],
-            );
-            self.f.push(f_b);
-        }
-        let f = &mut self.f;
-        for b in (0..n).rev() {
-            tau[b] = k.s[b].dot(&f[b]);
-            if let Some(p) = model.joints[b].parent {
-                let fb = f[b];
-                f[p] += fb;
-            }
-        }
-    }
+    let (pi, w) = (parameters(model, 0.0), DVector::zeros(model.ndof()));
+    regressor_products(model, x_wr, q, qd, qd_r, qdd_r, &pi, &w).0
 }
 
 /// d/dπ_b of xᵀ I(π_b) y for the body spatial inertia of [`body_inertia`] (Plücker [ω; v]):
@@ -314,7 +298,7 @@ pub fn regressor_products(
     w: &DVector<f64>,
 ) -> (DVector<f64>, DVector<f64>) {
     let n = model.ndof();
-    let (k, mut pass) = reference_pass(model, x_wr, q, qd, qd_r, qdd_r);
+    let (k, mut pass) = (kinematics_at(model, x_wr, q, qd), ReferencePass::new(n));
     let (mut y_pi, mut yt_w) = (DVector::zeros(n), DVector::zeros(PARAMS_PER_BODY * n + n));
     regressor_products_into(
         model, &k, qd_r, qdd_r, pi, w, &mut pass, &mut y_pi, &mut yt_w,
@@ -338,10 +322,10 @@ pub fn regressor_products_into(
     yt_w: &mut DVector<f64>,
 ) {
     let n = model.ndof();
-    // One pass outwards does every body: its reference motion and W_b (world), their body
-    // coordinates, its force for π̂_b and its ten coefficients of Yᵀw; then the forces go
-    // inwards to the joints. The same arithmetic as [`ReferencePass::run`] and
-    // [`ReferencePass::force`], without keeping the body terms between loops.
+    // One pass outwards does every body: its reference motion and W_b (world), its terms in
+    // body coordinates, its force for π̂_b and its ten coefficients of Yᵀw; then the forces go
+    // inwards to the joints. The same steps as [`ReferencePass::run`], without keeping the
+    // body terms.
     let a0 = stack(&Vec3::zeros(), &(-model.gravity));
     let (v_r, a_r, big_w, f) = (&mut pass.v_r, &mut pass.a_r, &mut pass.big_w, &mut pass.f);
     v_r.clear();
@@ -354,26 +338,21 @@ pub fn regressor_products_into(
             .map_or((Vec6::zeros(), a0, Vec6::zeros()), |p| {
                 (v_r[p], a_r[p], big_w[p])
             });
-        let s = &k.s[b];
-        v_r.push(vp + s * qd_r[b]);
-        a_r.push(ap + s * qdd_r[b] + k.s_dot[b] * qd_r[b]);
-        big_w.push(wp + s * w[b]);
-        let frame = BodyFrame::of(&k.x_wb[b]);
-        let (v, vr) = (frame.motion_to_body(&k.v[b]), frame.motion_to_body(&v_r[b]));
-        let a = frame.motion_to_body(&a_r[b]) - 0.5 * motion_cross_times(&v, &vr);
-        // Y π̂: f_b = I a + ½[V ×* (I V_r) + V_r ×* (I V)] for π̂_b, in world coordinates.
-        let i_b = body_inertia(&pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)]);
-        let f_b = i_b.times(&a)
-            + 0.5
-                * (force_cross_times(&v, &i_b.times(&vr)) + force_cross_times(&vr, &i_b.times(&v)));
-        f.push(frame.force_to_world(&f_b));
+        let (vr, ar) = reference_motion(k, b, (vp, ap), qd_r, qdd_r);
+        v_r.push(vr);
+        a_r.push(ar);
+        big_w.push(wp + k.s[b] * w[b]);
+        let t = BodyTerms::of(k, b, &v_r[b], &a_r[b]);
+        // Y π̂: body b's force for π̂_b.
+        f.push(t.force(&pi.as_slice()[PARAMS_PER_BODY * b..PARAMS_PER_BODY * (b + 1)]));
         // Yᵀ w: f_b(e_p) = Xᵀ[I_p a + ½(V ×* I_p V_r + V_r ×* I_p V)], so with ω = X W_b,
         // f_b(e_p)·W_b = ωᵀI_p a + ½ (V ×*ᵀω)ᵀ I_p V_r + ½ (V_r ×*ᵀω)ᵀ I_p V.
-        let omega = frame.motion_to_body(&big_w[b]);
+        let (a, v, vr) = (&t.a, &t.v, &t.v_r);
+        let omega = t.frame.motion_to_body(&big_w[b]);
         // (V ×*)ᵀ ω = −V × ω, since V ×* = −(V ×)ᵀ.
-        let c1 = bilinear_coefficients(&omega, &a);
-        let c2 = bilinear_coefficients(&-motion_cross_times(&v, &omega), &vr);
-        let c3 = bilinear_coefficients(&-motion_cross_times(&vr, &omega), &v);
+        let c1 = bilinear_coefficients(&omega, a);
+        let c2 = bilinear_coefficients(&-motion_cross_times(v, &omega), vr);
+        let c3 = bilinear_coefficients(&-motion_cross_times(vr, &omega), v);
         for p in 0..PARAMS_PER_BODY {
             yt_w[PARAMS_PER_BODY * b + p] = c1[p] + 0.5 * (c2[p] + c3[p]);
         }
