@@ -453,9 +453,9 @@ fn the_rls_forgetting_of_table_2_limits_the_final_human_parameter_error() {
 /// Issue 10, item 7: what the study keeps beside the paper's letter, each shown failing at the
 /// letter (the run stops as diverged; measured times in brackets) while the committed scene
 /// meets the issue's figures (`the_papers_study_closes_on_both_engines`):
-/// the admittance's low-pass (0: diverges at 0.59 s), the bound on ‖p̈_v‖ (none: 1.37 s),
-/// the synchronised relay (the paper's (39): 5.9 s), the weight of Δ̂u_f in ρ (the letter's 1:
-/// 0.86 s) and the low-pass on the measured term c (0.02 s: 0.47 s).
+/// the admittance's low-pass (0: diverges at 0.57 s), the bound on ‖p̈_v‖ (none: 2.32 s),
+/// the synchronised relay (the paper's (39): 4.13 s), the weight of Δ̂u_f in ρ (the letter's 1:
+/// 0.84 s) and the low-pass on the measured term c (0.02 s: 0.62 s).
 #[test]
 fn the_letter_fails_where_the_study_departs_from_it() {
     for (name, overrides) in [
@@ -489,12 +489,11 @@ fn the_letter_fails_where_the_study_departs_from_it() {
     }
 }
 
-/// Issue 10, item 5: items 1–3 hold for every seed 1–8 of the committed scene (the full 20 s
-/// runs, rapier; each seed draws its own robot- and object-model errors and human prior), and
-/// t_c is reported against [0.15, 0.30] s. t_c is not asserted: seeds 5 and 6 reach confidence
-/// at 0.309 and 0.350 s (their start-up internal wrenches move ^lĥ_h faster than the
-/// consensus follows, so the RLS error stays above ε̄ longer; with exact robot models all
-/// eight reach it at 0.249 s).
+/// Issue 10, item 5: t_c is in [0.15, 0.30] s and items 1–3 hold for every seed 1–8 of the
+/// committed scene (the full 20 s runs, rapier; each seed draws its own robot- and object-model
+/// errors and human prior). Measured: t_c 0.249 s for seven seeds, 0.282 s for seed 5 (its
+/// start-up internal wrenches move ^lĥ_h faster than the consensus follows, and the RLS error
+/// stays above ε̄ a little longer).
 #[test]
 fn items_1_to_3_hold_for_every_seed() {
     let limits: [(&str, f64); 9] = [
@@ -543,9 +542,13 @@ fn items_1_to_3_hold_for_every_seed() {
                 format!("{v:.3e}")
             })
             .collect();
+        let t_c_in_range = (0.15..=0.30).contains(&t_c);
+        if !t_c_in_range {
+            failures.push(format!("seed {seed}: t_c = {t_c} s outside [0.15, 0.30]"));
+        }
         println!(
             "seed {seed}: t_c {t_c:.3} s ({}); {}",
-            if (0.15..=0.30).contains(&t_c) {
+            if t_c_in_range {
                 "in [0.15, 0.30]"
             } else {
                 "outside [0.15, 0.30]"

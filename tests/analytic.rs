@@ -323,23 +323,48 @@ fn the_structured_solve_is_the_dense_one() {
 }
 
 /// `comanip compare scenes/paper.toml` (issue 10, item 6), the whole 20 s study: rapier's grasp
-/// forces, and its moments about each grasp's own point, against Udwadia–Kalaba. The moments at
-/// Σ_h are printed: there a grasp's RMS moment is ~1 N·m and a 0.1 N force error at the grasp
-/// weighs ~0.1 N·m through the 1–2 m lever (src/sim/compare.rs); they are not met (docs/study.md).
+/// forces, its moments at Σ_h (where a grasp's RMS moment is only ~1 N·m, so a force error at
+/// the grasp weighs through the 1–2 m lever, src/sim/compare.rs) and about each grasp's own
+/// point, against Udwadia–Kalaba at the same state and torques.
 #[test]
 fn the_papers_study_rapier_wrenches_match_udwadia_kalaba() {
     let c = compared(common::run_paper_scene(&[]), "compare_paper");
     println!(
-        "paper, 20 s: force RMS {:.2e} (limit 1e-2), max {:.2e} (5e-2); moment at the grasp RMS {:.2e} (1e-2), max {:.2e} (5e-2); at Σ_h RMS {:.2e}, max {:.2e}; internal RMS {:.3} N",
+        "paper, 20 s: force RMS {:.2e} (limit 1e-2), max {:.2e} (5e-2); moment at Σ_h RMS {:.2e} (1e-2), max {:.2e}; at the grasp RMS {:.2e} (1e-2), max {:.2e} (5e-2); internal RMS {:.3} N",
         c.compare_force_rms_rel,
         c.compare_force_max_rel,
-        c.compare_grasp_moment_rms_rel,
-        c.compare_grasp_moment_max_rel,
         c.compare_moment_rms_rel,
         c.compare_moment_max_rel,
+        c.compare_grasp_moment_rms_rel,
+        c.compare_grasp_moment_max_rel,
         c.compare_internal_rms_N
     );
     assert!(c.compare_force_rms_rel <= 0.01 && c.compare_force_max_rel <= 0.05);
+    assert!(c.compare_moment_rms_rel <= 0.01);
     assert!(c.compare_grasp_moment_rms_rel <= 0.01 && c.compare_grasp_moment_max_rel <= 0.05);
     assert_eq!(c.compare_singular_ticks, 0);
+}
+
+/// What item 6 needed, each undone alone on the 20 s study (measured: moment at Σ_h RMS
+/// 8.2e-2 and 1.3e-2, against 3.2e-3 as committed):
+/// - rapier's own semi-implicit Coriolis step (`physics.coriolis = "implicit"`): the robots'
+///   free accelerations use M + dt ∂c/∂q̇, so every grasp force is off by ~3e-3 of itself
+///   wherever the arms move (force RMS 3.2e-3 against 1.4e-4);
+/// - the human input as a step at `gains.observer_settle_s` (`gains.human_input_ramp_s = 0`):
+///   the team's torques step by ~2.9 kN·m in one tick and PGS, warm-started from the tick
+///   before, misses the grasp forces by up to 1.7 N for a few ticks (force max 5.0e-2 against
+///   3.5e-3).
+#[test]
+fn the_compare_needs_the_explicit_step_and_the_fade_in() {
+    for (name, key) in [
+        ("implicit_coriolis", "physics.coriolis=\"implicit\""),
+        ("input_step", "gains.human_input_ramp_s=0"),
+    ] {
+        let c = compared(common::run_paper_scene(&[key]), &format!("compare_{name}"));
+        println!(
+            "{key}: force RMS {:.2e}, max {:.2e}; moment at Σ_h RMS {:.2e}",
+            c.compare_force_rms_rel, c.compare_force_max_rel, c.compare_moment_rms_rel
+        );
+        assert!(c.compare_moment_rms_rel > 0.01, "{name}");
+    }
 }

@@ -10,8 +10,8 @@ mod common;
 use std::collections::BTreeMap;
 
 use comanip::scene::{
-    Engine, ExternalShare, Feedforward, FollowerObserver, FormationKind, LeaderLayer, LowLevelLaw,
-    Scene, Topology, TrajectoryKind,
+    Coriolis, Engine, ExternalShare, Feedforward, FollowerObserver, FormationKind, LeaderLayer,
+    LowLevelLaw, Scene, Topology, TrajectoryKind,
 };
 
 /// A struct's fields: (name, Rust type, doc text), in order.
@@ -98,6 +98,7 @@ fn value_kind(ty: &str) -> String {
         "Vec<[usize; 2]>" => "array of [a, b]".into(),
         "AxisSchedules" => "keyframes per axis: `x`, `y`, `z` = [[t_s, value], …]".into(),
         "Engine" => words(Engine::ALL),
+        "Coriolis" => words(Coriolis::ALL),
         "LowLevelLaw" => words(LowLevelLaw::ALL),
         "LeaderLayer" => words(LeaderLayer::ALL),
         "Topology" => words(Topology::ALL),

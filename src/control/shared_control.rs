@@ -8,6 +8,16 @@
 //! internal wrenches, and every ^iĥ_h moves by N times its robot's step faster than the
 //! consensus (35) follows: over seeds 1–8 the worst ĥ_h error after the observer's settling
 //! reached 191 N (seed 4, at t_c + 3 ms); with 0.1 s, 78 N (docs/study.md).
+//!
+//! Another (`gains.human_input_ramp_s`, the paper's scene: 0.05 s): the admittance's human
+//! input γ(^lĥ_h) fades in linearly after `observer_settle_s` instead of switching on at once.
+//! The step asked the virtual object for its full acceleration in one tick, the robots' torques
+//! stepped by ~2.9 kN·m, and rapier's joint solver, warm-started from the tick before, missed
+//! the grasp forces by up to 1.7 N for three ticks: `comanip compare` moment at Σ_h 1.7e-2 of
+//! its RMS with the step, 3.2e-3 with the fade (docs/study.md, items 10–11). The departure
+//! that remains here is `admittance_filter_s` (0.2 s on the paper's scene: the letter, 0,
+//! diverges at 0.57 s; 0.5 s kept seed 5's t_c at 0.327 s through the RLS's memory of the
+//! start-up).
 
 use super::human_rls::{HumanRls, Pi, split};
 use super::lqt::{Feedforward, Lqt, LqtWeights, VirtualObject, dead_zone};
@@ -295,9 +305,9 @@ impl SharedControl {
     /// The layer reads ^lĥ_h through a first-order low-pass (`admittance_filter_s`):
     /// unfiltered, its fast errors (^iĥ_h moves by N·Δh_int,i whenever the team's internal
     /// wrenches change) drive the light virtual object, the team follows, the internal wrenches
-    /// change again: measured to diverge within 10 ms. The RLS gets the hand's position and
-    /// velocity through the same filter, which keeps f = Y(p, ṗ)π exact for constant π (the
-    /// filter is linear and time-invariant).
+    /// change again: measured to diverge within 0.6 s on the paper's scene. The RLS gets the
+    /// hand's position and velocity through the same filter, which keeps f = Y(p, ṗ)π exact
+    /// for constant π (the filter is linear and time-invariant).
     fn filter_inputs(&mut self, dt: f64, p_h: &Vec3, v_h: &Vec3, human_wrench: &Vec6) {
         let a = (dt / self.gains.admittance_filter_s.max(dt)).min(1.0);
         if self.filter_started {

@@ -33,6 +33,22 @@ crate::choice! {
 }
 
 crate::choice! {
+    /// How rapier steps the robots' velocity-product forces (`physics.coriolis`), the Coriolis,
+    /// centrifugal and gyroscopic terms c(q, q̇) of eq. (1).
+    pub enum Coriolis {
+        /// At the step's start velocities: M⁻¹(τ − c − g) is the continuous dynamics'
+        /// acceleration, and a step is semi-implicit Euler. `comanip compare scenes/paper.toml`
+        /// (20 s): the grasp forces agree with Udwadia–Kalaba to 4.3e-4 RMS of their RMS, where
+        /// `implicit` gives 3.4e-3 (patches/README.md).
+        Explicit = "explicit",
+        /// rapier's own treatment: c linearised into the mass matrix over the step,
+        /// (M + dt ∂c/∂q̇) q̈ = τ − c − g, which damps fast-spinning chains and differs from
+        /// the continuous dynamics by dt ∂c/∂q̇ in the inertia.
+        Implicit = "implicit",
+    }
+}
+
+crate::choice! {
     /// Where the robots stand (`team.formation.kind`): only `ring`, each robot facing the
     /// object's centre from outside its grasp point.
     pub enum FormationKind {
@@ -297,6 +313,12 @@ pub struct Physics {
     pub pgs_iterations: usize,
     /// Viscous joint friction of every joint (η_i of eq. 1) [N·m·s/rad or N·s/m].
     pub joint_friction: f64,
+    /// How rapier steps the robots' Coriolis, centrifugal and gyroscopic forces: `explicit` at
+    /// the step's start velocities (the continuous dynamics' acceleration, semi-implicit Euler),
+    /// `implicit` rapier's own linearisation of them into the mass matrix, M + dt ∂c/∂q̇, which
+    /// damps fast-spinning chains but makes every grasp force ~3e-3 of itself off the
+    /// continuous one on the paper's study (docs/study.md, item 6).
+    pub coriolis: Coriolis,
 }
 
 impl Default for Physics {
@@ -307,6 +329,7 @@ impl Default for Physics {
             substeps: 1,
             pgs_iterations: 16,
             joint_friction: 0.0,
+            coriolis: Coriolis::Explicit,
         }
     }
 }

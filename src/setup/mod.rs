@@ -48,6 +48,7 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
             dt_s: scene.physics.dt_s,
             substeps: scene.physics.substeps,
             pgs_iterations: scene.physics.pgs_iterations,
+            implicit_coriolis: scene.physics.coriolis == crate::scene::Coriolis::Implicit,
         },
     );
     let params = belief::agent_params(scene);

@@ -74,6 +74,7 @@ pub struct World {
     pub tick: u64,
     pub dt: f64,
     substeps: usize,
+    implicit_coriolis: bool,
     /// Per grasp, the joint's two world frames and the wrench it applied: kept between steps so
     /// that a step allocates nothing.
     frames: Vec<(Pose, Pose)>,
@@ -89,6 +90,9 @@ pub struct Solver {
     pub substeps: usize,
     /// PGS iterations per substep.
     pub pgs_iterations: usize,
+    /// rapier's semi-implicit Coriolis terms in the robots' free accelerations
+    /// (`physics.coriolis`).
+    pub implicit_coriolis: bool,
 }
 
 impl World {
@@ -126,6 +130,7 @@ impl World {
             tick: 0,
             dt: solver.dt_s,
             substeps: solver.substeps,
+            implicit_coriolis: solver.implicit_coriolis,
             frames: vec![],
             wrenches: vec![],
             team,
@@ -175,6 +180,11 @@ impl World {
             &self.colliders,
             &mut self.multibody_joints,
         );
+        // rapier's semi-implicit Coriolis terms or the explicit ones (`physics.coriolis`).
+        self.multibody_joints
+            .get_multibody_mut(rb.multibody)
+            .expect("inserted above")
+            .set_implicit_coriolis(self.implicit_coriolis);
         let (x_eg, x_og) = t.grasp_frames[i];
         let joint = FixedJointBuilder::new()
             .local_frame1(pose_from_na(&x_eg))

@@ -126,6 +126,11 @@ pub struct Multibody {
     pub(crate) root_is_dynamic: bool,
     pub(crate) solver_id: u32,
     self_contacts_enabled: bool,
+    /// PATCH (comanip, the explicit Coriolis option; patches/README.md): whether the free
+    /// accelerations are solved with the Coriolis and gyroscopic terms linearised into the
+    /// mass matrix over the step (`true`, rapier's behaviour) or with the plain mass matrix,
+    /// those terms evaluated at the step's start velocities (`false`).
+    implicit_coriolis: bool,
     /// Holonomic couplings between two of this multibody's generalized
     /// coordinates (`q2 = coeff·q1 + offset`), e.g. MuJoCo's
     /// `<equality><joint>`. Resolved as velocity constraints each step.
@@ -181,6 +186,7 @@ impl Multibody {
             kinematics_current: false,
             root_is_dynamic: false,
             self_contacts_enabled,
+            implicit_coriolis: true,
             couplings: Vec::new(),
             // solver_workspace: Some(SolverWorkspace::new()),
         }
@@ -213,7 +219,9 @@ impl Multibody {
                 continue;
             } else if is_new_root {
                 link2mb[i] = result.len();
-                result.push(Multibody::with_self_contacts(self.self_contacts_enabled));
+                let mut part = Multibody::with_self_contacts(self.self_contacts_enabled);
+                part.implicit_coriolis = self.implicit_coriolis; // PATCH (comanip)
+                result.push(part);
             } else {
                 link2mb[i] = link2mb[link.parent_internal_id]
             }
@@ -356,6 +364,7 @@ impl Multibody {
         );
         // Self-contacts stay disabled for the links of a multibody that had them disabled.
         self.self_contacts_enabled &= rhs.self_contacts_enabled;
+        self.implicit_coriolis &= rhs.implicit_coriolis; // PATCH (comanip)
     }
 
     /// Whether self-contacts are enabled on this multibody.
@@ -372,6 +381,23 @@ impl Multibody {
     /// if the contact is enabled on the individual joint with [`GenericJoint::contacts_enabled`].
     pub fn set_self_contacts_enabled(&mut self, enabled: bool) {
         self.self_contacts_enabled = enabled;
+    }
+
+    /// PATCH (comanip, the explicit Coriolis option): whether the step's free accelerations
+    /// treat the Coriolis and gyroscopic forces semi-implicitly (the default).
+    pub fn implicit_coriolis(&self) -> bool {
+        self.implicit_coriolis
+    }
+
+    /// PATCH (comanip, the explicit Coriolis option): with `false`, the free accelerations
+    /// are `M⁻¹ (f − c(q, v))`, the velocity-product forces `c` at the step's start: the
+    /// semi-implicit Euler step of the continuous dynamics, whose constraint impulses are
+    /// the continuous constraint wrenches to O(dt²) per step. With `true` (rapier's default)
+    /// they are `(M + dt ∂c/∂v)⁻¹ (f − c(q, v))`, which damps fast-spinning chains but differs
+    /// from the continuous dynamics by `dt ∂c/∂v` in the inertia. The mass matrix with the
+    /// Coriolis terms, its factorisation and the energy guard are skipped when `false`.
+    pub fn set_implicit_coriolis(&mut self, implicit: bool) {
+        self.implicit_coriolis = implicit;
     }
 
     /// The inverse augmented mass matrix of this multibody.
@@ -549,7 +575,9 @@ impl Multibody {
         // occasionally cause instabilities due to the matrix being near singular.
         // To prevent that, we enable a check that verifies the result and fallbacks
         // to the explicit term if needed
-        let check_implicit_coriolis_divergence = dt * self.velocities.amax() >= 1.0e-3;
+        // PATCH (comanip, the explicit Coriolis option): no guard without the implicit term.
+        let check_implicit_coriolis_divergence =
+            self.implicit_coriolis && dt * self.velocities.amax() >= 1.0e-3;
         // Generalized forces that derive from positions or external inputs
         // (gravity, user forces, spring position terms).
         // PATCH (comanip, the energy guard's buffers kept; patches/README.md): the vectors of
@@ -669,7 +697,12 @@ impl Multibody {
 
         self.augmented_mass_indices
             .with_rearranged_rows_mut(&mut self.accelerations, |accs| {
-                self.acc_inv_augmented_mass.solve_mut(accs);
+                // PATCH (comanip, the explicit Coriolis option): the plain mass matrix.
+                if self.implicit_coriolis {
+                    self.acc_inv_augmented_mass.solve_mut(accs);
+                } else {
+                    self.inv_augmented_mass.solve_mut(accs);
+                }
             });
 
         if check_implicit_coriolis_divergence {
@@ -972,6 +1005,9 @@ impl Multibody {
                 let rows = self.augmented_mass.nrows();
                 let mass = self.augmented_mass.as_mut_slice();
                 let acc_mass = self.acc_augmented_mass.as_mut_slice();
+                // PATCH (comanip, the explicit Coriolis option): the mass matrix with the
+                // gyroscopic terms only if it is used.
+                let implicit = self.implicit_coriolis;
                 for (b, jb) in js.chunks_exact(SPATIAL_DIM).enumerate() {
                     let w_b = na::Vector3::new(jb[3], jb[4], jb[5]);
                     let (i_w_b, a_w_b) = (i_b * w_b, a_b * w_b);
@@ -985,9 +1021,17 @@ impl Multibody {
                     {
                         let lin = ja[0] * m_v_b[0] + ja[1] * m_v_b[1] + ja[2] * m_v_b[2];
                         *o += lin + (ja[3] * i_w_b.x + ja[4] * i_w_b.y + ja[5] * i_w_b.z);
-                        *acc_o += lin + (ja[3] * a_w_b.x + ja[4] * a_w_b.y + ja[5] * a_w_b.z);
+                        if implicit {
+                            *acc_o += lin + (ja[3] * a_w_b.x + ja[4] * a_w_b.y + ja[5] * a_w_b.z);
+                        }
                     }
                 }
+            }
+
+            // PATCH (comanip, the explicit Coriolis option): the Coriolis matrix below only
+            // enters the mass matrix of the implicit free accelerations.
+            if !self.implicit_coriolis {
+                continue;
             }
 
             /*
@@ -1179,21 +1223,24 @@ impl Multibody {
 
         // PERF: since we clone the matrix anyway for LU, should be directly output
         //       a new matrix instead of applying permutations?
-        self.augmented_mass_indices
-            .rearrange_columns(&mut self.acc_augmented_mass, true);
+        // PATCH (comanip, the explicit Coriolis option): the implicit mass matrix only if it is
+        // used.
+        if self.implicit_coriolis {
+            self.augmented_mass_indices
+                .rearrange_columns(&mut self.acc_augmented_mass, true);
+            self.augmented_mass_indices
+                .rearrange_rows(&mut self.acc_augmented_mass, true);
+            self.acc_inv_augmented_mass
+                .factor(&self.acc_augmented_mass, effective_dim);
+        }
         self.augmented_mass_indices
             .rearrange_columns(&mut self.augmented_mass, true);
-
-        self.augmented_mass_indices
-            .rearrange_rows(&mut self.acc_augmented_mass, true);
         self.augmented_mass_indices
             .rearrange_rows(&mut self.augmented_mass, true);
 
         // PATCH (comanip, the mass matrices' LU in place): factored into storage kept between
         // steps, with nalgebra's arithmetic (bit-identical), instead of `LU::new` on a copy of
         // the block (two clones and four allocations per multibody and step).
-        self.acc_inv_augmented_mass
-            .factor(&self.acc_augmented_mass, effective_dim);
         self.inv_augmented_mass
             .factor(&self.augmented_mass, effective_dim);
     }
