@@ -147,9 +147,10 @@ fn summary(dir: &Path) -> serde_json::Value {
 
 /// Item 3: lock-step with one process per robot is the in-process run byte for byte (the
 /// paper's scene over 2 s; and a delayed, lossy channel over 1 s (one tick of delay: with two
-/// the paper's scene diverges at 0.9 s in process as well, docs/study.md), where every agent must wait
-/// for the messages the bus would deliver and draw the same losses). The timeout is raised so
-/// that a loaded machine cannot fail the comparison; the timeout itself is tested below.
+/// the paper's scene diverges at 0.9 s in process as well, docs/study.md), where every agent
+/// must wait for the messages the bus would deliver and draw the same losses). The timeout is
+/// raised so that a loaded machine cannot fail the comparison; the timeout itself is tested
+/// below.
 #[test]
 fn processes_in_lock_step_are_the_in_process_run_exactly() {
     let _serial = serial();

@@ -38,8 +38,8 @@ crate::choice! {
     pub enum Coriolis {
         /// At the step's start velocities: M⁻¹(τ − c − g) is the continuous dynamics'
         /// acceleration, and a step is semi-implicit Euler. `comanip compare scenes/paper.toml`
-        /// (20 s): the grasp forces agree with Udwadia–Kalaba to 4.3e-4 RMS of their RMS, where
-        /// `implicit` gives 3.4e-3 (patches/README.md).
+        /// (20 s): the grasp forces agree with Udwadia–Kalaba to 1.4e-4 RMS of their RMS, where
+        /// `implicit` gives 3.2e-3 (patches/README.md, docs/study.md).
         Explicit = "explicit",
         /// rapier's own treatment: c linearised into the mass matrix over the step,
         /// (M + dt ∂c/∂q̇) q̈ = τ − c − g, which damps fast-spinning chains and differs from
