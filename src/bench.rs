@@ -113,7 +113,7 @@ fn bench_in_process(scene: &Path, opts: &BenchOptions) -> anyhow::Result<Vec<ser
         let _ = std::fs::remove_dir_all(&dir);
     }
     crate::outln!(
-        "(µs per tick by phase, one core; RTF = simulated / wall time; rrd MB for {seconds} s; for N > 3 the object is 5·N/3 kg and the graph complete)"
+        "(µs per tick by phase, one core; RTF = simulated / wall time; rrd MB for {seconds} s; for N > 3 the graph is complete)"
     );
     bench_care();
     Ok(rows)
@@ -129,13 +129,10 @@ fn bench_scene(
 ) -> anyhow::Result<Scene> {
     let mut s = set.to_vec();
     s.push(format!("team.n={n}"));
-    // NOTE: the 5 kg object is scaled to 5·N/3 kg for N > 3 (the probe's setting): with a
-    // light object and many grasps rapier's PGS diverges (docs/limits.md).
-    // NOTE: and the graph is complete: the study's gains (tuned on the paper's line of 3)
-    // diverge within 0.7 s on a line of 6 or 12 robots, where the consensus and the relay
+    // NOTE: the graph is complete for N > 3: the study's gains (tuned on the paper's line of
+    // 3) diverge within 0.7 s on a line of 6 or 12 robots, where the consensus and the relay
     // take 5–11 hops (measured; docs/limits.md), and a bench must run to its end.
     if n > 3 {
-        s.push(format!("object.mass_kg={}", 5.0 * n as f64 / 3.0));
         s.push("graph.topology=\"complete\"".into());
     }
     s.push(format!("duration_s={seconds}"));

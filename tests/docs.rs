@@ -10,8 +10,8 @@ mod common;
 use std::collections::BTreeMap;
 
 use comanip::scene::{
-    Coriolis, Engine, ExternalShare, Feedforward, FollowerObserver, FormationKind, LeaderLayer,
-    LowLevelLaw, Scene, Topology, TrajectoryKind,
+    Coriolis, Engine, ExternalShare, Feedforward, FollowerObserver, FormationKind, JointSweeps,
+    LeaderLayer, LowLevelLaw, Scene, Topology, TrajectoryKind,
 };
 
 /// A struct's fields: (name, Rust type, doc text), in order.
@@ -99,6 +99,7 @@ fn value_kind(ty: &str) -> String {
         "AxisSchedules" => "keyframes per axis: `x`, `y`, `z` = [[t_s, value], …]".into(),
         "Engine" => words(Engine::ALL),
         "Coriolis" => words(Coriolis::ALL),
+        "JointSweeps" => words(JointSweeps::ALL),
         "LowLevelLaw" => words(LowLevelLaw::ALL),
         "LeaderLayer" => words(LeaderLayer::ALL),
         "Topology" => words(Topology::ALL),

@@ -214,8 +214,13 @@ fn a_run_that_goes_non_finite_stops_naming_tick_and_quantity_and_leaves_a_readab
 /// (NaN torques from t = 0.078 s, grasps 1e114 m apart) and the run still said `completed`.
 #[test]
 fn a_diverging_run_never_reports_success() {
-    let scene =
-        common::run_paper_scene(&["duration_s=0.5", "team.n=12", "graph.topology=complete"]);
+    // rapier's forward sweeps cannot hold twelve robots on the 5 kg object (docs/limits.md).
+    let scene = common::run_paper_scene(&[
+        "duration_s=0.5",
+        "team.n=12",
+        "graph.topology=complete",
+        "physics.joint_sweeps=forward",
+    ]);
     let dir = common::out_dir("diverging_team");
     let outputs = Outputs::new(&dir, false, true);
     let s = run(&scene, &outputs, &RunOptions::default()).unwrap();
@@ -230,6 +235,39 @@ fn a_diverging_run_never_reports_success() {
     let s = run(&scene, &outputs, &RunOptions::default()).unwrap();
     println!("stiff human: {}: {:?}", s.status, s.error);
     assert_eq!(s.status, "failed");
+}
+
+/// Issue 28: twelve robots of 410 kg hold the paper's 5 kg object under the hold law. With
+/// rapier's forward Gauss–Seidel sweeps a grasp opens past 1 cm within 0.1 s (the error grows
+/// about 15 % per tick, docs/limits.md); with symmetric sweeps (`physics.joint_sweeps`, which
+/// `auto` picks from 8 robots) every grasp holds to ~1e-6 m. The limit, 1e-5 m, is issue 28's.
+#[test]
+fn twelve_robots_hold_the_light_object_only_with_symmetric_sweeps() {
+    let run = |sweeps: &str| {
+        let o = [
+            "duration_s=0.5",
+            "team.n=12",
+            "graph.topology=complete",
+            sweeps,
+        ];
+        let s = common::run_hold(&format!("sweeps_{}", &sweeps[20..]), &o).0;
+        println!(
+            "{sweeps}: {} after {} ticks, max grasp separation {:.2e} m",
+            s.status, s.ticks, s.max_grasp_separation_m
+        );
+        s
+    };
+    let forward = run("physics.joint_sweeps=forward");
+    assert_eq!(forward.status, "failed", "{:?}", forward.error);
+    assert!(forward.ticks < 200, "opened at tick {}", forward.ticks);
+    for sweeps in [
+        "physics.joint_sweeps=auto",
+        "physics.joint_sweeps=symmetric",
+    ] {
+        let s = run(sweeps);
+        assert_eq!(s.status, "completed", "{sweeps}: {:?}", s.error);
+        assert!(s.max_grasp_separation_m <= 1e-5, "{sweeps}");
+    }
 }
 
 /// Regressions (issue 11): `bench --teams 100000` aborted on an allocation (now refused, status

@@ -49,6 +49,40 @@ crate::choice! {
 }
 
 crate::choice! {
+    /// In which order rapier's Gauss–Seidel passes solve the grasps' rows
+    /// (`physics.joint_sweeps`); docs/limits.md has the measurements.
+    pub enum JointSweeps {
+        /// `forward` for teams of up to [`JointSweeps::AUTO_SYMMETRIC_FROM`] − 1 robots, where
+        /// it is stable and the more accurate, `symmetric` from there on.
+        Auto = "auto",
+        /// rapier's own order, first row to last on every pass. Its iteration's complex
+        /// eigenvalues let the grasps of 8 or more robots on the 5 kg object open within
+        /// 0.1–0.4 s.
+        Forward = "forward",
+        /// Forwards and backwards on alternate passes (symmetric Gauss–Seidel): its iteration
+        /// has real eigenvalues in [0, 1), so the unconverged part of a step cannot feed the
+        /// next one with a growing oscillation. Holds 24 robots on the 5 kg object, but
+        /// converges more slowly per pass than `forward`.
+        Symmetric = "symmetric",
+    }
+}
+
+impl JointSweeps {
+    /// `auto` sweeps symmetrically from this many robots: the smallest team whose grasps of
+    /// the paper's 5 kg object open under the forward sweep (docs/limits.md).
+    pub const AUTO_SYMMETRIC_FROM: usize = 8;
+
+    /// Whether a team of `n` robots is solved with symmetric sweeps.
+    pub fn symmetric_for(self, n: usize) -> bool {
+        match self {
+            JointSweeps::Auto => n >= Self::AUTO_SYMMETRIC_FROM,
+            JointSweeps::Forward => false,
+            JointSweeps::Symmetric => true,
+        }
+    }
+}
+
+crate::choice! {
     /// Where the robots stand (`team.formation.kind`): only `ring`, each robot facing the
     /// object's centre from outside its grasp point.
     pub enum FormationKind {
@@ -319,6 +353,11 @@ pub struct Physics {
     /// damps fast-spinning chains but makes every grasp force ~3e-3 of itself off the
     /// continuous one on the paper's study (docs/study.md, item 6).
     pub coriolis: Coriolis,
+    /// The order of the grasp rows in rapier's solver passes: `forward` (rapier's own; its
+    /// step feedback grows for 8 or more robots on a light object), `symmetric` (forwards and
+    /// backwards alternately; stable), or `auto`: `forward` below 8 robots, `symmetric` from 8
+    /// (docs/limits.md).
+    pub joint_sweeps: JointSweeps,
 }
 
 impl Default for Physics {
@@ -330,6 +369,7 @@ impl Default for Physics {
             pgs_iterations: 16,
             joint_friction: 0.0,
             coriolis: Coriolis::Explicit,
+            joint_sweeps: JointSweeps::Auto,
         }
     }
 }

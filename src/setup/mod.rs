@@ -49,6 +49,7 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
             substeps: scene.physics.substeps,
             pgs_iterations: scene.physics.pgs_iterations,
             implicit_coriolis: scene.physics.coriolis == crate::scene::Coriolis::Implicit,
+            symmetric_joint_sweeps: scene.physics.joint_sweeps.symmetric_for(scene.team.n),
         },
     );
     let params = belief::agent_params(scene);
@@ -113,7 +114,6 @@ pub fn team(scene: &Scene) -> Result<(TeamModel, TeamState), SceneError> {
     let model = load_model(scene)?;
     let (ee_body, x_eg) = tool_frame(scene, &model)?;
     check_joint_vectors(scene, &model)?;
-    warn_light_object(scene);
     let o = &scene.object;
     let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
     let placements = placement::place_robots(scene, &model, ee_body, &x_eg, &x_wo)?;
@@ -206,20 +206,6 @@ fn check_joint_vectors(scene: &Scene, model: &Model) -> Result<(), SceneError> {
         }
     }
     Ok(())
-}
-
-/// Measured (docs/limits.md): rapier's PGS diverges within 0.5 s for the 5 kg object with
-/// N = 8…12 robots of 410 kg; 5·N/3 kg is stable. A warning, not an error.
-fn warn_light_object(scene: &Scene) {
-    let (n, m) = (scene.team.n, scene.object.mass_kg);
-    if n >= 8 && m / (n as f64) < 1.6 {
-        tracing::warn!(
-            "{}: {n} robots on a {m} kg object: rapier's joint solver is known to diverge below \
-             about 1.6 kg of object per grasp with this many robots (try object.mass_kg = {:.0})",
-            scene.source,
-            5.0 * n as f64 / 3.0
-        );
-    }
 }
 
 /// The communication graph of a scene (the only place it is built), connected, and the

@@ -93,6 +93,8 @@ pub struct Solver {
     /// rapier's semi-implicit Coriolis terms in the robots' free accelerations
     /// (`physics.coriolis`).
     pub implicit_coriolis: bool,
+    /// Grasp rows swept both ways on alternate passes (`physics.joint_sweeps`).
+    pub symmetric_joint_sweeps: bool,
 }
 
 impl World {
@@ -108,6 +110,7 @@ impl World {
             // motion test of every body each step: 7 k of the 518 k instructions of a tick at
             // N = 3, callgrind; metrics.csv of the reference runs byte-identical).
             max_ccd_substeps: 0,
+            symmetric_generic_joint_sweeps: solver.symmetric_joint_sweeps,
             ..IntegrationParameters::default()
         };
         let mut world = World {

@@ -325,6 +325,13 @@ pub struct IntegrationParameters {
     /// of each substep instead of restarting from zero (default: `false`). This
     /// noticeably improves convergence of stiff joint assemblies. Multibody joints are unaffected.
     pub warmstart_joints: bool,
+    // PATCH (comanip, symmetric sweeps of the multibody joint rows).
+    /// If enabled, the joint rows that touch multibody links (solved serially, one scalar row at
+    /// a time) are swept forwards on even solver passes and backwards on odd ones: symmetric
+    /// Gauss–Seidel, whose iteration has real eigenvalues in `[0, 1)`. The forward-only sweep's
+    /// complex eigenvalues let the step-to-step feedback of the position bias grow when many
+    /// joints share one light body (default: `false`).
+    pub symmetric_generic_joint_sweeps: bool,
     /// The type of friction constraints used in the simulation.
     #[cfg(feature = "dim3")]
     pub friction_model: FrictionModel,
@@ -427,6 +434,7 @@ impl Default for IntegrationParameters {
             normalized_contact_recycle_distance: 0.05,
             friction_in_bias_pass: false,
             warmstart_joints: false,
+            symmetric_generic_joint_sweeps: false, // PATCH (comanip, symmetric sweeps)
             length_unit: 1.0,
             #[cfg(feature = "alloc")]
             soft_bodies: Default::default(),

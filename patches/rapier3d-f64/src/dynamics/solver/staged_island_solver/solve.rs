@@ -22,6 +22,8 @@ pub(super) unsafe fn solve_pass(
     soft_warmstart: Option<Real>,
     params: &IntegrationParameters,
     solved_dt: Real,
+    // PATCH (comanip, symmetric sweeps): solve the generic joint rows last to first.
+    generic_backwards: bool,
 ) -> usize {
     let group = &ctx.groups[group_index];
     let sync = ctx.sync;
@@ -226,7 +228,8 @@ pub(super) unsafe fn solve_pass(
                     generic_velocity_constraints,
                     ..
                 } = joints;
-                for c in generic_velocity_constraints.iter_mut() {
+                // PATCH (comanip, symmetric sweeps): the same rows, in the pass's direction.
+                let mut solve_row = |c: &mut crate::dynamics::solver::GenericJointConstraint| {
                     if wo_bias {
                         c.remove_bias_from_rhs();
                     }
@@ -235,6 +238,11 @@ pub(super) unsafe fn solve_pass(
                         &mut vs.solver_bodies,
                         &mut vs.generic_solver_vels,
                     );
+                };
+                if generic_backwards {
+                    generic_velocity_constraints.iter_mut().rev().for_each(&mut solve_row);
+                } else {
+                    generic_velocity_constraints.iter_mut().for_each(&mut solve_row);
                 }
             }
             sync.complete(stage, 1, 1);

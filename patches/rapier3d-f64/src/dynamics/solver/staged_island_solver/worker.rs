@@ -632,6 +632,8 @@ pub(super) unsafe fn run_worker(ctx: &SharedCtx, worker_id: usize) {
                         soft_warmstart,
                         params,
                         solved_dt,
+                        // PATCH (comanip, symmetric sweeps): every other pass backwards.
+                        params.symmetric_generic_joint_sweeps && pgs_iter % 2 == 1,
                     )
                 };
             }
@@ -723,6 +725,9 @@ pub(super) unsafe fn run_worker(ctx: &SharedCtx, worker_id: usize) {
                         None,
                         params,
                         solved_dt + params.dt,
+                        // PATCH (comanip, symmetric sweeps): the passes alternate on.
+                        params.symmetric_generic_joint_sweeps
+                            && (group.num_pgs_iterations + stab_iter) % 2 == 1,
                     )
                 };
             }
