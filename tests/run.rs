@@ -244,26 +244,24 @@ fn a_diverging_run_never_reports_success() {
 #[test]
 fn twelve_robots_hold_the_light_object_only_with_symmetric_sweeps() {
     let run = |sweeps: &str| {
+        let key = format!("physics.joint_sweeps={sweeps}");
         let o = [
             "duration_s=0.5",
             "team.n=12",
             "graph.topology=complete",
-            sweeps,
+            &key,
         ];
-        let s = common::run_hold(&format!("sweeps_{}", &sweeps[20..]), &o).0;
+        let s = common::run_hold(&format!("sweeps_{sweeps}"), &o).0;
         println!(
-            "{sweeps}: {} after {} ticks, max grasp separation {:.2e} m",
+            "{key}: {} after {} ticks, max grasp separation {:.2e} m",
             s.status, s.ticks, s.max_grasp_separation_m
         );
         s
     };
-    let forward = run("physics.joint_sweeps=forward");
+    let forward = run("forward");
     assert_eq!(forward.status, "failed", "{:?}", forward.error);
     assert!(forward.ticks < 200, "opened at tick {}", forward.ticks);
-    for sweeps in [
-        "physics.joint_sweeps=auto",
-        "physics.joint_sweeps=symmetric",
-    ] {
+    for sweeps in ["auto", "symmetric"] {
         let s = run(sweeps);
         assert_eq!(s.status, "completed", "{sweeps}: {:?}", s.error);
         assert!(s.max_grasp_separation_m <= 1e-5, "{sweeps}");
