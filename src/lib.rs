@@ -15,6 +15,7 @@ pub mod choice;
 pub mod control;
 pub mod deploy;
 pub mod math;
+pub mod matrix;
 pub mod model;
 pub mod record;
 pub mod run;

@@ -69,6 +69,36 @@ enum Command {
         #[arg(long)]
         ray_address: Option<String>,
     },
+    /// A scene over team sizes × graph families × seeds (docs/method.md, "What follows the
+    /// network"): matrix.csv, matrix.md (the worst seed per cell against the limits) and
+    /// matrix.png, one folder per run.
+    Matrix {
+        scene: PathBuf,
+        /// Team sizes.
+        #[arg(long, default_value = "2,3,4,5,6,8,10,12")]
+        sizes: String,
+        /// Graph families: line, ring, star, complete, tree (seeded random tree), random
+        /// (seeded random connected graph).
+        #[arg(long, default_value = "line,ring,star,complete,tree,random")]
+        families: String,
+        /// Seeds (each also seeds the random graphs).
+        #[arg(long, default_value = "1,2,3,4")]
+        seeds: String,
+        /// Overrides common to every run (e.g. physics.engine=analytic).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Keep every run's recording and metrics.csv (the 172 runs of the default matrix
+        /// write about 46 GB); without it each run keeps its summary.json only, whose figures
+        /// are the same.
+        #[arg(long)]
+        record: bool,
+        /// Output directory (default: runs/<scene name>-matrix).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace the files of a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+    },
     /// PNG figures like the paper's Figs. 7–16 from a run or a sweep directory.
     Report {
         dir: PathBuf,
@@ -269,6 +299,25 @@ fn real_main() -> anyhow::Result<()> {
             Backend::Local => sweep_command(&scene, &set_grid, &set, out, force),
             Backend::Ray => sweep_on_ray(&scene, &set_grid, &set, out, force, ray_address),
         },
+        Command::Matrix {
+            scene,
+            sizes,
+            families,
+            seeds,
+            set,
+            record,
+            out,
+            force,
+        } => {
+            // Recording off unless asked, before the user's own overrides (which win).
+            let mut all: Vec<String> = if record {
+                vec![]
+            } else {
+                vec!["record.rrd=false".into(), "record.metrics=false".into()]
+            };
+            all.extend(set);
+            matrix_command(&scene, &sizes, &families, &seeds, &all, out, force)
+        }
         Command::Report { dir, out } => {
             for f in comanip::record::report::report(&dir, out.as_deref())? {
                 comanip::outln!("wrote {}", f.display());
@@ -280,6 +329,9 @@ fn real_main() -> anyhow::Result<()> {
             // Setting it up also checks the URDF, every grasp's reachability and the graph.
             comanip::setup::check(&scene)?;
             comanip::out!("{}", scene.to_toml());
+            if let Some(report) = scene.network_report() {
+                eprint!("{report}");
+            }
             eprintln!(
                 "{}: ok ({} robots, every grasp reachable)",
                 scene.source, scene.team.n
@@ -362,6 +414,35 @@ fn sweep_command(
             failed.join(", ")
         );
     }
+    Ok(())
+}
+
+/// `comanip matrix`.
+fn matrix_command(
+    scene: &Path,
+    sizes: &str,
+    families: &str,
+    seeds: &str,
+    set: &[String],
+    out: Option<PathBuf>,
+    force: bool,
+) -> anyhow::Result<()> {
+    use comanip::matrix;
+    let sizes: Vec<usize> = matrix::parse_list("--sizes", sizes)?;
+    let families: Vec<matrix::Family> = matrix::parse_list("--families", families)?;
+    let seeds: Vec<u64> = matrix::parse_list("--seeds", seeds)?;
+    let name = Scene::load(scene, set)?.name;
+    let dir = out.unwrap_or_else(|| matrix::default_out(&name));
+    prepare_out_dir(&dir, force)?;
+    let cases = matrix::cases(&sizes, &families, &seeds);
+    let criteria = matrix::Criteria::default();
+    let outcomes = matrix::run_matrix(scene, &cases, set, &dir, &criteria)?;
+    let passing = outcomes.iter().filter(|o| o.missed.is_empty()).count();
+    comanip::outln!(
+        "{passing} of {} runs meet every limit; {} (table: matrix.md, figure: matrix.png)",
+        outcomes.len(),
+        dir.join("matrix.csv").display()
+    );
     Ok(())
 }
 

@@ -20,6 +20,8 @@ pub enum Stream {
     /// The channel's losses (`graph.loss_probability`), per (message, receiver): counter-based,
     /// see [`message_lost`].
     MessageLoss,
+    /// `comanip matrix`'s random graphs of `n` robots (`matrix::random_edges`).
+    Graph(usize),
 }
 
 impl Stream {
@@ -30,6 +32,7 @@ impl Stream {
             Stream::RobotModel(i) => 0x00AD_A97E + i as u64,
             Stream::HumanPrior => 0x5EED_0F1C,
             Stream::MessageLoss => 0xB05_B05,
+            Stream::Graph(n) => 0x06A9_0000 + n as u64,
         }
     }
 
@@ -69,6 +72,7 @@ mod tests {
             Stream::RobotModel(1),
             Stream::HumanPrior,
             Stream::MessageLoss,
+            Stream::Graph(5),
         ];
         let first: Vec<u64> = all.iter().map(|s| s.rng(1).random()).collect();
         for (a, x) in first.iter().enumerate() {

@@ -9,7 +9,7 @@ mod common;
 
 /// The layers, lowest first: a module may use only modules of lower layers (and its own
 /// folder). Siblings in one layer do not use each other.
-const LAYERS: [&[&str]; 11] = [
+const LAYERS: [&[&str]; 12] = [
     &["math", "choice", "seeds"],
     &["model"],
     &["team"],
@@ -21,6 +21,7 @@ const LAYERS: [&[&str]; 11] = [
     &["record"],
     &["run"],
     &["bench", "sweep"],
+    &["matrix"],
 ];
 
 fn layer_of(top: &str) -> Option<usize> {

@@ -28,6 +28,9 @@ pub struct Graph {
 }
 
 impl Graph {
+    /// Up to this team size [`Graph::edge_expansion`] enumerates the 2^N subsets.
+    pub const EXACT_EXPANSION_MAX_N: usize = 20;
+
     /// The graph of a topology over `n` robots (`edges`, 1-based, for `Topology::Edges`).
     /// Errors carry (scene key, message).
     pub fn from_spec(
@@ -179,8 +182,36 @@ impl Graph {
         (ev.min(), ev.max())
     }
 
-    /// Algebraic connectivity λ₂(L) (second-smallest Laplacian eigenvalue).
-    pub fn algebraic_connectivity(&self) -> f64 {
+    /// The edge expansion h(𝒢) = min over robot sets S with |S| ≤ N/2 of |∂S|/|S| (edges
+    /// leaving S per robot in S), by enumerating the subsets: `None` above
+    /// [`Graph::EXACT_EXPANSION_MAX_N`] robots or for a single robot.
+    pub fn edge_expansion(&self) -> Option<f64> {
+        let n = self.n;
+        if !(2..=Self::EXACT_EXPANSION_MAX_N).contains(&n) {
+            return None;
+        }
+        let adjacency: Vec<u32> = self
+            .neighbours
+            .iter()
+            .map(|nb| nb.iter().fold(0u32, |m, &j| m | (1 << j)))
+            .collect();
+        let mut best = f64::INFINITY;
+        for set in 1u32..(1 << n) {
+            let size = set.count_ones() as usize;
+            if size > n / 2 {
+                continue;
+            }
+            let cut: u32 = (0..n)
+                .filter(|&i| set & (1 << i) != 0)
+                .map(|i| (adjacency[i] & !set).count_ones())
+                .sum();
+            best = best.min(cut as f64 / size as f64);
+        }
+        Some(best)
+    }
+
+    /// The Laplacian's eigenvalues, ascending (λ₁ = 0 ≤ λ₂ ≤ … ≤ λ_max).
+    pub fn laplacian_spectrum(&self) -> Vec<f64> {
         let mut ev: Vec<f64> = self
             .laplacian()
             .symmetric_eigenvalues()
@@ -188,7 +219,12 @@ impl Graph {
             .copied()
             .collect();
         ev.sort_by(f64::total_cmp);
-        ev.get(1).copied().unwrap_or(0.0)
+        ev
+    }
+
+    /// Algebraic connectivity λ₂(L) (second-smallest Laplacian eigenvalue).
+    pub fn algebraic_connectivity(&self) -> f64 {
+        self.laplacian_spectrum().get(1).copied().unwrap_or(0.0)
     }
 }
 

@@ -9,6 +9,7 @@ pub mod graph;
 pub mod hold;
 pub mod human_rls;
 pub mod lqt;
+pub mod network;
 pub mod reference;
 pub mod robot_agent;
 pub mod shared_control;

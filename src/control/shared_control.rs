@@ -71,12 +71,16 @@ pub struct SharedControlGains {
     /// `quasi_static`.
     pub lqt_feedforward: Feedforward,
     /// The leader ignores its human-wrench estimate for this long after the start [s]: the
-    /// finite time T_h of Lemma 2 in which the observer converges (measured ≈ 30 ms).
+    /// finite time T_h of Lemma 2 in which the observer converges. A scene that does not set
+    /// it gets max(50 ms, its multiple of the consensus's slowest time constant) from its
+    /// graph and delay (`control::network`).
     pub observer_settle_s: f64,
     /// The admittance's human input fades in linearly over this time after
     /// `observer_settle_s` [s] (0: a step).
     pub human_input_ramp_s: f64,
-    /// Time constant of the low-pass through which the admittance (18) reads ^lĥ_h [s].
+    /// Time constant of the low-pass through which the admittance (18) reads ^lĥ_h [s]. A
+    /// scene that does not set it gets max(0.2 s, its multiple of the consensus's slowest time
+    /// constant) from its graph and delay (`control::network`).
     pub admittance_filter_s: f64,
     /// At t_c the LQT's input takes over from the admittance's linearly over this time [s]
     /// (0: at once, the letter of (17)–(25)).

@@ -17,18 +17,15 @@
 //! sign terms chatter with an amplitude of about γ·dt per neighbour on z_i (0.3 N per
 //! component per neighbour with Table 2's γ = 300 at 1 ms): on the paper's study that alone
 //! kept the middle robot's ‖^iĥ_h − h_h‖ near 1.5 N. With `gains.consensus_layer` = c > 0
-//! (the paper's scene: 2) the sign is realised as sat(d/ε) with the boundary layer
-//! ε = c·N·γ·dt: outside it the update is the sign's, inside it the pair terms are linear,
-//! (1/(cN))·Σ_j(^jĥ_h − ^iĥ_h) per tick, which with the messages' one-tick delay is stable and
-//! free of chatter on any graph when c·N > λ_max(L) (λ_max ≤ N, so c = 2 leaves a margin of
-//! two), and ε → 0 as dt → 0, the paper's law. A choice the paper leaves open (its discrete
-//! realisation of the sign), measured over seeds 1–8 of the study: ‖^iĥ_h − h_h‖ over the last
-//! second 1.48–1.97 N → 0.16–1.35 N, its 90th percentile 1.93–2.58 → 0.20–1.44 N
-//! (docs/study.md). The pair terms stay odd, so Σ_i z_i stays 0. The price: inside the layer
-//! the disagreement decays by λ₂/(cN) per tick instead of in finite time, fast on the
-//! paper's line of 3 (1/6 per tick) and on dense graphs, slow on long sparse ones (a line of
-//! 12: 1/350; `tests/estimation.rs` measures both ways on lines, rings, stars and complete
-//! graphs of 3, 6 and 12).
+//! the sign is realised as sat(d/ε) with the boundary layer ε = c·N·γ·dt: outside it the
+//! update is the sign's, inside it the pair terms are linear, (1/(cN))·Σ_j(^jĥ_h − ^iĥ_h) per
+//! tick, and ε → 0 as dt → 0, the paper's law. A choice the paper leaves open (its discrete
+//! realisation of the sign); the scenes derive c from the graph and the delay so that no mode
+//! of the delayed linear consensus rings (`control::network`; c = 4 on the paper's line of 3,
+//! docs/study.md item 7 for the seeds' figures). The pair terms stay odd, so Σ_i z_i stays 0.
+//! The price: inside the layer the disagreement decays by λ₂/(cN) per tick instead of in
+//! finite time, fast on dense graphs, slow on long sparse ones (`tests/estimation.rs`
+//! measures both ways on lines, rings, stars and complete graphs of 3, 6 and 12).
 //! Wrenches are `[f; moment]`, world frame, at Σ_h unless a name says `_com`.
 
 use crate::math::{Iso3, Vec3, Vec6, stack, transport_wrench};
@@ -41,11 +38,13 @@ use crate::team::ObjectModel;
 pub struct WrenchObserverGains {
     /// Momentum observer gain K_θ (eq. 28), scalar times I₆ [1/s].
     pub k_theta: f64,
-    /// Consensus gain γ (eq. 35).
+    /// Consensus gain γ (eq. 35). A scene that does not set it gets γ = N·B/h(𝒢) from its
+    /// graph (`control::network`; 300 on the paper's line of 3).
     pub gamma: f64,
     /// The discrete-time sign of (35): 0 is the letter, sign(d); c > 0 is sat(d / ε) with the
     /// boundary layer ε = c·N·γ·dt, which tends to the sign as dt → 0 and leaves no chatter at
-    /// the tick (module doc; the paper's scene: 2).
+    /// the tick (module doc). A scene that does not set it gets c from its graph and delay
+    /// (`control::network`: no consensus mode rings; 4 on the paper's line of 3).
     pub consensus_layer: f64,
 }
 

@@ -704,3 +704,87 @@ pub fn report(dir: &Path, out: Option<&Path>) -> anyhow::Result<Vec<PathBuf>> {
         )
     }
 }
+
+/// Per graph family, (N, worst h_int [N], worst tracking [m]).
+pub type FamilySeries = Vec<(String, Vec<(usize, f64, f64)>)>;
+
+/// `comanip matrix`'s `matrix.png`: per graph family, the worst seed's internal-wrench error
+/// (with the limit 2·√(N/3) dashed) and tracking error (limit 5 mm dashed) against N.
+pub fn matrix_figure(path: &Path, series: &FamilySeries) -> anyhow::Result<()> {
+    plotters::style::register_font("dejavu", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the embedded font does not load"))?;
+    let sizes: Vec<usize> = series
+        .iter()
+        .flat_map(|(_, s)| s.iter().map(|p| p.0))
+        .collect();
+    let (lo, hi) = (
+        sizes.iter().copied().min().unwrap_or(2) as f64,
+        sizes.iter().copied().max().unwrap_or(12) as f64,
+    );
+    let root = BitMapBackend::new(path, (1100, 420)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((1, 2));
+    type Pick = fn(&(usize, f64, f64)) -> f64;
+    type Limit = fn(f64) -> f64;
+    let panels: [(&str, &str, Pick, Limit); 2] = [
+        (
+            "‖h_int − h_int^d‖, last second, worst seed",
+            "[N]",
+            |p| p.1,
+            |n| 2.0 * (n / 3.0).sqrt(),
+        ),
+        (
+            "tracking ‖p − p_v‖, last second, worst seed",
+            "[mm]",
+            |p| p.2 * 1e3,
+            |_| 5.0,
+        ),
+    ];
+    for ((title, unit, pick, limit), area) in panels.iter().zip(&areas) {
+        let top = series
+            .iter()
+            .flat_map(|(_, s)| s.iter().map(pick))
+            .fold(limit(hi), f64::max)
+            * 1.1;
+        let mut chart = ChartBuilder::on(area)
+            .caption(*title, ("dejavu", 16))
+            .margin(8)
+            .x_label_area_size(32)
+            .y_label_area_size(60)
+            .build_cartesian_2d((lo - 0.5)..(hi + 0.5), 0.0..top)?;
+        chart
+            .configure_mesh()
+            .x_desc("N (robots)")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_desc(*unit)
+            .label_style(("dejavu", 12))
+            .draw()?;
+        for (k, (family, s)) in series.iter().enumerate() {
+            let c = PALETTE[k % PALETTE.len()];
+            let pts: Vec<(f64, f64)> = s.iter().map(|p| (p.0 as f64, pick(p))).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
+                .label(family.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                });
+            chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))?;
+        }
+        let bound: Vec<(f64, f64)> = (0..=40)
+            .map(|i| lo + (hi - lo) * i as f64 / 40.0)
+            .map(|n| (n, limit(n)))
+            .collect();
+        chart
+            .draw_series(DashedLineSeries::new(bound, 6, 4, BLACK.stroke_width(1)))?
+            .label("limit")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(1)));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("dejavu", 12))
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}

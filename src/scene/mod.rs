@@ -142,6 +142,20 @@ pub struct Scene {
     /// process reads the same file with the same overrides.
     #[serde(skip)]
     pub overrides: Vec<String>,
+    /// What follows the network, derived at load (not a TOML key): `None` when the graph cannot
+    /// be built (setup then refuses it).
+    #[serde(skip)]
+    pub network: Option<NetworkResolution>,
+}
+
+/// The network's figures, the gains derived from them, and which of the derived keys the
+/// scene gave itself (those keep the scene's value).
+#[derive(Clone, Debug)]
+pub struct NetworkResolution {
+    pub figures: crate::control::network::NetworkFigures,
+    pub derived: crate::control::network::NetworkGains,
+    /// `gains.*` keys the scene (or a `--set`) gave: not derived.
+    pub given: Vec<&'static str>,
 }
 
 impl Default for Scene {
@@ -161,6 +175,7 @@ impl Default for Scene {
             base_dir: PathBuf::from("."),
             source: "<defaults>".into(),
             overrides: vec![],
+            network: None,
         }
     }
 }
@@ -512,7 +527,84 @@ impl Scene {
         scene.overrides = overrides.to_vec();
         scene.gains.leader.apply_shorthands();
         validate::validate(&scene)?;
+        scene.derive_network_gains(gains_table.as_ref());
         Ok(scene)
+    }
+
+    /// Fills the gains that follow the network ([`crate::control::network`]) where the scene
+    /// (`gains`, the table as given with its overrides) did not set them.
+    fn derive_network_gains(&mut self, gains: Option<&toml::Value>) {
+        use crate::control::network::{NetworkFigures, NetworkGains};
+        let g = &self.graph;
+        let leader = self.leader().0;
+        let Ok(graph) =
+            crate::control::graph::Graph::from_spec(g.topology, &g.edges, self.team.n, leader)
+        else {
+            return;
+        };
+        let figures = NetworkFigures::of(&graph, leader, g.delay_ticks);
+        let derived = NetworkGains::derive(&figures, self.physics.dt_s);
+        let mut given = vec![];
+        for (key, value) in derived.keys() {
+            if gains.and_then(|t| t.get(key)).is_some() {
+                given.push(key);
+                continue;
+            }
+            match key {
+                "gamma" => self.gains.wrench.gamma = value,
+                "consensus_layer" => self.gains.wrench.consensus_layer = value,
+                "observer_settle_s" => self.gains.leader.observer_settle_s = value,
+                _ => self.gains.leader.admittance_filter_s = value,
+            }
+        }
+        self.network = Some(NetworkResolution {
+            figures,
+            derived,
+            given,
+        });
+    }
+
+    /// What `comanip check` says of the network: its figures and each derived gain, with
+    /// the value the scene runs with.
+    pub fn network_report(&self) -> Option<String> {
+        let r = self.network.as_ref()?;
+        let f = &r.figures;
+        let d = &r.derived;
+        let mut out = format!(
+            "network: N = {}, λ₂ = {:.4}, λ_max = {:.4}, edge expansion h = {:.4}{}, diameter {}, \
+             leader eccentricity {}, messages {} tick(s) old\n\
+             consensus: slope g = {:.4} per tick, slowest time constant T = {:.1} ms; relay \
+             horizon {} ticks\n",
+            f.n,
+            f.lambda_2,
+            f.lambda_max,
+            f.edge_expansion,
+            if f.expansion_exact {
+                ""
+            } else {
+                " (Cheeger bound λ₂/2)"
+            },
+            f.diameter,
+            f.leader_eccentricity,
+            f.message_age_ticks,
+            d.consensus_slope,
+            d.consensus_time_constant_s * 1e3,
+            d.relay_horizon_ticks,
+        );
+        let running = [
+            self.gains.wrench.gamma,
+            self.gains.wrench.consensus_layer,
+            self.gains.leader.observer_settle_s,
+            self.gains.leader.admittance_filter_s,
+        ];
+        for ((key, value), run) in d.keys().into_iter().zip(running) {
+            if r.given.contains(&key) {
+                out += &format!("  gains.{key} = {run} (the scene's; derived: {value})\n");
+            } else {
+                out += &format!("  gains.{key} = {run} (derived)\n");
+            }
+        }
+        Some(out)
     }
 
     /// The leader robot (`team.leader` is 1-based, as in the paper).

@@ -32,7 +32,8 @@ pub fn belief(
         .filter(|&h| h != usize::MAX)
         .max()
         .unwrap_or(0);
-    let reference_horizon_ticks = (farthest * (scene.graph.delay_ticks + 1)) as u64;
+    let reference_horizon_ticks =
+        crate::control::network::relay_horizon_ticks(farthest, scene.graph.delay_ticks + 1) as u64;
     Belief {
         id: RobotId(k),
         team_size: team.robots(),

@@ -208,14 +208,18 @@ fn check_joint_vectors(scene: &Scene, model: &Model) -> Result<(), SceneError> {
     Ok(())
 }
 
-/// The communication graph of a scene (the only place it is built), connected, and the
-/// followers' observer (39) on it stable under explicit integration and not too slow.
+/// The communication graph of a scene (the only place it is built), connected, and, when the
+/// followers run (39), that observer on it stable under explicit integration and not too slow.
 pub fn graph(scene: &Scene, leader: RobotId) -> Result<Graph, SceneError> {
     let fail = |key: &str, msg: String| SceneError::new(&scene.source, key, msg);
     let g = &scene.graph;
     let graph = Graph::from_spec(g.topology, &g.edges, scene.team.n, leader.0)
         .map_err(|(key, msg)| fail(&key, msg))?;
     let gains = &scene.gains.follower;
+    // (39)'s conditions bind only where (39) runs: the relay has none.
+    if gains.follower_observer != trajectory_observer::FollowerObserver::FiniteTime {
+        return Ok(graph);
+    }
     // The followers' observer (39) is integrated explicitly: its fastest mode, μ₁ λ_max(H) k₃,
     // must stay well inside the explicit-Euler limit 2/dt.
     let (lmin, lmax) = graph.pinned_laplacian_range(leader.0);

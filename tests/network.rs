@@ -1,0 +1,149 @@
+//! Any team on any graph (issue 27): a fast matrix of short runs of the paper's scene over
+//! team sizes and graph families with the gains derived from each network, and the derived
+//! gains themselves as `comanip check` prints them. The full 20 s matrix is
+//! `comanip matrix scenes/paper.toml` (docs/method.md, "What follows the network").
+
+mod common;
+
+use comanip::matrix::{Criteria, Family, run_matrix};
+use comanip::scene::Scene;
+
+fn paper() -> std::path::PathBuf {
+    common::repo().join("scenes/paper.toml")
+}
+
+/// The cells of the 20 s matrix (seed 1) that do not meet issue 27's figures yet, with what
+/// they miss (docs/limits.md, "Sparse graphs"); every other cell must meet all of them.
+const OPEN: &[(Family, usize, &str)] = &[
+    (Family::Line, 4, "h_int"),
+    (Family::Line, 5, "h_int"),
+    (Family::Line, 6, "h_int, h_h"),
+    (Family::Line, 8, "h_int, h_h, t_c"),
+    (Family::Line, 10, "diverges at 6.9 s"),
+    (Family::Line, 12, "diverges at 9.3 s"),
+    (Family::Ring, 6, "h_int"),
+    (Family::Ring, 8, "h_int, h_h"),
+    (Family::Ring, 10, "h_int, h_h"),
+    (Family::Ring, 12, "h_int, h_h, t_c"),
+    (Family::Tree, 10, "h_int, h_h, t_c"),
+    (Family::Tree, 12, "h_int, h_h, t_c"),
+    (Family::Random, 6, "h_int"),
+];
+
+/// The paper's scene for 20 s (recording off) over every family at sizes 2–12, seed 1, with
+/// the gains derived from each network: every cell not in [`OPEN`] completes and meets the
+/// issue's figures over the last second (‖h_int − h_int^d‖ ≤ 2·√(N/3) N, tracking ≤ 5 mm,
+/// ĥ_h ≤ 1.5 N, t_c ≤ 0.5 s); the open cells that completed on the matrix still complete.
+#[test]
+fn every_family_and_size_meets_the_figures_or_is_listed_open() {
+    let out = common::out_dir("network_matrix");
+    let families = [
+        Family::Line,
+        Family::Ring,
+        Family::Star,
+        Family::Complete,
+        Family::Tree,
+        Family::Random,
+    ];
+    let cases = comanip::matrix::cases(&[2, 3, 4, 5, 6, 8, 10, 12], &families, &[1]);
+    let set = [
+        "record.rrd=false".to_owned(),
+        "record.metrics=false".to_owned(),
+    ];
+    let criteria = Criteria::default();
+    let outcomes = run_matrix(&paper(), &cases, &set, &out, &criteria).expect("runs");
+    let mut failures = vec![];
+    for o in &outcomes {
+        let s = &o.summary;
+        let open = OPEN
+            .iter()
+            .find(|(f, n, _)| *f == o.case.family && *n == o.case.n);
+        println!(
+            "{} N = {}: {} h_int {:.2} N (limit {:.2}), tracking {:.2} mm, ĥ_h {:.2} N, t_c {:.3} s, \
+             separation {:.1e} m; misses {:?}{}",
+            o.case.family,
+            o.case.n,
+            s.status,
+            s.internal_wrench_error_final_N.unwrap_or(f64::NAN),
+            criteria.internal_wrench_limit(o.case.n),
+            s.tracking_error_pos_final_m.unwrap_or(f64::NAN) * 1e3,
+            s.human_wrench_est_error_final_N.unwrap_or(f64::NAN),
+            s.t_confidence_s.unwrap_or(f64::NAN),
+            s.max_grasp_separation_m,
+            o.missed,
+            open.map_or(String::new(), |(_, _, why)| format!(" (open: {why})")),
+        );
+        let diverges = open.is_some_and(|(_, _, why)| why.starts_with("diverges"));
+        let ok = match open {
+            None => o.missed.is_empty(),
+            Some(_) if diverges => true,
+            Some(_) => s.status == "completed",
+        };
+        if !ok {
+            failures.push(format!("{} N = {}", o.case.family, o.case.n));
+        }
+    }
+    assert!(failures.is_empty(), "regressed: {failures:?}");
+    for f in ["matrix.csv", "matrix.md", "matrix.png"] {
+        assert!(out.join(f).is_file(), "{f} written");
+    }
+}
+
+/// The derived gains follow the graph, and a scene key still wins: the paper's line of 3
+/// gets the paper's γ, settle time and low-pass; a line of 8 a larger γ and slower ones; an
+/// explicit `gains.gamma` is kept and reported as the scene's.
+#[test]
+fn the_scene_gets_the_derived_gains_unless_it_sets_them() {
+    let load = |set: &[&str]| {
+        Scene::load(
+            &paper(),
+            &set.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+        )
+        .expect("scene")
+    };
+    let three = load(&[]);
+    let g = &three.gains;
+    println!("{}", three.network_report().unwrap());
+    assert_eq!(
+        (g.wrench.gamma, g.wrench.consensus_layer),
+        (300.0, 4.0),
+        "the line of 3"
+    );
+    assert_eq!(
+        (g.leader.observer_settle_s, g.leader.admittance_filter_s),
+        (0.05, 0.2)
+    );
+    let eight = load(&["team.n=8"]);
+    println!("{}", eight.network_report().unwrap());
+    assert!(eight.gains.wrench.gamma > 300.0 && eight.gains.leader.observer_settle_s > 0.05);
+    let given = load(&["team.n=8", "gains.gamma=500"]);
+    let report = given.network_report().unwrap();
+    println!("{report}");
+    assert_eq!(given.gains.wrench.gamma, 500.0);
+    assert!(report.contains("gains.gamma = 500 (the scene's; derived: 3200)"));
+    // The relay's horizon of the belief is the report's: the leader's eccentricity × age.
+    let delayed = load(&["team.n=8", "graph.delay_ticks=2"]);
+    assert!(
+        delayed
+            .network_report()
+            .unwrap()
+            .contains("relay horizon 21 ticks")
+    );
+}
+
+/// (39)'s conditions bind only where (39) runs: the line of 24 that the relay runs is
+/// accepted; with `follower_observer = "finite_time"` it is refused naming the key.
+#[test]
+fn the_followers_observer_is_checked_only_where_it_runs() {
+    let load = |extra: &[&str]| {
+        let mut set = vec!["team.n=24".to_owned(), "physics.engine=analytic".to_owned()];
+        set.extend(extra.iter().map(|s| s.to_string()));
+        Scene::load(&paper(), &set).expect("scene")
+    };
+    let relay = load(&[]);
+    comanip::setup::graph(&relay, relay.leader()).expect("the relay has no (39) condition");
+    let observer = load(&["gains.follower_observer=\"finite_time\""]);
+    let err = comanip::setup::graph(&observer, observer.leader()).unwrap_err();
+    println!("{err}");
+    assert_eq!(err.key, "gains.mu1");
+}
