@@ -57,6 +57,9 @@ pub struct Message {
     pub twist: Vec6,
     /// ^jĥ_h: its estimate of the human wrench at Σ_h [N; N·m] (eq. 35).
     pub human_wrench: Option<Vec6>,
+    /// The first consensus stage's output x₁ when the robot runs two
+    /// (`gains.consensus_order = 2`; `human_wrench` is then the second's).
+    pub consensus_first_stage: Option<Vec6>,
     /// ^jχ̂_v = [x_v, ẋ_v, ẍ_v] (eq. 39), position part as `[p; rotation vector]`.
     pub chi_v: Option<Chi>,
     /// The tick at which `chi_v` is valid: the sending tick, except for a relaying follower,

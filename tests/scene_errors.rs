@@ -310,6 +310,8 @@ fn bounds_on_sizes_and_numbers() {
             "`gains.admittance_filter_s`",
         ),
         ("physics.joint_friction=inf", "`physics.joint_friction`"),
+        ("gains.consensus_order=3", "`gains.consensus_order`"),
+        ("gains.gamma=-1", "`gains.gamma`"),
         ("gains.d_v=[1,1,1,1,1,-1]", "`gains.d_v`"),
         ("gains.q_rd=[1,1,1,1,1,1,1,1,1,1,1,nan]", "`gains.q_rd`"),
         (

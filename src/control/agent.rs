@@ -153,6 +153,7 @@ impl Belief {
             pose: frame.pose,
             twist: frame.twist,
             human_wrench: None,
+            consensus_first_stage: None,
             chi_v: None,
             chi_valid_tick: tick,
         }

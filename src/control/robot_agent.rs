@@ -105,14 +105,15 @@ pub struct RobotAgent {
     track_reference: Option<Reference>,
     /// `gains.leader_true_human_force` (a diagnostic): the leader reads the scripted human.
     oracle_human: Option<crate::model::human::HumanModel>,
-    /// This robot's own past ^iĥ_h by tick, newest last (for like-with-like consensus).
-    own_history: std::collections::VecDeque<(u64, Vec6)>,
+    /// This robot's own past consensus stages [x₁, x₂] by tick, newest last (for
+    /// like-with-like consensus).
+    own_history: std::collections::VecDeque<(u64, [Vec6; 2])>,
     telemetry: Telemetry,
     /// Room reused each tick: the kinematic pass at (q, q̇) and Σ_h on it, the consensus
     /// pairs of the inbox, the neighbours' states, the followers' χ̂.
     kinematics: Kinematics,
     frame: FrameState,
-    pairs: Vec<(Vec6, Vec6)>,
+    pairs: Vec<([Vec6; 2], [Vec6; 2])>,
     neighbour_states: Vec<NeighbourState>,
     followers: Vec<Chi>,
 }
@@ -218,7 +219,9 @@ impl RobotAgent {
                     .rev()
                     .find(|(t, _)| *t == m.sent_tick);
                 if let Some((_, hi)) = own {
-                    self.pairs.push((hj, *hi));
+                    // With one stage the first is the estimate itself.
+                    self.pairs
+                        .push(([m.consensus_first_stage.unwrap_or(hj), hj], *hi));
                 }
             }
             if let Some(c) = m.chi_v {
@@ -375,12 +378,12 @@ impl Agent for RobotAgent {
             &self.frame.pose,
             &self.frame.twist,
             &s.grasp_wrench,
-            self.pairs.iter().copied(),
+            &self.pairs,
         );
         if self.own_history.len() == OWN_HISTORY {
             self.own_history.pop_front();
         }
-        self.own_history.push_back((s.tick, est.human));
+        self.own_history.push_back((s.tick, est.stages));
         let (pose, twist) = (self.frame.pose, self.frame.twist);
         let chi = self.virtual_object(s, &pose, &twist, &est.human);
         // The team's common reference (relay), else this robot's own χ_v or ^iχ̂_v.
@@ -397,6 +400,7 @@ impl Agent for RobotAgent {
         self.update_telemetry(&est, chi);
         let mut message = self.belief.pose_message(s.tick, &self.frame);
         message.human_wrench = Some(est.human);
+        message.consensus_first_stage = (self.wrench.consensus.order == 2).then_some(est.stages[0]);
         // What this robot publishes: the leader its χ_v; a relaying follower the freshest
         // leader χ_v it has, valid at that leader tick; an observing follower its ^iχ̂_v.
         let (valid, published) = match (&self.log, self.belief.is_leader) {

@@ -25,7 +25,10 @@
 //! docs/study.md item 7 for the seeds' figures). The pair terms stay odd, so Σ_i z_i stays 0.
 //! The price: inside the layer the disagreement decays by λ₂/(cN) per tick instead of in
 //! finite time, fast on dense graphs, slow on long sparse ones (`tests/estimation.rs`
-//! measures both ways on lines, rings, stars and complete graphs of 3, 6 and 12).
+//! measures both ways on lines, rings, stars and complete graphs of 3, 6 and 12), and a
+//! moving input is followed with the lag (dt/g)·L⁺·u̇. `gains.consensus_order = 2` runs a
+//! second consensus of the same law on the first one's output x₁ (x₂ = z₂ + x₁; Σ z₂ = 0
+//! as well), which follows a ramp without lag (docs/method.md measures where it helps).
 //! Wrenches are `[f; moment]`, world frame, at Σ_h unless a name says `_com`.
 
 use crate::math::{Iso3, Vec3, Vec6, stack, transport_wrench};
@@ -46,6 +49,11 @@ pub struct WrenchObserverGains {
     /// the tick (module doc). A scene that does not set it gets c from its graph and delay
     /// (`control::network`: no consensus mode rings; 4 on the paper's line of 3).
     pub consensus_layer: f64,
+    /// 1: (35) as written, one consensus whose disagreement lags a moving input by
+    /// ≈ T·u̇ (T its slowest time constant); 2: a second consensus on the first one's output
+    /// (the cascade of discrete dynamic average consensus), which follows a ramp with no lag
+    /// and a sinusoid of frequency ω with ≈ (ωT)² of it (module doc).
+    pub consensus_order: usize,
 }
 
 impl Default for WrenchObserverGains {
@@ -54,6 +62,7 @@ impl Default for WrenchObserverGains {
             k_theta: 800.0,
             gamma: 300.0,
             consensus_layer: 0.0,
+            consensus_order: 1,
         }
     }
 }
@@ -146,6 +155,10 @@ pub struct HumanWrenchConsensus {
     pub layer: f64,
     /// z_i [N; N·m].
     pub z: Vec6,
+    /// 1 or 2 (`gains.consensus_order`).
+    pub order: usize,
+    /// The second stage's state z₂,i (order 2) [N; N·m].
+    pub z2: Vec6,
 }
 
 impl HumanWrenchConsensus {
@@ -155,7 +168,28 @@ impl HumanWrenchConsensus {
             team_size,
             layer: 0.0,
             z: Vec6::zeros(),
+            order: 1,
+            z2: Vec6::zeros(),
         }
+    }
+
+    /// With `order` stages (1: (35) as written; 2: a second consensus on the first's output).
+    pub fn with_order(mut self, order: usize) -> Self {
+        self.order = order.clamp(1, 2);
+        self
+    }
+
+    /// The stages' outputs [x₁, x₂]: x₁ = z_i − N ξ_i, the first consensus's; x₂ = z₂,i + x₁,
+    /// the second's, whose input is x₁ (x₂ = x₁ with one stage).
+    pub fn stages(&self, xi: &Vec6) -> [Vec6; 2] {
+        let x1 = self.estimate_first(xi);
+        let x2 = if self.order == 2 { self.z2 + x1 } else { x1 };
+        [x1, x2]
+    }
+
+    /// The last stage's output: ^iĥ_h.
+    pub fn estimate(&self, xi: &Vec6) -> Vec6 {
+        self.stages(xi)[1]
     }
 
     /// With the boundary layer ε = `c`·N·γ·dt on the sign (0: none).
@@ -164,8 +198,8 @@ impl HumanWrenchConsensus {
         self
     }
 
-    /// ^iĥ_h = z_i − N ξ_i.
-    pub fn estimate(&self, xi: &Vec6) -> Vec6 {
+    /// ^iĥ_h = z_i − N ξ_i of (35), the first stage.
+    fn estimate_first(&self, xi: &Vec6) -> Vec6 {
         self.z - self.team_size as f64 * xi
     }
 
@@ -177,6 +211,19 @@ impl HumanWrenchConsensus {
     /// (or more) late; comparing the neighbour's old value with one's current value does not,
     /// and Σ z_i then drifts, biasing every estimate by the same amount.
     pub fn update(&mut self, dt: f64, pairs: impl IntoIterator<Item = (Vec6, Vec6)>) {
+        self.z += self.increment(dt, pairs);
+    }
+
+    /// Both stages at once, over pairs (neighbour's stages, own stages) of the same tick.
+    pub fn update_stages(&mut self, dt: f64, pairs: &[([Vec6; 2], [Vec6; 2])]) {
+        self.z += self.increment(dt, pairs.iter().map(|(j, i)| (j[0], i[0])));
+        if self.order == 2 {
+            self.z2 += self.increment(dt, pairs.iter().map(|(j, i)| (j[1], i[1])));
+        }
+    }
+
+    /// dt γ Σ_j sat((x_j − x_i)/ε) (the sign when ε = 0): one stage's step.
+    fn increment(&self, dt: f64, pairs: impl IntoIterator<Item = (Vec6, Vec6)>) -> Vec6 {
         let eps = self.layer * self.team_size as f64 * self.gamma * dt;
         let s: Vec6 = if eps > 0.0 {
             pairs
@@ -186,7 +233,7 @@ impl HumanWrenchConsensus {
         } else {
             pairs.into_iter().map(|(hj, hi)| sign(&(hj - hi))).sum()
         };
-        self.z += dt * self.gamma * s;
+        dt * self.gamma * s
     }
 }
 
@@ -197,8 +244,10 @@ pub struct WrenchEstimates {
     pub theta: Vec6,
     /// ξ_i (33).
     pub xi: Vec6,
-    /// ^iĥ_h (35).
+    /// ^iĥ_h (35): the last stage's output.
     pub human: Vec6,
+    /// The consensus stages' outputs [x₁, x₂] this tick (what the robot sends).
+    pub stages: [Vec6; 2],
     /// ĥ_int,i (36).
     pub internal: Vec6,
     /// h_i − ĥ_int,i (38): robot i's estimated contribution to the object's motion.
@@ -227,20 +276,22 @@ impl WrenchObserver {
             gravity,
             momentum: MomentumObserver::new(gains.k_theta),
             consensus: HumanWrenchConsensus::new(gains.gamma, team_size)
-                .with_layer(gains.consensus_layer),
+                .with_layer(gains.consensus_layer)
+                .with_order(gains.consensus_order),
             last: WrenchEstimates::default(),
         }
     }
 
     /// Estimates for this tick from the robot's own data; the consensus state then moves on
-    /// with the pairs (^jĥ_h(τ), ^iĥ_h(τ)) of the messages just received.
+    /// with the pairs (neighbour's stages, own stages) of the same tick τ from the messages
+    /// just received.
     pub fn step(
         &mut self,
         dt: f64,
         pose_h: &Iso3,
         twist_h: &Vec6,
         own_wrench: &Vec6,
-        pairs: impl IntoIterator<Item = (Vec6, Vec6)>,
+        pairs: &[([Vec6; 2], [Vec6; 2])],
     ) -> WrenchEstimates {
         let n = self.consensus.team_size as f64;
         let state = ObjectMomentum::from_frame(&self.object, &self.gravity, pose_h, twist_h);
@@ -248,13 +299,15 @@ impl WrenchObserver {
         let theta_com = self.momentum.update(dt, &state, &own_com);
         let theta = transport_wrench(&theta_com, &state.com, &state.p_h);
         let xi = (1.0 - 1.0 / n) * own_wrench - theta / n;
-        let human = self.consensus.estimate(&xi);
+        let stages = self.consensus.stages(&xi);
+        let human = stages[1];
         let internal = xi + human / n;
-        self.consensus.update(dt, pairs);
+        self.consensus.update_stages(dt, pairs);
         self.last = WrenchEstimates {
             theta,
             xi,
             human,
+            stages,
             internal,
             external: own_wrench - internal,
         };
@@ -323,6 +376,80 @@ mod tests {
             applied_com.norm()
         );
         assert!(worst_late < 1e-4 * applied_com.norm());
+    }
+
+    /// Ramp inputs on a line of 6 inside the boundary layer, with one-tick-old pairs: one
+    /// stage leaves the closed-form lag of linear dynamic consensus, e = (dt/g)·L⁺·u̇ with
+    /// g = γ dt/ε (u_i = −Nξ_i), and a second stage removes it; both keep the mean exact.
+    #[test]
+    fn a_second_consensus_stage_follows_a_ramp_without_lag() {
+        let n = 6;
+        let graph =
+            crate::control::graph::Graph::new(n, &(1..n).map(|i| (i - 1, i)).collect::<Vec<_>>());
+        let (gamma, dt, layer) = (300.0, 1e-3, 40.0);
+        let slope = 1.0 / (layer * n as f64); // g = γ dt / ε
+        // ξ_i(t) = −(a_i t)/N in one component: u_i = a_i t, a ramp per robot [N/s].
+        let rate = [3.0, -1.0, 4.0, -2.0, 0.5, -4.5];
+        let mean_rate = rate.iter().sum::<f64>() / n as f64;
+        let l_pinv = graph.laplacian().pseudo_inverse(1e-12).expect("pinv");
+        let u_dot = nalgebra::DVector::from_fn(n, |i, _| rate[i] - mean_rate);
+        let lag = (&l_pinv * &u_dot) * (dt / slope);
+        for order in [1usize, 2] {
+            let mut c: Vec<HumanWrenchConsensus> = (0..n)
+                .map(|_| {
+                    HumanWrenchConsensus::new(gamma, n)
+                        .with_layer(layer)
+                        .with_order(order)
+                })
+                .collect();
+            let mut history: Vec<Vec<[Vec6; 2]>> = vec![];
+            let mut worst_mean: f64 = 0.0;
+            let mut last = vec![Vec6::zeros(); n];
+            // 12 s: 13 time constants of the slowest mode (g λ₂ = 1.1e-3 per tick).
+            for tick in 0..12_000u64 {
+                let t = tick as f64 * dt;
+                let xi: Vec<Vec6> = (0..n)
+                    .map(|i| Vec6::new(-rate[i] * t / n as f64, 0.0, 0.0, 0.0, 0.0, 0.0))
+                    .collect();
+                let stages: Vec<[Vec6; 2]> = (0..n).map(|i| c[i].stages(&xi[i])).collect();
+                let est: Vec<Vec6> = (0..n).map(|i| c[i].estimate(&xi[i])).collect();
+                let mean = mean_rate * t;
+                worst_mean =
+                    worst_mean.max((est.iter().map(|e| e[0]).sum::<f64>() / n as f64 - mean).abs());
+                last = est
+                    .iter()
+                    .map(|e| e - Vec6::new(mean, 0.0, 0.0, 0.0, 0.0, 0.0))
+                    .collect();
+                history.push(stages);
+                // Pairs of the tick before (the messages' one-tick delay), like with like.
+                if tick >= 1 {
+                    let old = &history[tick as usize - 1];
+                    for i in 0..n {
+                        let pairs: Vec<([Vec6; 2], [Vec6; 2])> = graph.neighbours[i]
+                            .iter()
+                            .map(|&j| (old[j], old[i]))
+                            .collect();
+                        c[i].update_stages(dt, &pairs);
+                    }
+                }
+            }
+            let err = (0..n)
+                .map(|i| (last[i][0] - if order == 1 { lag[i] } else { 0.0 }).abs())
+                .fold(0.0, f64::max);
+            println!(
+                "order {order}: disagreement {:?} N; against {} {err:.2e} N; mean off by {worst_mean:.1e} N",
+                last.iter()
+                    .map(|e| format!("{:.4}", e[0]))
+                    .collect::<Vec<_>>(),
+                if order == 1 { "(dt/g) L⁺ u̇" } else { "0" },
+            );
+            let scale = lag.amax();
+            assert!(
+                err < 1e-3 * scale,
+                "order {order}: {err} against the lag {scale}"
+            );
+            assert!(worst_mean < 1e-9);
+        }
     }
 
     /// Consensus with constant inputs on a fixed graph: every estimate reaches the mean of

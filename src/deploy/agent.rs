@@ -370,6 +370,7 @@ mod tests {
             pose: Iso3::identity(),
             twist: Vec6::zeros(),
             human_wrench: None,
+            consensus_first_stage: None,
             chi_v: None,
             chi_valid_tick: tick,
         }

@@ -260,8 +260,18 @@ fn check_graph(s: &Scene) -> Check {
     Ok(())
 }
 
-/// The solver's settings and the recording's rate.
+/// The consensus's order, the solver's settings and the recording's rate.
 fn check_physics_and_record(s: &Scene) -> Check {
+    if !(1..=2).contains(&s.gains.wrench.consensus_order) {
+        return err(
+            s,
+            "gains.consensus_order",
+            format!(
+                "expected 1 ((35) as written) or 2 (a second consensus stage), found {}",
+                s.gains.wrench.consensus_order
+            ),
+        );
+    }
     if !(1..=MAX_SUBSTEPS).contains(&s.physics.substeps) {
         return err(
             s,
