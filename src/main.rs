@@ -329,6 +329,7 @@ fn real_main() -> anyhow::Result<()> {
             // Setting it up also checks the URDF, every grasp's reachability and the graph.
             comanip::setup::check(&scene)?;
             comanip::out!("{}", scene.to_toml());
+            eprint!("{}", scene.engine_report());
             if let Some(report) = scene.network_report() {
                 eprint!("{report}");
             }

@@ -121,6 +121,15 @@ fn the_scene_gets_the_derived_gains_unless_it_sets_them() {
     println!("{report}");
     assert_eq!(given.gains.wrench.gamma, 500.0);
     assert!(report.contains("gains.gamma = 500 (the scene's; derived: 3200)"));
+    // `check` names the engine and its step: rapier's sweeps follow the team size.
+    assert!(
+        three.engine_report().contains("rapier")
+            && three.engine_report().contains("forward joint sweeps")
+    );
+    assert!(eight.engine_report().contains("symmetric joint sweeps"));
+    let analytic = load(&["physics.engine=analytic"]);
+    println!("{}", analytic.engine_report());
+    assert!(analytic.engine_report().starts_with("engine: analytic"));
     // The relay's horizon of the belief is the report's: the leader's eccentricity × age.
     let delayed = load(&["team.n=8", "graph.delay_ticks=2"]);
     assert!(

@@ -564,6 +564,30 @@ impl Scene {
         });
     }
 
+    /// What `comanip check` says of the physics the scene runs on: the engine and its step.
+    pub fn engine_report(&self) -> String {
+        let p = &self.physics;
+        match p.engine {
+            Engine::Rapier => format!(
+                "engine: rapier, dt {} s, {} substep(s), {} PGS iterations, {} joint sweeps, {} Coriolis\n",
+                p.dt_s,
+                p.substeps,
+                p.pgs_iterations,
+                if p.joint_sweeps.symmetric_for(self.team.n) {
+                    "symmetric"
+                } else {
+                    "forward"
+                },
+                p.coriolis,
+            ),
+            Engine::Analytic => format!(
+                "engine: analytic (Udwadia–Kalaba), dt {} s; rapier's keys (substeps, PGS \
+                 iterations, sweeps, Coriolis) are not used\n",
+                p.dt_s
+            ),
+        }
+    }
+
     /// What `comanip check` says of the network: its figures and each derived gain, with
     /// the value the scene runs with.
     pub fn network_report(&self) -> Option<String> {
