@@ -100,6 +100,7 @@ fn value_kind(ty: &str) -> String {
         "Engine" => words(Engine::ALL),
         "Coriolis" => words(Coriolis::ALL),
         "JointSweeps" => words(JointSweeps::ALL),
+        "RelayCarry" => words(comanip::control::trajectory_observer::RelayCarry::ALL),
         "LowLevelLaw" => words(LowLevelLaw::ALL),
         "LeaderLayer" => words(LeaderLayer::ALL),
         "Topology" => words(Topology::ALL),

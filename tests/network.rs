@@ -15,19 +15,11 @@ fn paper() -> std::path::PathBuf {
 /// The cells of the 20 s matrix (seed 1) that do not meet issue 27's figures yet, with what
 /// they miss (docs/limits.md, "Sparse graphs"); every other cell must meet all of them.
 const OPEN: &[(Family, usize, &str)] = &[
-    (Family::Line, 4, "h_int"),
-    (Family::Line, 5, "h_int"),
-    (Family::Line, 6, "h_int, h_h"),
-    (Family::Line, 8, "h_int, h_h, t_c"),
-    (Family::Line, 10, "diverges at 6.9 s"),
-    (Family::Line, 12, "diverges at 9.3 s"),
-    (Family::Ring, 6, "h_int"),
-    (Family::Ring, 8, "h_int, h_h"),
-    (Family::Ring, 10, "h_int, h_h"),
-    (Family::Ring, 12, "h_int, h_h, t_c"),
-    (Family::Tree, 10, "h_int, h_h, t_c"),
-    (Family::Tree, 12, "h_int, h_h, t_c"),
-    (Family::Random, 6, "h_int"),
+    (Family::Line, 8, "t_c"),
+    (Family::Line, 10, "t_c"),
+    (Family::Line, 12, "h_int, h_h, t_c"),
+    (Family::Tree, 10, "t_c"),
+    (Family::Tree, 12, "t_c"),
 ];
 
 /// The paper's scene for 20 s (recording off) over every family at sizes 2–12, seed 1, with
@@ -73,10 +65,8 @@ fn every_family_and_size_meets_the_figures_or_is_listed_open() {
             o.missed,
             open.map_or(String::new(), |(_, _, why)| format!(" (open: {why})")),
         );
-        let diverges = open.is_some_and(|(_, _, why)| why.starts_with("diverges"));
         let ok = match open {
             None => o.missed.is_empty(),
-            Some(_) if diverges => true,
             Some(_) => s.status == "completed",
         };
         if !ok {
@@ -87,6 +77,74 @@ fn every_family_and_size_meets_the_figures_or_is_listed_open() {
     for f in ["matrix.csv", "matrix.md", "matrix.png"] {
         assert!(out.join(f).is_file(), "{f} written");
     }
+}
+
+/// One to five ticks of delay on every link, the line of 3 and the ring of 6 (issue 27,
+/// item 3), 20 s: every run completes with h_int ≤ 4 N, tracking ≤ 5 mm and ĥ_h ≤ 3 N over
+/// the last second.
+#[test]
+fn delays_of_one_to_five_ticks_meet_the_figures() {
+    let mut failures = vec![];
+    let runs: Vec<(usize, &str, usize)> = (1..=5)
+        .flat_map(|d| [(3, "line", d), (6, "ring", d)])
+        .collect();
+    let out = common::out_dir("network_delays");
+    let summaries: Vec<_> = std::thread::scope(|scope| {
+        let handles: Vec<_> = runs
+            .chunks(runs.len().div_ceil(2))
+            .map(|chunk| {
+                let out = out.clone();
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|&(n, t, d)| {
+                            let set: Vec<String> = [
+                                format!("team.n={n}"),
+                                format!("graph.topology={t}"),
+                                format!("graph.delay_ticks={d}"),
+                                "record.rrd=false".into(),
+                                "record.metrics=false".into(),
+                            ]
+                            .into();
+                            let scene = Scene::load(&paper(), &set).expect("scene");
+                            let dir = out.join(format!("{t}{n}-delay{d}"));
+                            std::fs::create_dir_all(&dir).expect("output folder");
+                            let outputs = comanip::record::Outputs::new(&dir, false, false);
+                            let s = comanip::run::run(
+                                &scene,
+                                &outputs,
+                                &comanip::run::RunOptions::default(),
+                            )
+                            .expect("run");
+                            ((n, t, d), s)
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    for ((n, t, d), s) in &summaries {
+        let (h, trk, hh) = (
+            s.internal_wrench_error_final_N.unwrap_or(f64::NAN),
+            s.tracking_error_pos_final_m.unwrap_or(f64::NAN),
+            s.human_wrench_est_error_final_N.unwrap_or(f64::NAN),
+        );
+        println!(
+            "{t} of {n}, {d} tick(s) of delay: {} h_int {h:.2} N (limit 4), tracking {:.2} mm \
+             (limit 5), ĥ_h {hh:.2} N (limit 3), t_c {:?}",
+            s.status,
+            trk * 1e3,
+            s.t_confidence_s
+        );
+        if !(s.status == "completed" && h <= 4.0 && trk <= 5e-3 && hh <= 3.0) {
+            failures.push(format!("{t} {n} delay {d}"));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:?}");
 }
 
 /// The derived gains follow the graph, and a scene key still wins: the paper's line of 3

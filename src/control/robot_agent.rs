@@ -185,8 +185,10 @@ impl RobotAgent {
             pairs: Vec::with_capacity(k),
             neighbour_states: Vec::with_capacity(k),
             followers: Vec::with_capacity(k),
-            log: (params.follower.follower_observer == FollowerObserver::Relay)
-                .then(|| LeaderLog::new(start, belief.reference_horizon_ticks)),
+            log: (params.follower.follower_observer == FollowerObserver::Relay).then(|| {
+                LeaderLog::new(start, belief.reference_horizon_ticks)
+                    .with_carry(params.follower.relay_carry)
+            }),
             belief,
             low_level,
             wrench,

@@ -54,6 +54,35 @@ pub struct FollowerObserverGains {
     /// (the freshest neighbour estimate carried forward by its age; not the paper's, see
     /// `control::trajectory_observer::relay`).
     pub follower_observer: FollowerObserver,
+    /// How the relay carries χ_v of leader tick k − H forward to k: `acceleration` (constant
+    /// ẍ, [`predict`]), `jerk` (with the log's jerk over the last H ticks,
+    /// [`predict_with_jerk`]) or `auto`: the jerk when H is longer than the paper's line of 3
+    /// gives ([`RelayCarry::PAPER_HORIZON_TICKS`]), where constant ẍ is what its study's
+    /// figures are measured with (docs/method.md measures both).
+    pub relay_carry: RelayCarry,
+}
+
+crate::choice! {
+    /// How the relay carries the leader's χ_v forward over its horizon (`gains.relay_carry`).
+    pub enum RelayCarry {
+        Auto = "auto",
+        Acceleration = "acceleration",
+        Jerk = "jerk",
+    }
+}
+
+impl RelayCarry {
+    /// The relay's horizon on the paper's line of 3 with fresh messages [ticks].
+    pub const PAPER_HORIZON_TICKS: u64 = 2;
+
+    /// What `auto` means for a horizon of `h` ticks.
+    pub fn for_horizon(self, h: u64) -> RelayCarry {
+        match self {
+            RelayCarry::Auto if h > Self::PAPER_HORIZON_TICKS => RelayCarry::Jerk,
+            RelayCarry::Auto => RelayCarry::Acceleration,
+            other => other,
+        }
+    }
 }
 
 impl Default for FollowerObserverGains {
@@ -63,6 +92,7 @@ impl Default for FollowerObserverGains {
             mu2: 25.0,
             observer_bandwidth: 5.0,
             follower_observer: FollowerObserver::FiniteTime,
+            relay_carry: RelayCarry::Auto,
         }
     }
 }
@@ -146,6 +176,8 @@ pub struct LeaderLog {
     entries: std::collections::VecDeque<(u64, Chi)>,
     /// H [ticks].
     pub horizon: u64,
+    /// Constant ẍ or the log's jerk over H.
+    pub carry: RelayCarry,
 }
 
 impl LeaderLog {
@@ -158,7 +190,14 @@ impl LeaderLog {
         LeaderLog {
             entries: std::collections::VecDeque::from([(0, start)]),
             horizon,
+            carry: RelayCarry::Acceleration,
         }
+    }
+
+    /// Carrying χ_v forward as `carry` says (`auto` resolved for this log's horizon).
+    pub fn with_carry(mut self, carry: RelayCarry) -> Self {
+        self.carry = carry.for_horizon(self.horizon);
+        self
     }
 
     /// Records χ_v of leader tick `tick` (ignored if not newer than the newest entry).
@@ -178,17 +217,32 @@ impl LeaderLog {
     }
 
     /// The common reference at tick `now`: χ_v of leader tick now − H (or the newest older one
-    /// if that message was lost) carried forward to `now`.
+    /// if that message was lost) carried forward to `now`, with constant ẍ or with the jerk of
+    /// the log over the last H ticks ([`predict_with_jerk`]).
+    ///
+    /// NOTE: carried forward with constant ẍ ([`predict`]) the reference's velocity is current
+    /// but its acceleration H ticks old, and every robot's feedforward misses its own and the
+    /// object's acceleration change over H ticks: measured, the internal wrench grew with H
+    /// (the line of 8, H = 7: 7.3 N; with the jerk 0.9 N; docs/method.md).
     pub fn reference(&self, now: u64, dt: f64) -> Chi {
         let at = now.saturating_sub(self.horizon);
-        let (tick, chi) = self
-            .entries
-            .iter()
-            .rev()
-            .find(|(t, _)| *t <= at)
-            .copied()
-            .unwrap_or_else(|| self.entries[0]);
-        predict(&chi, now.saturating_sub(tick) as f64 * dt)
+        let newest_at = |limit: u64| {
+            self.entries
+                .iter()
+                .rev()
+                .find(|(t, _)| *t <= limit)
+                .copied()
+        };
+        let (tick, chi) = newest_at(at).unwrap_or_else(|| self.entries[0]);
+        let age = now.saturating_sub(tick) as f64 * dt;
+        if self.carry == RelayCarry::Acceleration {
+            return predict(&chi, age);
+        }
+        let jerk = match newest_at(tick.saturating_sub(self.horizon.max(1))) {
+            Some((t0, c0)) if t0 < tick => (chi[2] - c0[2]) / ((tick - t0) as f64 * dt),
+            _ => Vec6::zeros(),
+        };
+        predict_with_jerk(&chi, &jerk, age)
     }
 }
 
@@ -197,6 +251,17 @@ impl LeaderLog {
 pub fn predict(chi: &Chi, age: f64) -> Chi {
     let [x, v, a] = *chi;
     [x + v * age + a * (0.5 * age * age), v + a * age, a]
+}
+
+/// χ carried forward by `age` seconds with a constant jerk: exact for a cubic.
+pub fn predict_with_jerk(chi: &Chi, jerk: &Vec6, age: f64) -> Chi {
+    let [x, v, a] = *chi;
+    let (h2, h3) = (age * age, age * age * age);
+    [
+        x + v * age + a * (0.5 * h2) + jerk * (h3 / 6.0),
+        v + a * age + jerk * (0.5 * h2),
+        a + jerk * age,
+    ]
 }
 
 /// ‖χ̂ − χ‖ over all 18 entries.
@@ -208,6 +273,39 @@ pub fn chi_error(a: &Chi, b: &Chi) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The relay's reference of a cubic trajectory logged every tick is the trajectory
+    /// itself, to rounding, however long the horizon; with constant ẍ it is off by the jerk
+    /// terms (j h²/2 in velocity, j h in acceleration).
+    #[test]
+    fn the_relay_carries_a_cubic_forward_exactly() {
+        let dt = 1e-3;
+        let (c0, c1, c2, c3) = (0.3, -1.2, 2.5, 7.0); // x = c0 + c1 t + c2 t² + c3 t³
+        let at = |t: f64| -> Chi {
+            let x = c0 + c1 * t + c2 * t * t + c3 * t * t * t;
+            let v = c1 + 2.0 * c2 * t + 3.0 * c3 * t * t;
+            let a = 2.0 * c2 + 6.0 * c3 * t;
+            [
+                Vec6::from_element(x),
+                Vec6::from_element(v),
+                Vec6::from_element(a),
+            ]
+        };
+        for horizon in [1u64, 7, 24] {
+            let mut log = LeaderLog::new(at(0.0), horizon).with_carry(RelayCarry::Jerk);
+            let now = 500u64;
+            for k in 1..=now - horizon {
+                log.record(k, at(k as f64 * dt));
+            }
+            let got = log.reference(now, dt);
+            let want = at(now as f64 * dt);
+            let err = chi_error(&got, &want);
+            let h = horizon as f64 * dt;
+            let constant_a = chi_error(&predict(&at((now - horizon) as f64 * dt), h), &want);
+            println!("H = {horizon}: error {err:.2e} (constant ẍ: {constant_a:.2e})");
+            assert!(err < 1e-9 && constant_a > 1e3 * err.max(1e-12));
+        }
+    }
 
     #[test]
     fn p_inv_gives_a_hurwitz_loop_at_half_gain() {

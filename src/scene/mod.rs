@@ -598,7 +598,7 @@ impl Scene {
             "network: N = {}, λ₂ = {:.4}, λ_max = {:.4}, edge expansion h = {:.4}{}, diameter {}, \
              leader eccentricity {}, messages {} tick(s) old\n\
              consensus: slope g = {:.4} per tick, slowest time constant T = {:.1} ms; relay \
-             horizon {} ticks\n",
+             horizon {} ticks, carried forward with {}\n",
             f.n,
             f.lambda_2,
             f.lambda_max,
@@ -614,6 +614,15 @@ impl Scene {
             d.consensus_slope,
             d.consensus_time_constant_s * 1e3,
             d.relay_horizon_ticks,
+            match self
+                .gains
+                .follower
+                .relay_carry
+                .for_horizon(d.relay_horizon_ticks as u64)
+            {
+                crate::control::trajectory_observer::RelayCarry::Jerk => "the jerk",
+                _ => "constant acceleration",
+            },
         );
         let running = [
             self.gains.wrench.gamma,
