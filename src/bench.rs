@@ -129,9 +129,9 @@ fn bench_scene(
 ) -> anyhow::Result<Scene> {
     let mut s = set.to_vec();
     s.push(format!("team.n={n}"));
-    // NOTE: the graph is complete for N > 3: the study's gains (tuned on the paper's line of
-    // 3) diverge within 0.7 s on a line of 6 or 12 robots, where the consensus and the relay
-    // take 5–11 hops (measured; docs/limits.md), and a bench must run to its end.
+    // NOTE: the graph is complete for N > 3, the same team in every session's table, and the
+    // densest traffic (every robot hears every other); long lines still miss figures
+    // (docs/limits.md), and a bench must run to its end.
     if n > 3 {
         s.push("graph.topology=\"complete\"".into());
     }

@@ -84,15 +84,6 @@ pub fn relay_horizon_ticks(leader_eccentricity: usize, message_age_ticks: usize)
     leader_eccentricity * message_age_ticks
 }
 
-/// 2 sin(π / (2(2D + 1))): the largest g·λ for which x ← x − gλ x(k − D) is stable
-/// (1 for D = 1).
-pub fn delayed_consensus_bound(age_ticks: usize) -> f64 {
-    if age_ticks <= 1 {
-        return 1.0; // exactly: z² − z + gλ = 0 has its roots inside the unit circle iff gλ < 1
-    }
-    2.0 * (std::f64::consts::PI / (2.0 * (2 * age_ticks + 1) as f64)).sin()
-}
-
 /// D^D / (D + 1)^{D+1}: the largest g·λ for which the dominant root of z^{D+1} − z^D + gλ is
 /// real (the mode decays without ringing; its two largest real roots meet at D/(D + 1));
 /// ¼ for D = 1.
@@ -165,6 +156,15 @@ impl NetworkGains {
 mod tests {
     use super::*;
     use crate::control::graph::Topology;
+
+    /// 2 sin(π / (2(2D + 1))): the largest g·λ for which x ← x − gλ x(k − D) is stable
+    /// (1 for D = 1).
+    pub fn delayed_consensus_bound(age_ticks: usize) -> f64 {
+        if age_ticks <= 1 {
+            return 1.0; // exactly: z² − z + gλ = 0 has its roots inside the unit circle iff gλ < 1
+        }
+        2.0 * (std::f64::consts::PI / (2.0 * (2 * age_ticks + 1) as f64)).sin()
+    }
 
     fn graph(t: Topology, n: usize) -> Graph {
         Graph::from_spec(t, &[], n, 0).unwrap()

@@ -222,8 +222,8 @@ impl LeaderLog {
     ///
     /// NOTE: carried forward with constant ẍ ([`predict`]) the reference's velocity is current
     /// but its acceleration H ticks old, and every robot's feedforward misses its own and the
-    /// object's acceleration change over H ticks: measured, the internal wrench grew with H
-    /// (the line of 8, H = 7: 7.3 N; with the jerk 0.9 N; docs/method.md).
+    /// object's acceleration change over H ticks, and the internal wrench grows with H
+    /// (measured in docs/method.md, "The network matrix").
     pub fn reference(&self, now: u64, dt: f64) -> Chi {
         let at = now.saturating_sub(self.horizon);
         let newest_at = |limit: u64| {

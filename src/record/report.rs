@@ -167,6 +167,17 @@ fn panel(
             BLACK.stroke_width(1),
         ))?;
     }
+    legend(&mut chart)
+}
+
+/// The figures' legend box: white, framed, the embedded font.
+fn legend<'a, 'b: 'a>(
+    chart: &mut ChartContext<
+        'a,
+        BitMapBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+) -> anyhow::Result<()> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -778,12 +789,7 @@ pub fn matrix_figure(path: &Path, series: &FamilySeries) -> anyhow::Result<()> {
             .draw_series(DashedLineSeries::new(bound, 6, 4, BLACK.stroke_width(1)))?
             .label("limit")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(1)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("dejavu", 12))
-            .draw()?;
+        legend(&mut chart)?;
     }
     root.present()?;
     Ok(())

@@ -56,8 +56,8 @@ crate::choice! {
         /// it is stable and the more accurate, `symmetric` from there on.
         Auto = "auto",
         /// rapier's own order, first row to last on every pass. Its iteration's complex
-        /// eigenvalues let the grasps of 8 or more robots on the 5 kg object open within
-        /// 0.1–0.4 s.
+        /// eigenvalues let the grasps of 8 or more robots on the 5 kg object open
+        /// (docs/limits.md, "Many robots on a light object").
         Forward = "forward",
         /// Forwards and backwards on alternate passes (symmetric Gauss–Seidel): its iteration
         /// has real eigenvalues in [0, 1), so the unconverged part of a step cannot feed the
@@ -550,12 +550,7 @@ impl Scene {
                 given.push(key);
                 continue;
             }
-            match key {
-                "gamma" => self.gains.wrench.gamma = value,
-                "consensus_layer" => self.gains.wrench.consensus_layer = value,
-                "observer_settle_s" => self.gains.leader.observer_settle_s = value,
-                _ => self.gains.leader.admittance_filter_s = value,
-            }
+            *network_gain(&mut self.gains, key) = value;
         }
         self.network = Some(NetworkResolution {
             figures,
@@ -624,13 +619,9 @@ impl Scene {
                 _ => "constant acceleration",
             },
         );
-        let running = [
-            self.gains.wrench.gamma,
-            self.gains.wrench.consensus_layer,
-            self.gains.leader.observer_settle_s,
-            self.gains.leader.admittance_filter_s,
-        ];
-        for ((key, value), run) in d.keys().into_iter().zip(running) {
+        let mut gains = self.gains.clone();
+        for (key, value) in d.keys() {
+            let run = *network_gain(&mut gains, key);
             if r.given.contains(&key) {
                 out += &format!("  gains.{key} = {run} (the scene's; derived: {value})\n");
             } else {
@@ -682,6 +673,17 @@ impl SceneError {
             self.message = format!("line {line}: {}", self.message);
         }
         self
+    }
+}
+
+/// The gain behind one of [`crate::control::network::NetworkGains::keys`].
+fn network_gain<'a>(gains: &'a mut Gains, key: &str) -> &'a mut f64 {
+    match key {
+        "gamma" => &mut gains.wrench.gamma,
+        "consensus_layer" => &mut gains.wrench.consensus_layer,
+        "observer_settle_s" => &mut gains.leader.observer_settle_s,
+        "admittance_filter_s" => &mut gains.leader.admittance_filter_s,
+        other => unreachable!("{other} is not one of NetworkGains::keys"),
     }
 }
 
