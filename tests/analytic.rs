@@ -10,7 +10,8 @@ use comanip::math::{Vec3, Vec6};
 
 #[test]
 fn static_team_both_methods_balance_the_weight_and_agree() {
-    for n in [2usize, 3, 6] {
+    // 12 robots on the 5 kg object: rapier's grasp rows solved exactly (`auto`, issue 28).
+    for n in [2usize, 3, 6, 12] {
         let n_s = format!("team.n={n}");
         let mass = format!("object.mass_kg={}", if n > 3 { 10.0 } else { 5.0 });
         let ticks = 3000;
@@ -110,7 +111,8 @@ fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
         "{:>2} {:>22} {:>10} {:>10} {:>10} {:>10} {:>11}",
         "N", "motion", "f RMS", "f max", "m RMS", "m max", "int RMS [N]"
     );
-    for n in [2usize, 3, 6] {
+    // 12 robots on the 5 kg object: rapier's grasp rows solved exactly (`auto`, issue 28).
+    for n in [2usize, 3, 6, 12] {
         for (r, t, label) in [
             (0.1, 4.0, "slow: r 0.1 m, T 4 s"),
             (0.5, 3.8, "r 0.5 m, T 3.8 s"),
@@ -118,9 +120,6 @@ fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
         ] {
             let mut o = circle(r, t);
             o.push(format!("team.n={n}"));
-            if n > 3 {
-                o.push("object.mass_kg=10.0".into());
-            }
             let o: Vec<&str> = o.iter().map(String::as_str).collect();
             let c = compared(common::hold_scene(&o), &format!("compare_{n}_{r}"));
             println!(

@@ -182,9 +182,15 @@ fn the_scene_gets_the_derived_gains_unless_it_sets_them() {
     // `check` names the engine and its step: rapier's sweeps follow the team size.
     assert!(
         three.engine_report().contains("rapier")
-            && three.engine_report().contains("forward joint sweeps")
+            && three
+                .engine_report()
+                .contains("grasp rows by forward sweeps")
     );
-    assert!(eight.engine_report().contains("symmetric joint sweeps"));
+    assert!(
+        eight
+            .engine_report()
+            .contains("grasp rows by the exact solve")
+    );
     let analytic = load(&["physics.engine=analytic"]);
     println!("{}", analytic.engine_report());
     assert!(analytic.engine_report().starts_with("engine: analytic"));

@@ -239,10 +239,13 @@ fn a_diverging_run_never_reports_success() {
 
 /// Issue 28: twelve robots of 410 kg hold the paper's 5 kg object under the hold law. With
 /// rapier's forward Gauss–Seidel sweeps a grasp opens past 1 cm within 0.1 s (the error grows
-/// about 15 % per tick, docs/limits.md); with symmetric sweeps (`physics.joint_sweeps`, which
-/// `auto` picks from 8 robots) every grasp holds to ~1e-6 m. The limit, 1e-5 m, is issue 28's.
+/// about 15 % per tick, docs/limits.md). Symmetric sweeps hold it to ~1e-6 m; the exact solve
+/// of the grasp star (rapier patch `rapier3d-f64-star-solve.diff`, which `auto` picks from 8
+/// robots) holds it to rounding. The limit, 1e-5 m, is issue 28's; the exact solve's is
+/// 1e-12 m, for a velocity constraint met exactly each step leaves only the step's
+/// second-order position error, which the next step's bias removes.
 #[test]
-fn twelve_robots_hold_the_light_object_only_with_symmetric_sweeps() {
+fn twelve_robots_hold_the_light_object_without_forward_sweeps() {
     let run = |sweeps: &str| {
         let key = format!("physics.joint_sweeps={sweeps}");
         let o = [
@@ -261,10 +264,13 @@ fn twelve_robots_hold_the_light_object_only_with_symmetric_sweeps() {
     let forward = run("forward");
     assert_eq!(forward.status, "failed", "{:?}", forward.error);
     assert!(forward.ticks < 200, "opened at tick {}", forward.ticks);
-    for sweeps in ["auto", "symmetric"] {
+    let symmetric = run("symmetric");
+    assert_eq!(symmetric.status, "completed", "{:?}", symmetric.error);
+    assert!(symmetric.max_grasp_separation_m <= 1e-5);
+    for sweeps in ["auto", "exact"] {
         let s = run(sweeps);
         assert_eq!(s.status, "completed", "{sweeps}: {:?}", s.error);
-        assert!(s.max_grasp_separation_m <= 1e-5, "{sweeps}");
+        assert!(s.max_grasp_separation_m <= 1e-12, "{sweeps}");
     }
 }
 

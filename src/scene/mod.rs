@@ -49,11 +49,11 @@ crate::choice! {
 }
 
 crate::choice! {
-    /// In which order rapier's Gauss–Seidel passes solve the grasps' rows
-    /// (`physics.joint_sweeps`); docs/limits.md has the measurements.
+    /// How rapier's solver passes solve the grasps' rows (`physics.joint_sweeps`);
+    /// docs/limits.md has the measurements.
     pub enum JointSweeps {
-        /// `forward` for teams of up to [`JointSweeps::AUTO_SYMMETRIC_FROM`] − 1 robots, where
-        /// it is stable and the more accurate, `symmetric` from there on.
+        /// `forward` for teams of up to [`JointSweeps::AUTO_EXACT_FROM`] − 1 robots, where it
+        /// is stable and accurate, `exact` from there on.
         Auto = "auto",
         /// rapier's own order, first row to last on every pass. Its iteration's complex
         /// eigenvalues let the grasps of 8 or more robots on the 5 kg object open
@@ -61,23 +61,26 @@ crate::choice! {
         Forward = "forward",
         /// Forwards and backwards on alternate passes (symmetric Gauss–Seidel): its iteration
         /// has real eigenvalues in [0, 1), so the unconverged part of a step cannot feed the
-        /// next one with a growing oscillation. Holds 24 robots on the 5 kg object, but
-        /// converges more slowly per pass than `forward`.
+        /// next one with a growing oscillation; but it converges slowly per pass.
         Symmetric = "symmetric",
+        /// No sweeps: the grasps form a star around the object, and every pass solves all
+        /// their rows at once, exactly (one factorisation per robot, Woodbury's identity
+        /// through the object's 6 × 6 block; rapier patch `rapier3d-f64-star-solve.diff`).
+        Exact = "exact",
     }
 }
 
 impl JointSweeps {
-    /// `auto` sweeps symmetrically from this many robots: the smallest team whose grasps of
-    /// the paper's 5 kg object open under the forward sweep (docs/limits.md).
-    pub const AUTO_SYMMETRIC_FROM: usize = 8;
+    /// `auto` solves exactly from this many robots: the smallest team whose grasps of the
+    /// paper's 5 kg object open under the forward sweep (docs/limits.md).
+    pub const AUTO_EXACT_FROM: usize = 8;
 
-    /// Whether a team of `n` robots is solved with symmetric sweeps.
-    pub fn symmetric_for(self, n: usize) -> bool {
+    /// What a team of `n` robots runs: `auto` resolved, any other value as given.
+    pub fn resolve(self, n: usize) -> JointSweeps {
         match self {
-            JointSweeps::Auto => n >= Self::AUTO_SYMMETRIC_FROM,
-            JointSweeps::Forward => false,
-            JointSweeps::Symmetric => true,
+            JointSweeps::Auto if n >= Self::AUTO_EXACT_FROM => JointSweeps::Exact,
+            JointSweeps::Auto => JointSweeps::Forward,
+            other => other,
         }
     }
 }
@@ -368,9 +371,10 @@ pub struct Physics {
     /// damps fast-spinning chains but makes every grasp force ~3e-3 of itself off the
     /// continuous one on the paper's study (docs/study.md, item 6).
     pub coriolis: Coriolis,
-    /// The order of the grasp rows in rapier's solver passes: `forward` (rapier's own; its
+    /// How rapier's solver passes solve the grasp rows: `forward` (rapier's own sweep; its
     /// step feedback grows for 8 or more robots on a light object), `symmetric` (forwards and
-    /// backwards alternately; stable), or `auto`: `forward` below 8 robots, `symmetric` from 8
+    /// backwards alternately; stable but slow to converge), `exact` (all grasp rows at once,
+    /// a direct solve through the object), or `auto`: `forward` below 8 robots, `exact` from 8
     /// (docs/limits.md).
     pub joint_sweeps: JointSweeps,
 }
@@ -564,14 +568,14 @@ impl Scene {
         let p = &self.physics;
         match p.engine {
             Engine::Rapier => format!(
-                "engine: rapier, dt {} s, {} substep(s), {} PGS iterations, {} joint sweeps, {} Coriolis\n",
+                "engine: rapier, dt {} s, {} substep(s), {} PGS iterations, grasp rows by {}, {} Coriolis\n",
                 p.dt_s,
                 p.substeps,
                 p.pgs_iterations,
-                if p.joint_sweeps.symmetric_for(self.team.n) {
-                    "symmetric"
-                } else {
-                    "forward"
+                match p.joint_sweeps.resolve(self.team.n) {
+                    JointSweeps::Exact => "the exact solve",
+                    JointSweeps::Symmetric => "symmetric sweeps",
+                    _ => "forward sweeps",
                 },
                 p.coriolis,
             ),

@@ -49,7 +49,7 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
             substeps: scene.physics.substeps,
             pgs_iterations: scene.physics.pgs_iterations,
             implicit_coriolis: scene.physics.coriolis == crate::scene::Coriolis::Implicit,
-            symmetric_joint_sweeps: scene.physics.joint_sweeps.symmetric_for(scene.team.n),
+            joint_sweeps: scene.physics.joint_sweeps.resolve(scene.team.n),
         },
     );
     let params = belief::agent_params(scene);

@@ -15,6 +15,7 @@ use rapier3d_f64::prelude::*;
 
 use crate::math::glam::{pose_from_na, pose_to_na, vec_from_na, vec_to_na};
 use crate::math::{Iso3, Vec3, Vec6, stack};
+use crate::scene::JointSweeps;
 pub use crate::team::ObjectSpec;
 use crate::team::{JointWrench, LocalSensors, RobotId, TeamModel, TeamState};
 use grasp::{separation, wrench_from_impulses};
@@ -93,8 +94,8 @@ pub struct Solver {
     /// rapier's semi-implicit Coriolis terms in the robots' free accelerations
     /// (`physics.coriolis`).
     pub implicit_coriolis: bool,
-    /// Grasp rows swept both ways on alternate passes (`physics.joint_sweeps`).
-    pub symmetric_joint_sweeps: bool,
+    /// How the grasp rows are solved (`physics.joint_sweeps`, resolved: never `auto`).
+    pub joint_sweeps: crate::scene::JointSweeps,
 }
 
 impl World {
@@ -110,7 +111,8 @@ impl World {
             // motion test of every body each step: 7 k of the 518 k instructions of a tick at
             // N = 3, callgrind; metrics.csv of the reference runs byte-identical).
             max_ccd_substeps: 0,
-            symmetric_generic_joint_sweeps: solver.symmetric_joint_sweeps,
+            symmetric_generic_joint_sweeps: solver.joint_sweeps == JointSweeps::Symmetric,
+            exact_star_joint_solve: solver.joint_sweeps == JointSweeps::Exact,
             ..IntegrationParameters::default()
         };
         let mut world = World {

@@ -332,6 +332,13 @@ pub struct IntegrationParameters {
     /// complex eigenvalues let the step-to-step feedback of the position bias grow when many
     /// joints share one light body (default: `false`).
     pub symmetric_generic_joint_sweeps: bool,
+    // PATCH (comanip, the exact solve of a star of joint rows).
+    /// If enabled, and every equality joint row between a multibody link and a rigid body
+    /// touches the same rigid body (many multibodies welded to one body), those rows are solved
+    /// exactly on each solver pass (block factorisation per multibody, Woodbury's identity
+    /// through the shared body) instead of swept one row at a time. Other rows are still swept
+    /// (default: `false`).
+    pub exact_star_joint_solve: bool,
     /// The type of friction constraints used in the simulation.
     #[cfg(feature = "dim3")]
     pub friction_model: FrictionModel,
@@ -435,6 +442,7 @@ impl Default for IntegrationParameters {
             friction_in_bias_pass: false,
             warmstart_joints: false,
             symmetric_generic_joint_sweeps: false, // PATCH (comanip, symmetric sweeps)
+            exact_star_joint_solve: false, // PATCH (comanip, the exact solve of a star)
             length_unit: 1.0,
             #[cfg(feature = "alloc")]
             soft_bodies: Default::default(),

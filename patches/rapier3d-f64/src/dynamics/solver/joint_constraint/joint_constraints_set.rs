@@ -27,6 +27,8 @@ pub struct JointConstraintsSet {
     pub generic_velocity_constraints_builder: Vec<GenericJointConstraintBuilder>,
     pub velocity_constraints_builder: Vec<JointConstraintBuilder>,
     pub simd_velocity_constraints_builder: Vec<JointConstraintBuilderSimd>,
+    // PATCH (comanip, the exact solve of a star of joint rows).
+    pub star: crate::dynamics::solver::StarJointSolve,
 }
 
 impl JointConstraintsSet {
@@ -41,6 +43,7 @@ impl JointConstraintsSet {
             velocity_constraints_builder: vec![],
             generic_velocity_constraints_builder: vec![],
             simd_velocity_constraints_builder: vec![],
+            star: Default::default(), // PATCH (comanip, the exact solve of a star)
         }
     }
 

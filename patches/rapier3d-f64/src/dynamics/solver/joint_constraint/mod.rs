@@ -10,6 +10,8 @@ pub(crate) use joint_constraint_builder::JointConstraintBuilder;
 pub(crate) use joint_constraint_builder::JointConstraintBuilderSimd;
 pub use joint_constraint_helper::{AngularLimitParams, JointConstraintHelper};
 pub use joint_constraints_set::JointConstraintsSet;
+// PATCH (comanip, the exact solve of a star of joint rows).
+pub use star_joint_solve::StarJointSolve;
 
 mod any_joint_constraint;
 mod generic_joint_constraint;
@@ -18,6 +20,7 @@ mod joint_constraint_builder;
 mod joint_constraint_helper;
 mod joint_constraints_set;
 mod joint_velocity_constraint;
+mod star_joint_solve; // PATCH (comanip, the exact solve of a star of joint rows)
 
 /// Whether this rigid body is a soft-frame proxy with no angular response (a rank-deficient
 /// cluster: one particle, or a collinear one in 3D): its zero reduced inverse inertia would turn

@@ -24,6 +24,8 @@ pub(super) unsafe fn solve_pass(
     solved_dt: Real,
     // PATCH (comanip, symmetric sweeps): solve the generic joint rows last to first.
     generic_backwards: bool,
+    // PATCH (comanip, the exact solve of a star): the first pass with or without bias.
+    first_pass_of_phase: bool,
 ) -> usize {
     let group = &ctx.groups[group_index];
     let sync = ctx.sync;
@@ -226,23 +228,56 @@ pub(super) unsafe fn solve_pass(
                 let JointConstraintsSet {
                     generic_jacobians,
                     generic_velocity_constraints,
+                    star,
                     ..
                 } = joints;
                 // PATCH (comanip, symmetric sweeps): the same rows, in the pass's direction.
-                let mut solve_row = |c: &mut crate::dynamics::solver::GenericJointConstraint| {
-                    if wo_bias {
-                        c.remove_bias_from_rhs();
-                    }
-                    c.solve(
+                // PATCH (comanip, the exact solve of a star): the star's rows are not swept.
+                let mut solve_row =
+                    |(i, c): (usize, &mut crate::dynamics::solver::GenericJointConstraint)| {
+                        if star.solves(i) {
+                            return;
+                        }
+                        if wo_bias {
+                            c.remove_bias_from_rhs();
+                        }
+                        c.solve(
+                            generic_jacobians,
+                            &mut vs.solver_bodies,
+                            &mut vs.generic_solver_vels,
+                        );
+                    };
+                if generic_backwards {
+                    generic_velocity_constraints
+                        .iter_mut()
+                        .enumerate()
+                        .rev()
+                        .for_each(&mut solve_row);
+                } else {
+                    generic_velocity_constraints
+                        .iter_mut()
+                        .enumerate()
+                        .for_each(&mut solve_row);
+                }
+                // PATCH (comanip, the exact solve of a star): its rows, solved together. When
+                // nothing else acts on any body in the pass, the first pass of a phase leaves
+                // the star solved (to rounding), and later passes would find nothing to do.
+                let star_alone = star.covers_all()
+                    && group.joint_overflow.is_empty()
+                    && group.joint_colors.is_empty()
+                    && group.colors.is_empty()
+                    && group.overflow.is_empty()
+                    && !has_generic_contacts
+                    && !has_attachments
+                    && soft_ref.is_empty();
+                if star.is_active() && (first_pass_of_phase || !star_alone) {
+                    star.solve(
+                        generic_velocity_constraints,
                         generic_jacobians,
                         &mut vs.solver_bodies,
                         &mut vs.generic_solver_vels,
+                        wo_bias,
                     );
-                };
-                if generic_backwards {
-                    generic_velocity_constraints.iter_mut().rev().for_each(&mut solve_row);
-                } else {
-                    generic_velocity_constraints.iter_mut().for_each(&mut solve_row);
                 }
             }
             sync.complete(stage, 1, 1);

@@ -477,6 +477,16 @@ pub(super) unsafe fn run_worker(ctx: &SharedCtx, worker_id: usize) {
                                 GenericJointConstraintBuilder::Empty => {}
                             }
                         }
+                        // PATCH (comanip, the exact solve of a star of joint rows): factor the
+                        // star's system once its rows are rebuilt for this substep.
+                        if params.exact_star_joint_solve {
+                            joints.star.prepare(
+                                &joints.generic_velocity_constraints,
+                                &joints.generic_jacobians,
+                            );
+                        } else {
+                            joints.star.deactivate();
+                        }
 
                         if !fused_contact_update {
                             let contacts = unsafe { &mut *ctx.contact_constraints };
@@ -634,6 +644,7 @@ pub(super) unsafe fn run_worker(ctx: &SharedCtx, worker_id: usize) {
                         solved_dt,
                         // PATCH (comanip, symmetric sweeps): every other pass backwards.
                         params.symmetric_generic_joint_sweeps && pgs_iter % 2 == 1,
+                        pgs_iter == 0, // PATCH (comanip, the exact solve of a star)
                     )
                 };
             }
@@ -728,6 +739,7 @@ pub(super) unsafe fn run_worker(ctx: &SharedCtx, worker_id: usize) {
                         // PATCH (comanip, symmetric sweeps): the passes alternate on.
                         params.symmetric_generic_joint_sweeps
                             && (group.num_pgs_iterations + stab_iter) % 2 == 1,
+                        stab_iter == 0, // PATCH (comanip, the exact solve of a star)
                     )
                 };
             }
