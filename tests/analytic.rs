@@ -10,10 +10,10 @@ use comanip::math::{Vec3, Vec6};
 
 #[test]
 fn static_team_both_methods_balance_the_weight_and_agree() {
-    // 12 robots on the 5 kg object: rapier's grasp rows solved exactly (`auto`, issue 28).
+    // Every team on the paper's 5 kg object: from 8 robots rapier solves the grasp rows
+    // exactly (`physics.joint_sweeps = "auto"`, issue 28).
     for n in [2usize, 3, 6, 12] {
         let n_s = format!("team.n={n}");
-        let mass = format!("object.mass_kg={}", if n > 3 { 10.0 } else { 5.0 });
         let ticks = 3000;
         let mut analytic: Vec<Vec6> = vec![];
         let mut rapier: Vec<Vec6> = vec![];
@@ -21,12 +21,7 @@ fn static_team_both_methods_balance_the_weight_and_agree() {
             (0.0, 0.0, 0.0, 0.0);
         let mut chain = None;
         common::drive(
-            &[
-                &n_s,
-                &mass,
-                "team.object_model_error=0.0",
-                "human.enabled=false",
-            ],
+            &[&n_s, "team.object_model_error=0.0", "human.enabled=false"],
             ticks,
             |tick, w, tau, f_h, stepped| {
                 if tick + 1 < ticks {
@@ -111,7 +106,7 @@ fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
         "{:>2} {:>22} {:>10} {:>10} {:>10} {:>10} {:>11}",
         "N", "motion", "f RMS", "f max", "m RMS", "m max", "int RMS [N]"
     );
-    // 12 robots on the 5 kg object: rapier's grasp rows solved exactly (`auto`, issue 28).
+    // 12 robots on the paper's 5 kg object: rapier solves the grasp rows exactly (`auto`, issue 28).
     for n in [2usize, 3, 6, 12] {
         for (r, t, label) in [
             (0.1, 4.0, "slow: r 0.1 m, T 4 s"),
