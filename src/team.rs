@@ -65,6 +65,9 @@ pub struct Message {
     /// The tick at which `chi_v` is valid: the sending tick, except for a relaying follower,
     /// which passes on the leader's χ_v of an earlier leader tick.
     pub chi_valid_tick: u64,
+    /// With `gains.human_wrench_sum = "tree"`: the sender's partial sum of ξ over its subtree
+    /// and the freshest total, each with its tick (module `control::wrench_tree`).
+    pub wrench_sums: crate::control::wrench_tree::TreeSums,
 }
 
 /// Wrench a grasp applied on the object during a step.

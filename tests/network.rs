@@ -12,22 +12,13 @@ fn paper() -> std::path::PathBuf {
     common::repo().join("scenes/paper.toml")
 }
 
-/// The cells of the 20 s matrix (seed 1) that do not meet issue 27's figures yet, with what
-/// they miss (docs/limits.md, "Sparse graphs"); every other cell must meet all of them.
-const OPEN: &[(Family, usize, &str)] = &[
-    (Family::Line, 8, "t_c"),
-    (Family::Line, 10, "t_c"),
-    (Family::Line, 12, "h_int, h_h, t_c"),
-    (Family::Tree, 10, "t_c"),
-    (Family::Tree, 12, "t_c"),
-];
-
 /// The paper's scene for 20 s (recording off) over every family at sizes 2–12, seed 1, with
-/// the gains derived from each network: every cell not in [`OPEN`] completes and meets the
-/// issue's figures over the last second (‖h_int − h_int^d‖ ≤ 2·√(N/3) N, tracking ≤ 5 mm,
-/// ĥ_h ≤ 1.5 N, t_c ≤ 0.5 s); the open cells that completed on the matrix still complete.
+/// the gains derived from each network: every cell completes and meets the issue's figures
+/// over the last second (‖h_int − h_int^d‖ ≤ 2·√(N/3) N, tracking ≤ 5 mm, ĥ_h ≤ 1.5 N,
+/// t_c ≤ 0.5 s). Before the tree sum of ĥ_h (`gains.human_wrench_sum`), lines and random
+/// trees of 8–12 missed t_c, and the line of 12 every figure but tracking.
 #[test]
-fn every_family_and_size_meets_the_figures_or_is_listed_open() {
+fn every_family_and_size_meets_the_figures() {
     let out = common::out_dir("network_matrix");
     let families = [
         Family::Line,
@@ -47,12 +38,9 @@ fn every_family_and_size_meets_the_figures_or_is_listed_open() {
     let mut failures = vec![];
     for o in &outcomes {
         let s = &o.summary;
-        let open = OPEN
-            .iter()
-            .find(|(f, n, _)| *f == o.case.family && *n == o.case.n);
         println!(
             "{} N = {}: {} h_int {:.2} N (limit {:.2}), tracking {:.2} mm, ĥ_h {:.2} N, t_c {:.3} s, \
-             separation {:.1e} m; misses {:?}{}",
+             separation {:.1e} m; misses {:?}",
             o.case.family,
             o.case.n,
             s.status,
@@ -63,17 +51,12 @@ fn every_family_and_size_meets_the_figures_or_is_listed_open() {
             s.t_confidence_s.unwrap_or(f64::NAN),
             s.max_grasp_separation_m,
             o.missed,
-            open.map_or(String::new(), |(_, _, why)| format!(" (open: {why})")),
         );
-        let ok = match open {
-            None => o.missed.is_empty(),
-            Some(_) => s.status == "completed",
-        };
-        if !ok {
+        if !(s.status == "completed" && o.missed.is_empty()) {
             failures.push(format!("{} N = {}", o.case.family, o.case.n));
         }
     }
-    assert!(failures.is_empty(), "regressed: {failures:?}");
+    assert!(failures.is_empty(), "missed: {failures:?}");
     for f in ["matrix.csv", "matrix.md", "matrix.png"] {
         assert!(out.join(f).is_file(), "{f} written");
     }

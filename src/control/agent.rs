@@ -82,6 +82,9 @@ pub struct Belief {
     /// Age [ticks] of the leader's information at the robot farthest from it: its hop
     /// distance times (message delay + 1). The horizon of the synchronised relay.
     pub reference_horizon_ticks: u64,
+    /// Its place in the leader's breadth-first tree, for the tree sum of ĥ_h
+    /// (`gains.human_wrench_sum = "tree"`).
+    pub sum_tree: crate::control::wrench_tree::SumTree,
     /// The robot's own model: its URDF, whose kinematics it knows exactly (the simulator's
     /// truth reads the same file).
     pub model: Model,
@@ -156,6 +159,7 @@ impl Belief {
             consensus_first_stage: None,
             chi_v: None,
             chi_valid_tick: tick,
+            wrench_sums: Default::default(),
         }
     }
 }

@@ -99,6 +99,7 @@ mod tests {
             consensus_first_stage: None,
             chi_v: None,
             chi_valid_tick: 0,
+            wrench_sums: Default::default(),
         }
     }
 

@@ -16,6 +16,7 @@ pub mod shared_control;
 pub mod tracking;
 pub mod trajectory_observer;
 pub mod wrench_observer;
+pub mod wrench_tree;
 
 pub use agent::{Agent, Belief, LocalSensors, Message, Oracle, Telemetry};
 pub use bus::Bus;

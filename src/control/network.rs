@@ -24,8 +24,16 @@
 //!   admittance → motion → internal wrench → N·h_int in u_i → the consensus's lag → ^lĥ_h,
 //!   whose lag grows with T.
 //! * **The relay's horizon**: the leader's eccentricity times D ticks (`setup::belief`).
+//! * **How ĥ_h is summed** (`gains.human_wrench_sum`, module `wrench_tree`): where T with
+//!   fresh messages exceeds the paper network's 12 ticks (a property of the graph: sparse
+//!   graphs beyond the line of 3, not delays), or where messages are lost (each lost message breaks the
+//!   consensus's Σ_i z_i = 0, and the estimates drift), the exact sum over the leader's tree
+//!   replaces (35)'s consensus. Its estimate has no slow mode, only an age of H·D ticks at the leader (H its
+//!   eccentricity): the settle time is then the paper's 50 ms plus that age, and the
+//!   low-pass the paper's 0.2 s.
 
 use super::graph::Graph;
+use super::wrench_tree::HumanWrenchSum;
 
 /// How fast one robot's internal wrench may move for the consensus to follow it [N/s]: the
 /// paper's γ = 300 on the line of 3 (h = 1) is N·B/h with B = 100.
@@ -34,7 +42,7 @@ pub const INTERNAL_WRENCH_RATE_N_PER_S: f64 = 100.0;
 pub const PAPER_SETTLE_S: f64 = 0.05;
 pub const PAPER_ADMITTANCE_FILTER_S: f64 = 0.2;
 /// The consensus's slowest time constant on the paper's network, T = dt/(g λ₂) = 12 dt.
-const PAPER_TIME_CONSTANT_TICKS: f64 = 12.0;
+pub const PAPER_TIME_CONSTANT_TICKS: f64 = 12.0;
 
 /// The graph's figures the derived gains use.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,6 +61,8 @@ pub struct NetworkFigures {
     pub leader_eccentricity: usize,
     /// Ticks between a message's sending and its first use: delay_ticks + 1.
     pub message_age_ticks: usize,
+    /// The probability that a message is lost (`graph.loss_probability`).
+    pub loss_probability: f64,
 }
 
 impl NetworkFigures {
@@ -74,7 +84,14 @@ impl NetworkFigures {
             diameter: (0..graph.n).map(eccentricity).max().unwrap_or(0),
             leader_eccentricity: eccentricity(leader),
             message_age_ticks: delay_ticks + 1,
+            loss_probability: 0.0,
         }
+    }
+
+    /// With messages lost with probability `p`.
+    pub fn with_loss(mut self, p: f64) -> NetworkFigures {
+        self.loss_probability = p;
+        self
     }
 }
 
@@ -119,25 +136,45 @@ pub struct NetworkGains {
     pub consensus_time_constant_s: f64,
     /// The relay's horizon: leader eccentricity × message age [ticks].
     pub relay_horizon_ticks: usize,
+    /// How ĥ_h is summed (`gains.human_wrench_sum`, never `auto` here).
+    pub human_wrench_sum: HumanWrenchSum,
 }
 
 impl NetworkGains {
-    pub fn derive(f: &NetworkFigures, dt_s: f64) -> NetworkGains {
+    /// The gains for `f`, ĥ_h summed as `sum` says (`auto` resolved here).
+    pub fn derive(f: &NetworkFigures, dt_s: f64, sum: HumanWrenchSum) -> NetworkGains {
         let n = f.n as f64;
         let gamma = n * INTERNAL_WRENCH_RATE_N_PER_S / f.edge_expansion.max(1e-12);
         let slope = delayed_consensus_critical(f.message_age_ticks) / f.lambda_max.max(1e-12);
         let t = dt_s / (slope * f.lambda_2.max(1e-12));
-        let multiples = t / (PAPER_TIME_CONSTANT_TICKS * dt_s);
+        let horizon = relay_horizon_ticks(f.leader_eccentricity, f.message_age_ticks);
+        // The choice follows the graph (its consensus with fresh messages) and the loss, not the
+        // delay: on the line of 3 the consensus meets the figures with 1–5 ticks of delay.
+        let fresh =
+            1.0 / (delayed_consensus_critical(1) / f.lambda_max.max(1e-12) * f.lambda_2.max(1e-12));
+        let sum = sum.resolve(fresh, f.loss_probability > 0.0);
+        let (settle, filter) = match sum {
+            HumanWrenchSum::Tree => (
+                PAPER_SETTLE_S + horizon as f64 * dt_s,
+                PAPER_ADMITTANCE_FILTER_S,
+            ),
+            _ => {
+                let multiples = (t / (PAPER_TIME_CONSTANT_TICKS * dt_s)).max(1.0);
+                (
+                    PAPER_SETTLE_S * multiples,
+                    PAPER_ADMITTANCE_FILTER_S * multiples,
+                )
+            }
+        };
         NetworkGains {
             gamma: round4(gamma),
             consensus_layer: round4(1.0 / (n * slope)),
-            observer_settle_s: round4((PAPER_SETTLE_S * multiples).max(PAPER_SETTLE_S)),
-            admittance_filter_s: round4(
-                (PAPER_ADMITTANCE_FILTER_S * multiples).max(PAPER_ADMITTANCE_FILTER_S),
-            ),
+            observer_settle_s: round4(settle),
+            admittance_filter_s: round4(filter),
             consensus_slope: slope,
             consensus_time_constant_s: t,
-            relay_horizon_ticks: relay_horizon_ticks(f.leader_eccentricity, f.message_age_ticks),
+            relay_horizon_ticks: horizon,
+            human_wrench_sum: sum,
         }
     }
 
@@ -174,7 +211,7 @@ mod tests {
     #[test]
     fn the_line_of_three_gets_the_paper_values() {
         let f = NetworkFigures::of(&graph(Topology::Line, 3), 0, 0);
-        let g = NetworkGains::derive(&f, 1e-3);
+        let g = NetworkGains::derive(&f, 1e-3, HumanWrenchSum::Consensus);
         println!("{f:?}\n{g:?}");
         assert_eq!(
             g.keys().map(|(_, v)| v),
@@ -262,8 +299,13 @@ mod tests {
     /// paper's; the derived slope keeps every mode of the delayed consensus inside its bound.
     #[test]
     fn sparser_graphs_and_delays_slow_the_leader_down() {
-        let line =
-            |n, d| NetworkGains::derive(&NetworkFigures::of(&graph(Topology::Line, n), 0, d), 1e-3);
+        let line = |n, d| {
+            NetworkGains::derive(
+                &NetworkFigures::of(&graph(Topology::Line, n), 0, d),
+                1e-3,
+                HumanWrenchSum::Consensus,
+            )
+        };
         let (l3, l8, l3d2) = (line(3, 0), line(8, 0), line(3, 2));
         println!("{l3:?}\n{l8:?}\n{l3d2:?}");
         assert!(l8.gamma > l3.gamma && l8.observer_settle_s > l3.observer_settle_s);
@@ -271,8 +313,22 @@ mod tests {
         let c = NetworkGains::derive(
             &NetworkFigures::of(&graph(Topology::Complete, 12), 0, 0),
             1e-3,
+            HumanWrenchSum::Auto,
         );
         assert_eq!((c.observer_settle_s, c.admittance_filter_s), (0.05, 0.2));
+        assert_eq!(c.human_wrench_sum, HumanWrenchSum::Consensus);
+        // `auto` sums over the tree where T exceeds the paper's 12 ticks: the line of 8
+        // (T = 101 ms) then settles after the paper's 50 ms plus the leader's 7-tick age.
+        let tree = NetworkGains::derive(
+            &NetworkFigures::of(&graph(Topology::Line, 8), 0, 0),
+            1e-3,
+            HumanWrenchSum::Auto,
+        );
+        assert_eq!(tree.human_wrench_sum, HumanWrenchSum::Tree);
+        assert_eq!(
+            (tree.observer_settle_s, tree.admittance_filter_s),
+            (0.057, 0.2)
+        );
         assert_eq!(l8.relay_horizon_ticks, 7);
         assert_eq!(l3d2.relay_horizon_ticks, 6);
     }

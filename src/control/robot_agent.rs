@@ -20,6 +20,7 @@ use super::trajectory_observer::{
     Chi, FollowerObserver, FollowerObserverGains, LeaderLog, TrajectoryObserver, predict,
 };
 use super::wrench_observer::{WrenchObserver, WrenchObserverGains};
+use super::wrench_tree::HumanWrenchSum;
 use crate::math::Vec6;
 use crate::model::kinematics::{FrameState, Kinematics};
 
@@ -123,12 +124,15 @@ impl RobotAgent {
     /// carries what a diagnostic lets it read of the truth.
     pub fn new(params: &AgentParams, belief: Belief, oracle: Oracle) -> Self {
         let hold = HoldLaw::new(&belief, &params.hold.kp, &params.hold.kd);
-        let wrench = WrenchObserver::new(
+        let mut wrench = WrenchObserver::new(
             belief.object.clone(),
             belief.gravity,
             &params.wrench,
             belief.team_size,
         );
+        if params.wrench.human_wrench_sum == HumanWrenchSum::Tree {
+            wrench = wrench.with_tree(belief.sum_tree.clone());
+        }
         let initial = belief
             .operational_frame(&belief.q_initial, &vec![0.0; belief.model.ndof()])
             .pose;
@@ -225,6 +229,9 @@ impl RobotAgent {
                     self.pairs
                         .push(([m.consensus_first_stage.unwrap_or(hj), hj], *hi));
                 }
+            }
+            if let Some(tree) = self.wrench.tree.as_mut() {
+                tree.hear(m.from, &m.wrench_sums);
             }
             if let Some(c) = m.chi_v {
                 self.heard_chi[k] = Some((m.chi_valid_tick, c));
@@ -376,6 +383,7 @@ impl Agent for RobotAgent {
             &mut self.frame,
         );
         let est = self.wrench.step(
+            s.tick,
             self.belief.dt_s,
             &self.frame.pose,
             &self.frame.twist,
@@ -403,6 +411,7 @@ impl Agent for RobotAgent {
         let mut message = self.belief.pose_message(s.tick, &self.frame);
         message.human_wrench = Some(est.human);
         message.consensus_first_stage = (self.wrench.consensus.order == 2).then_some(est.stages[0]);
+        message.wrench_sums = est.tree;
         // What this robot publishes: the leader its χ_v; a relaying follower the freshest
         // leader χ_v it has, valid at that leader tick; an observing follower its ^iχ̂_v.
         let (valid, published) = match (&self.log, self.belief.is_leader) {

@@ -31,6 +31,7 @@
 //! as well), which follows a ramp without lag (docs/method.md measures where it helps).
 //! Wrenches are `[f; moment]`, world frame, at Σ_h unless a name says `_com`.
 
+use crate::control::wrench_tree::{HumanWrenchSum, SumTree, TreeSums, WrenchTree};
 use crate::math::{Iso3, Vec3, Vec6, stack, transport_wrench};
 use crate::team::ObjectModel;
 
@@ -54,6 +55,11 @@ pub struct WrenchObserverGains {
     /// (the cascade of discrete dynamic average consensus), which follows a ramp with no lag
     /// and a sinusoid of frequency ω with ≈ (ωT)² of it (module doc).
     pub consensus_order: usize,
+    /// How ĥ_h = −Σ_j ξ_j is had: `consensus`, (35); `tree`, the exact sum over the leader's
+    /// breadth-first tree (module `wrench_tree`); `auto`, the consensus where its slowest
+    /// time constant with fresh messages is within the paper network's and no message is lost,
+    /// the tree elsewhere (`control::network`, docs/method.md item 6).
+    pub human_wrench_sum: HumanWrenchSum,
 }
 
 impl Default for WrenchObserverGains {
@@ -63,6 +69,7 @@ impl Default for WrenchObserverGains {
             gamma: 300.0,
             consensus_layer: 0.0,
             consensus_order: 1,
+            human_wrench_sum: HumanWrenchSum::Auto,
         }
     }
 }
@@ -252,6 +259,8 @@ pub struct WrenchEstimates {
     pub internal: Vec6,
     /// h_i − ĥ_int,i (38): robot i's estimated contribution to the object's motion.
     pub external: Vec6,
+    /// With the tree sum: what this robot sends for it (module `wrench_tree`).
+    pub tree: TreeSums,
 }
 
 /// Eqs. (28)–(38) for one robot.
@@ -261,6 +270,8 @@ pub struct WrenchObserver {
     pub gravity: Vec3,
     pub momentum: MomentumObserver,
     pub consensus: HumanWrenchConsensus,
+    /// `gains.human_wrench_sum = "tree"`: ĥ_h from the tree sum; (35) is then not run.
+    pub tree: Option<WrenchTree>,
     pub last: WrenchEstimates,
 }
 
@@ -278,15 +289,23 @@ impl WrenchObserver {
             consensus: HumanWrenchConsensus::new(gains.gamma, team_size)
                 .with_layer(gains.consensus_layer)
                 .with_order(gains.consensus_order),
+            tree: None,
             last: WrenchEstimates::default(),
         }
     }
 
+    /// ĥ_h from the tree sum over `tree` instead of (35)'s consensus.
+    pub fn with_tree(mut self, tree: SumTree) -> Self {
+        self.tree = Some(WrenchTree::new(tree));
+        self
+    }
+
     /// Estimates for this tick from the robot's own data; the consensus state then moves on
     /// with the pairs (neighbour's stages, own stages) of the same tick τ from the messages
-    /// just received.
+    /// just received (with the tree sum, the tree's state has heard them already).
     pub fn step(
         &mut self,
+        tick: u64,
         dt: f64,
         pose_h: &Iso3,
         twist_h: &Vec6,
@@ -299,10 +318,19 @@ impl WrenchObserver {
         let theta_com = self.momentum.update(dt, &state, &own_com);
         let theta = transport_wrench(&theta_com, &state.com, &state.p_h);
         let xi = (1.0 - 1.0 / n) * own_wrench - theta / n;
-        let stages = self.consensus.stages(&xi);
-        let human = stages[1];
+        let (stages, human, tree) = match self.tree.as_mut() {
+            Some(t) => {
+                let sums = t.step(tick, &xi);
+                let h = t.human();
+                ([h, h], h, sums)
+            }
+            None => {
+                let stages = self.consensus.stages(&xi);
+                self.consensus.update_stages(dt, pairs);
+                (stages, stages[1], TreeSums::default())
+            }
+        };
         let internal = xi + human / n;
-        self.consensus.update_stages(dt, pairs);
         self.last = WrenchEstimates {
             theta,
             xi,
@@ -310,6 +338,7 @@ impl WrenchObserver {
             stages,
             internal,
             external: own_wrench - internal,
+            tree,
         };
         self.last
     }

@@ -373,6 +373,7 @@ mod tests {
             consensus_first_stage: None,
             chi_v: None,
             chi_valid_tick: tick,
+            wrench_sums: Default::default(),
         }
     }
 

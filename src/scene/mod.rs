@@ -546,8 +546,14 @@ impl Scene {
         else {
             return;
         };
-        let figures = NetworkFigures::of(&graph, leader, g.delay_ticks);
-        let derived = NetworkGains::derive(&figures, self.physics.dt_s);
+        let figures =
+            NetworkFigures::of(&graph, leader, g.delay_ticks).with_loss(g.loss_probability);
+        let derived = NetworkGains::derive(
+            &figures,
+            self.physics.dt_s,
+            self.gains.wrench.human_wrench_sum,
+        );
+        self.gains.wrench.human_wrench_sum = derived.human_wrench_sum;
         let mut given = vec![];
         for (key, value) in derived.keys() {
             if gains.and_then(|t| t.get(key)).is_some() {

@@ -41,6 +41,12 @@ pub fn belief(
         leader,
         neighbours: graph.neighbours[k].iter().map(|&j| RobotId(j)).collect(),
         reference_horizon_ticks,
+        sum_tree: crate::control::wrench_tree::SumTree::of(
+            graph,
+            leader.0,
+            k,
+            scene.graph.delay_ticks as u64 + 1,
+        ),
         model: team.model.clone(),
         dynamics_estimate: perturbed_model(
             &team.model,
