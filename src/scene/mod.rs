@@ -629,6 +629,14 @@ impl Scene {
                 _ => "constant acceleration",
             },
         );
+        out += &match self.gains.wrench.human_wrench_sum {
+            crate::control::wrench_tree::HumanWrenchSum::Tree => format!(
+                "  gains.human_wrench_sum = \"tree\": ĥ_h summed over the leader's tree, {} ticks \
+                 old at the leader (γ and c unused)\n",
+                d.relay_horizon_ticks
+            ),
+            other => format!("  gains.human_wrench_sum = \"{other}\": ĥ_h by (35)'s consensus\n"),
+        };
         let mut gains = self.gains.clone();
         for (key, value) in d.keys() {
             let run = *network_gain(&mut gains, key);
