@@ -114,6 +114,7 @@ impl RigidBodySet {
         core::mem::take(&mut self.modified_bodies)
     }
 
+    // PATCH (comanip, the modified-bodies list kept; patches/README.md).
     /// Gives back the (cleared) list [`RigidBodySet::take_modified`] took, to reuse its
     /// allocation, unless bodies were marked modified meanwhile.
     pub(crate) fn restore_modified(&mut self, emptied: ModifiedRigidBodies) {

@@ -40,6 +40,7 @@ pub use rotation_ops::RotationOps;
 pub use scalar_type::ScalarType;
 pub use simd_real_copy::SimdRealCopy;
 pub use simd_select::SimdSelect;
+// PATCH (comanip, the constraint Jacobians on slices; patches/README.md).
 pub(crate) use slice_blas::{axpy_sized, dot_sized};
 
 #[cfg(not(target_arch = "spirv"))]

@@ -470,6 +470,7 @@ impl PhysicsPipeline {
         self.counters.stages.user_changes.resume();
         self.clear_modified_colliders(colliders, &mut modified_colliders);
         self.clear_modified_bodies(bodies, &mut modified_bodies);
+        // PATCH (comanip, the modified-bodies list kept; patches/README.md).
         // Hand the emptied list back: the next step's user changes then push into its
         // capacity instead of growing a fresh `Vec` from nothing on every step.
         bodies.restore_modified(modified_bodies);

@@ -19,6 +19,7 @@ pub use self::unit_multibody_joint::{
     unit_joint_friction_constraint, unit_joint_limit_constraint, unit_joint_motor_constraint,
 };
 
+// PATCH (comanip, the mass matrices' LU in place; patches/README.md).
 #[cfg(feature = "alloc")]
 mod mass_lu;
 #[cfg(feature = "alloc")]

@@ -173,6 +173,7 @@ impl Multibody {
             accelerations: DVector::zeros(0),
             body_jacobians: Vec::new(),
             augmented_mass: DMatrix::zeros(0, 0),
+            // PATCH (comanip, the mass matrices' LU in place; patches/README.md).
             inv_augmented_mass: MassLu::default(),
             acc_augmented_mass: DMatrix::zeros(0, 0),
             acc_inv_augmented_mass: MassLu::default(),
@@ -183,9 +184,11 @@ impl Multibody {
             coriolis_v: Vec::new(),
             coriolis_w: Vec::new(),
             i_coriolis_dt: Jacobian::zeros(0),
+            // PATCH (comanip, first forward kinematics only after a user change; patches/README.md).
             kinematics_current: false,
             root_is_dynamic: false,
             self_contacts_enabled,
+            // PATCH (comanip, explicit Coriolis terms; patches/README.md).
             implicit_coriolis: true,
             couplings: Vec::new(),
             // solver_workspace: Some(SolverWorkspace::new()),
@@ -401,6 +404,7 @@ impl Multibody {
     }
 
     /// The inverse augmented mass matrix of this multibody.
+    // PATCH (comanip, the mass matrices' LU in place; patches/README.md).
     pub fn inv_augmented_mass(&self) -> &MassLu {
         &self.inv_augmented_mass
     }
@@ -690,6 +694,7 @@ impl Multibody {
 
         // Snapshot the full generalized forces: the energy guard may need them
         // for a re-solve with the plain mass matrix.
+        // PATCH (comanip, the free accelerations on slices; patches/README.md).
         let mut gen_forces = core::mem::replace(&mut self.workspace.gen_forces, DVector::zeros(0));
         if check_implicit_coriolis_divergence {
             copied(&mut gen_forces, &self.accelerations);
@@ -708,6 +713,7 @@ impl Multibody {
         if check_implicit_coriolis_divergence {
             self.free_velocity_energy_guard(dt, &gen_forces, &pos_forces);
         }
+        // PATCH (comanip, the free accelerations on slices; patches/README.md).
         self.workspace.pos_forces = pos_forces;
         self.workspace.gen_forces = gen_forces;
     }
@@ -857,6 +863,7 @@ impl Multibody {
                 parent_to_world = parent_link.local_to_world;
 
                 let (link_j, parent_j) = self.body_jacobians.index_mut_const(i, parent_id);
+                // PATCH (comanip, Jacobians and Coriolis, leading columns; patches/README.md).
                 let mut link_j = link_j.columns_mut(0, lead);
                 let parent_j = parent_j.columns(0, lead);
                 link_j.copy_from(&parent_j);
@@ -869,6 +876,7 @@ impl Multibody {
                     link_j_v.gemm(1.0, &shift_tr, &parent_j_w, 1.0);
                 }
             } else {
+                // PATCH (comanip, zero fills through the slice; patches/README.md).
                 self.body_jacobians[i].as_mut_slice().fill(0.0);
                 parent_to_world = Pose::IDENTITY;
             }
@@ -884,6 +892,7 @@ impl Multibody {
             link_j_part += link_joint_j;
 
             {
+                // PATCH (comanip, Jacobians and Coriolis, leading columns; patches/README.md).
                 let mut link_j = self.body_jacobians[i].columns_mut(0, lead);
                 let (mut link_j_v, link_j_w) =
                     link_j.rows_range_pair_mut(0..DIM, DIM..DIM + ANG_DIM);
@@ -976,6 +985,7 @@ impl Multibody {
             // (A root link that does not move, lead = 0, contributes nothing: `quadform` needs
             // a column.)
             let lead = link.assembly_id + link.joint.ndofs();
+            // PATCH (comanip, body mass matrix block by block; patches/README.md).
             #[cfg(feature = "dim2")]
             if lead > 0 {
                 let body_jacobian_lead = body_jacobian.columns(0, lead);
@@ -1055,6 +1065,7 @@ impl Multibody {
                 let parent_link = &self.links[parent_id];
                 let parent_rb = &bodies[parent_link.rigid_body];
                 let parent_j = &self.body_jacobians[parent_id];
+                // PATCH (comanip, Jacobians and Coriolis, leading columns; patches/README.md).
                 let parent_j_w = parent_j.generic_view((DIM, 0), (na::Const::<ANG_DIM>, Dyn(lead)));
                 let parent_w = SimdAngVector::<Real>::from(parent_rb.vels.angvel).gcross_matrix();
 
@@ -1120,6 +1131,7 @@ impl Multibody {
                 self.coriolis_w[i].as_mut_slice().fill(0.0);
             }
 
+            // PATCH (comanip, Jacobians and Coriolis, leading columns; patches/README.md).
             let mut coriolis_v = self.coriolis_v[i].columns_mut(0, lead);
             let coriolis_w = self.coriolis_w[i].columns(0, lead);
 
@@ -1141,6 +1153,7 @@ impl Multibody {
                 );
             }
 
+            // PATCH (comanip, Jacobians and Coriolis, leading columns; patches/README.md).
             let coriolis_v = self.coriolis_v[i].columns(0, lead);
             let coriolis_w = self.coriolis_w[i].columns(0, lead);
 
@@ -1852,6 +1865,7 @@ impl Multibody {
                 });
         }
 
+        // PATCH (comanip, the constraint Jacobians on slices; patches/README.md).
         let (j, invm_j) = jacobians.as_slice()[*j_id..*j_id + 2 * n].split_at(n);
         *j_id += n * 2;
 

@@ -26,6 +26,7 @@ impl MultibodyWorkspace {
         MultibodyWorkspace {
             accs: Vec::new(),
             ndofs_vec: DVector::zeros(0),
+            // PATCH (comanip, the free accelerations on slices; patches/README.md).
             pos_forces: DVector::zeros(0),
             gen_forces: DVector::zeros(0),
             v: DVector::zeros(0),
