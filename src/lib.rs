@@ -4,10 +4,10 @@
 //! with a team of mobile manipulators (Lippi & Marino, *Human multi-robot physical
 //! interaction: a distributed framework*, J. Intell. Robot. Syst. 2021).
 //!
-//! Layout (DESIGN.md §1): [`scene`] (validated TOML), [`model`] (the robot's own model from
-//! its URDF), [`world`] (rapier: robots, object, grasps, human, sensors), [`control`] (agents
-//! and the bus), [`sim`] (the tick, [`sim::Simulation::tick`], and the summary), [`record`] (Rerun
-//! `.rrd`, metrics), [`run`] (the run loop).
+//! Layout (docs/architecture.md, "Principles"): [`scene`] (validated TOML), [`model`] (the robot's
+//! own model from its URDF), [`world`] (rapier: robots, object, grasps, human, sensors),
+//! [`control`] (agents and the bus), [`sim`] (the tick, [`sim::Simulation::tick`], and the
+//! summary), [`record`] (Rerun `.rrd`, metrics), [`run`] (the run loop).
 
 pub mod analytic;
 pub mod bench;

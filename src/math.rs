@@ -1,9 +1,9 @@
 //! Small spatial-algebra helpers shared by the model, the world and the controllers.
 //!
-//! Conventions (DESIGN.md §2): world frame, z up, SI units. Public twists are
-//! `[linear velocity of a point; angular velocity]` and wrenches `[force; moment about that
-//! point]`. Internally the dynamics algorithms use Plücker coordinates about the world origin
-//! in the order `[angular; linear]` (Featherstone), named `*_plucker`.
+//! Conventions (docs/architecture.md, "Frames and conventions"): world frame, z up, SI units.
+//! Public twists are `[linear velocity of a point; angular velocity]` and wrenches `[force; moment
+//! about that point]`. Internally the dynamics algorithms use Plücker coordinates about the world
+//! origin in the order `[angular; linear]` (Featherstone), named `*_plucker`.
 
 use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 

@@ -1,6 +1,6 @@
-//! The shared vocabulary of the layers above the robot model (DESIGN.md §1): robot ids, what
-//! a robot senses and sends, the object trajectory χ, the wrench a grasp applies, and the
-//! team's closed chain (its constant data and its state).
+//! The shared vocabulary of the layers above the robot model (docs/architecture.md, "Principles"):
+//! robot ids, what a robot senses and sends, the object trajectory χ, the wrench a grasp applies,
+//! and the team's closed chain (its constant data and its state).
 //!
 //! `world`, `control` and `analytic`, the layers above it, all speak it and none of them imports another: the world produces [`LocalSensors`] and
 //! steps a [`TeamModel`], the agents consume sensors and exchange [`Message`]s, the analytic
@@ -37,13 +37,14 @@ pub struct LocalSensors {
     pub q: DVector<f64>,
     /// Joint velocities [m/s, rad/s], n.
     pub qd: DVector<f64>,
-    /// h_i: the wrench this robot applies on the object, at Σ_h, world [N; N·m]
-    /// (from the joint impulses of the last physics step, DESIGN.md §3).
+    /// h_i: the wrench this robot applies on the object, at Σ_h, world [N; N·m] (from the joint
+    /// impulses of the last physics step, docs/architecture.md, "The physics with rapier").
     pub grasp_wrench: Vec6,
 }
 
-/// One broadcast: exactly what the paper exchanges (DESIGN.md §4). Fields a controller does
-/// not produce stay `None`.
+/// One broadcast: what the paper exchanges, plus what a scene's choices add (the relay's tick,
+/// a second consensus stage, the tree sums; docs/architecture.md, "What a robot knows").
+/// Fields a controller does not produce stay `None` (or empty).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Message {
     /// The sender: the bus stamps it (`control::Bus::exchange`), so

@@ -1,6 +1,7 @@
-//! The Udwadia–Kalaba closed-chain reference (DESIGN.md §6): the constrained accelerations of
-//! the whole team + object and the grasp wrenches, from the robots' own models and the
-//! object's Newton–Euler equations, at a given state, joint torques and human force.
+//! The Udwadia–Kalaba closed-chain reference (docs/architecture.md, "The analytic reference"): the
+//! constrained accelerations of the whole team + object and the grasp wrenches, from the robots'
+//! own models and the object's Newton–Euler equations, at a given state, joint torques and human
+//! force.
 //!
 //! Unconstrained system (velocities ν = [q̇_1; …; q̇_N; v_c; ω], v_c the object's COM velocity):
 //! M = blockdiag(M_i(q_i), m_o I, I_w), Q = [τ_i − C_i q̇_i − g_i − η q̇_i; m_o g + f_h;

@@ -1,5 +1,5 @@
-//! The distributed adaptive low-level law, eqs. (41)–(47), realised in joint space
-//! (DESIGN.md §4) so that the adaptation stays linear in the parameters.
+//! The distributed adaptive low-level law, eqs. (41)–(47), realised in joint space (docs/method.md,
+//! "The adaptive law (41)–(47), as built") so that the adaptation stays linear in the parameters.
 //!
 //! Per robot i, with x_i the pose of Σ_h through its own chain (orientation differences by
 //! the log map), x̂_v its estimate of the object trajectory and x_j, ẋ_j its neighbours':

@@ -1,9 +1,9 @@
-//! What an agent is allowed to know and do (DESIGN.md §1): it sees its own [`LocalSensors`]
-//! and its inbox, knows its own [`Belief`] (its model, where it stands, how it grasps,
-//! the object model of Assumption 2, its neighbours), writes its joint torques into the
-//! host's buffer and returns one message. Nothing else reaches it: the signature is the
-//! paper's distributed claim. The beliefs are built in one place, `setup::belief`; what a
-//! diagnostic may read of the truth comes in explicitly, as an [`Oracle`].
+//! What an agent is allowed to know and do (docs/architecture.md, "Principles"): it sees its own
+//! [`LocalSensors`] and its inbox, knows its own [`Belief`] (its model, where it stands, how it
+//! grasps, the object model of Assumption 2, its neighbours), writes its joint torques into the
+//! host's buffer and returns one message. Nothing else reaches it: the signature is the paper's
+//! distributed claim. The beliefs are built in one place, `setup::belief`; what a diagnostic may
+//! read of the truth comes in explicitly, as an [`Oracle`].
 
 use nalgebra::DVector;
 

@@ -10,14 +10,14 @@
 //! excitation P grows as λ⁻ᵏ in the unexcited directions (covariance wind-up), its eigenvalues
 //! are clipped at P₀ whenever a diagonal entry exceeds 2P₀.
 //!
-//! Excitation test (16): ‖P_{k−1}Y_kᵀ‖_F > α. Confidence index (17), as DESIGN.md §4 reads it:
-//! I_c = 1 when ‖e_k‖ < ε̄ and there has been a window of length ≥ Δ in which (16) held at every
-//! sample. Read literally, (17) drops back to 0 whenever the a-priori error exceeds ε̄, which
-//! any visible change of the human's stiffness causes (the RLS lags it by ≈ 1/(1 − λ) samples);
-//! the admittance then brings the object to the human's target, where nothing excites the
-//! estimator any more, and I_c stays 0. The paper reports a single t_c and shared control
-//! afterwards, so by default the index latches (`gains.confidence_latch = true`); `false`
-//! gives the literal reading.
+//! Excitation test (16): ‖P_{k−1}Y_kᵀ‖_F > α. Confidence index (17), as docs/method.md, "The
+//! leader's shared-control layer", reads it: I_c = 1 when ‖e_k‖ < ε̄ and there has been a window of
+//! length ≥ Δ in which (16) held at every sample. Read literally, (17) drops back to 0 whenever the
+//! a-priori error exceeds ε̄, which any visible change of the human's stiffness causes (the RLS
+//! lags it by ≈ 1/(1 − λ) samples); the admittance then brings the object to the human's target,
+//! where nothing excites the estimator any more, and I_c stays 0. The paper reports a single t_c
+//! and shared control afterwards, so by default the index latches (`gains.confidence_latch =
+//! true`); `false` gives the literal reading.
 
 use nalgebra::{Matrix3, SMatrix, SVector};
 

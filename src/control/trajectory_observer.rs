@@ -1,5 +1,5 @@
 //! The followers' distributed observer of χ_v = [x_v; ẋ_v; ẍ_v], eq. (39), made dimensionally
-//! consistent (DESIGN.md §4):
+//! consistent (docs/method.md, "The distributed estimation (eqs. 26–40), as built"):
 //!
 //! ^iχ̂̇ = A_χ ^iχ̂ − μ₁ B_χ B_χᵀ P_χ⁻¹ ν̂_i − μ₂ B_χ sign(B_χᵀ P_χ⁻¹ ν̂_i),
 //! ν̂_i = Σ_{j∈N_i, j≠l} (^iχ̂ − ^jχ̂) + b_i (^iχ̂ − χ_v),
@@ -220,10 +220,10 @@ impl LeaderLog {
     /// if that message was lost) carried forward to `now`, with constant ẍ or with the jerk of
     /// the log over the last H ticks ([`predict_with_jerk`]).
     ///
-    /// NOTE: carried forward with constant ẍ ([`predict`]) the reference's velocity is current
-    /// but its acceleration H ticks old, and every robot's feedforward misses its own and the
-    /// object's acceleration change over H ticks, and the internal wrench grows with H
-    /// (measured in docs/method.md, "The network matrix").
+    /// NOTE: carried forward with constant ẍ ([`predict`]) the reference's velocity is current but
+    /// its acceleration H ticks old, and every robot's feedforward misses its own and the object's
+    /// acceleration change over H ticks, and the internal wrench grows with H (measured in
+    /// docs/method.md, "The network matrix").
     pub fn reference(&self, now: u64, dt: f64) -> Chi {
         let at = now.saturating_sub(self.horizon);
         let newest_at = |limit: u64| {

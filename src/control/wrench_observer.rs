@@ -4,9 +4,9 @@
 //! chain, Assumption 1) and the known object model (Assumption 2):
 //!
 //! * the generalized-momentum residual θ_i (28)–(30), realised at the object's COM
-//!   (DESIGN.md §2): m = [m_o v_c; I_w ω], ṁ = Σ h + h_h − g_o, α = g_o, so
-//!   θ̇_i = K_θ(Σ_{j≠i} h_j + h_h − θ_i): a first-order filter of the other robots' and the
-//!   human's wrench (bandwidth K_θ);
+//!   (docs/architecture.md, "Frames and conventions"): m = [m_o v_c; I_w ω], ṁ = Σ h + h_h − g_o, α
+//!   = g_o, so θ̇_i = K_θ(Σ_{j≠i} h_j + h_h − θ_i): a first-order filter of the other robots' and
+//!   the human's wrench (bandwidth K_θ);
 //! * ξ_i = (I − Γ_iG†G_i)h_i − Γ_iG†θ_i = (1 − 1/N)h_i − θ_i/N (33) ≈ h_int,i − h_h/N (34);
 //! * the finite-time consensus (35): ż_i = γ Σ_{j∈N_i} sign(^jĥ_h − ^iĥ_h),
 //!   ^iĥ_h = z_i − Nξ_i, with z_i(0) = 0 so that on an undirected graph Σ z_i stays 0 and every

@@ -4,8 +4,8 @@
 //!
 //! Fixed URDF joints are merged: the inertia of a link welded to its parent is added to the
 //! parent's moving body, and named links become [`Frame`]s (so `grasp` is a frame of the last
-//! body). One body per movable joint, in depth-first order of the URDF tree, which for the
-//! mobile Smart SiX is `base_x, base_y, j1 … j6` (DESIGN.md §2).
+//! body). One body per movable joint, in depth-first order of the URDF tree, which for the mobile
+//! Smart SiX is `base_x, base_y, j1 … j6` (docs/architecture.md, "Frames and conventions").
 
 pub mod dynamics;
 pub mod human;

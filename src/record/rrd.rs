@@ -1,4 +1,5 @@
-//! The `.rrd` file for the Rerun viewer (DESIGN.md §5, measured on rerun 0.36.3).
+//! The `.rrd` file for the Rerun viewer (docs/architecture.md, "Recording", measured on rerun
+//! 0.36.3).
 //!
 //! Timeline `sim_time`. Scalars (`plots/…`) every tick and 3D entities (`world/…`) at the
 //! scene's rate are buffered and written with `send_columns` once per simulated second:

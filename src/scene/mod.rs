@@ -1,9 +1,9 @@
 //! Scene files: the TOML schema (serde, `deny_unknown_fields`), its defaults (the paper's
 //! Table 2 and Section 5) and the checks a scene must pass before anything runs.
 //!
-//! A scene is read once into [`Scene`] and never changes during a run (DESIGN.md §1).
-//! `--set key=value` overrides are applied to the TOML tree before it is typed, so an
-//! override is checked exactly like the file.
+//! A scene is read once into [`Scene`] and never changes during a run (docs/architecture.md,
+//! "Principles"). `--set key=value` overrides are applied to the TOML tree before it is typed, so
+//! an override is checked exactly like the file.
 
 mod validate;
 
@@ -349,7 +349,7 @@ impl Default for Gains {
     }
 }
 
-/// Physics settings (DESIGN.md §3).
+/// Physics settings (docs/architecture.md, "The physics with rapier").
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Physics {

@@ -1,8 +1,8 @@
-//! From a scene to the run's parts (DESIGN.md §1): the true team and its world, the
-//! communication graph (built here, once), what each robot knows ([`belief`]) and its agent,
-//! and the bus. The only layer that reads both the scene and the truth: below it the world,
-//! the controllers and the analytic engine know nothing of scene files, and the agents
-//! nothing of the truth.
+//! From a scene to the run's parts (docs/architecture.md, "Principles"): the true team and its
+//! world, the communication graph (built here, once), what each robot knows ([`belief`]) and its
+//! agent, and the bus. The only layer that reads both the scene and the truth: below it the world,
+//! the controllers and the analytic engine know nothing of scene files, and the agents nothing of
+//! the truth.
 //!
 //! Everything a scene can get wrong that needs the URDF or the graph is refused here, naming
 //! the key: the tool frame, the per-joint vectors, the reachability of every grasp (IK), the

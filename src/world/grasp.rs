@@ -1,4 +1,5 @@
-//! The grasp wrench from a fixed impulse joint (DESIGN.md §3, measured on rapier 0.36.1).
+//! The grasp wrench from a fixed impulse joint (docs/architecture.md, "The physics with rapier",
+//! measured on rapier 0.36.1).
 //!
 //! With f1 = rb1.pose · local_frame1 and f2 = rb2.pose · local_frame2 taken *before* the step
 //! and h = dt / substeps, the joint applies on body 2 (the object) the force

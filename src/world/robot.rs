@@ -1,5 +1,6 @@
 //! A robot as a rapier multibody built from its [`Model`]: a fixed root at its placement and one
-//! link per model body, with the model's mass properties (DESIGN.md §3).
+//! link per model body, with the model's mass properties (docs/architecture.md, "The physics with
+//! rapier").
 
 use nalgebra::DVector;
 use rapier3d_f64::prelude::*;
