@@ -207,16 +207,16 @@ fn study(engine: &str) {
     assert_eq!(s.status, "completed");
     // Fig. 7: t_c within [0.15, 0.4] s.
     assert!(s.t_confidence_s.is_some_and(|t| (0.15..=0.4).contains(&t)));
-    // Fig. 9 top: the estimate converges — typically within 5 N after the first second, within
-    // 10 N over the last one, far below the start-up transient.
+    // Fig. 9 top: the estimate converges, its last second far below the start-up transient
+    // (its absolute limits are issue 10's, checked below).
     let he_final = s.human_wrench_est_error_final_N.unwrap();
-    assert!(quantile(&he_late, 0.5) < 5.0 && he_final < 10.0);
     assert!(he_final < 0.2 * he_early.last().unwrap());
-    // Fig. 9 bottom: the internal wrench error stays in a band — median ≤ 30 N, 90 % of the
-    // ticks ≤ 70 N after the first second, ≤ 40 N over the last second (stated in the README).
-    assert!(quantile(&hi_late, 0.5) < 30.0 && quantile(&hi_late, 0.9) < 70.0);
-    assert!(s.internal_wrench_error_final_N.unwrap() < 40.0);
-    // Fig. 10: the tracking errors converge — the last second below the run's RMS, and small.
+    // Fig. 9 bottom: after the first second the internal wrench stays in a band, 90 % of the
+    // ticks within 5 N (measured 2.9 N on both engines, seed 1; the final second's limit is
+    // issue 10's, below).
+    assert!(quantile(&hi_late, 0.9) < 5.0);
+    // Fig. 10: the tracking errors converge, the last second below the run's RMS (the absolute
+    // limits are issue 10's, below).
     let (p_rms, p_fin) = (
         s.tracking_error_pos_rms_m.unwrap(),
         s.tracking_error_pos_final_m.unwrap(),
@@ -225,9 +225,9 @@ fn study(engine: &str) {
         s.tracking_error_vel_rms_mps.unwrap(),
         s.tracking_error_vel_final_mps.unwrap(),
     );
-    assert!(p_fin < p_rms && p_fin < 0.03 && p_rms < 0.1);
-    assert!(v_fin < v_rms && v_fin < 0.06);
-    assert!(s.trajectory_est_pose_error_final.unwrap() < 0.05);
+    assert!(p_fin < p_rms && v_fin < v_rms);
+    // The relay gives every follower the leader's χ_v exactly (measured 0.0000 m).
+    assert!(s.trajectory_est_pose_error_final.unwrap() < 1e-3);
     // Issue 10, items 1–3 (Theorem 1, Figs. 9–10), from the summary keys.
     let key = |name: &str, v: Option<f64>, limit: f64| {
         let v = v.unwrap_or(f64::INFINITY);
@@ -491,9 +491,7 @@ fn the_letter_fails_where_the_study_departs_from_it() {
 
 /// Issue 10, item 5: t_c is in [0.15, 0.30] s and items 1–3 hold for every seed 1–8 of the
 /// committed scene (the full 20 s runs, rapier; each seed draws its own robot- and object-model
-/// errors and human prior). Measured: t_c 0.249 s for seven seeds, 0.282 s for seed 5 (its
-/// start-up internal wrenches move ^lĥ_h faster than the consensus follows, and the RLS error
-/// stays above ε̄ a little longer).
+/// errors and human prior). The test prints every seed's figures against the limits.
 #[test]
 fn items_1_to_3_hold_for_every_seed() {
     let limits: [(&str, f64); 9] = [

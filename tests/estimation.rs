@@ -347,9 +347,23 @@ fn followers_track_the_leaders_circle_in_finite_time_on_a_line_of_six() {
     assert!(floor < 0.06);
 }
 
+/// The hold scene (its consensus (35) as the letter has it: no boundary layer) on the line of
+/// 3 with 1, 5 and 20 ticks of delay and with 10 % loss, 2 s. Each figure over the last second
+/// is bounded by its measured value with a margin of about 1.4 (measured 2026-12-18, seed 1:
+/// ĥ_h 2.18 / 5.51 / 17.9 / 0.144 N, ĥ_int 0.77 / 1.85 / 5.97 / 0.37 N, followers' pose
+/// 0.007 / 0.001 / 0.005 / 0.007 m), and the human-wrench error grows with the delay: the
+/// consensus compares values D ticks old. The lossy network sums ĥ_h over the leader's tree
+/// (`gains.human_wrench_sum = "auto"`), where a loss costs a tick's partial sum.
 #[test]
 fn delays_and_message_loss_degrade_gracefully() {
-    for (delay, loss) in [(1usize, 0.0), (5, 0.0), (20, 0.0), (0, 0.1)] {
+    let mut human_by_delay = vec![];
+    // (delay, loss, ĥ_h limit [N], ĥ_int limit [N])
+    for (delay, loss, human_limit, internal_limit) in [
+        (1usize, 0.0, 3.0, 1.1),
+        (5, 0.0, 7.5, 2.6),
+        (20, 0.0, 25.0, 8.5),
+        (0, 0.1, 0.2, 0.55),
+    ] {
         let d = format!("graph.delay_ticks={delay}");
         let l = format!("graph.loss_probability={loss}");
         let (s, m) = common::run_hold(
@@ -363,23 +377,29 @@ fn delays_and_message_loss_degrade_gracefully() {
             ],
         );
         let finite = m.rows.iter().all(|r| r.iter().all(|v| v.is_finite()));
+        let human = s.human_wrench_est_error_final_N.unwrap();
+        let internal = s.internal_wrench_est_error_final_N.unwrap();
+        let pose = s.trajectory_est_pose_error_final.unwrap();
         println!(
-            "delay {delay:>2} ticks, loss {loss:.1}: {} ; ĥ_h error final {:.3?} N, settle {:?} s; ĥ_int error {:.3?}; \
-             follower pose error {:.3?}; lost {} of {}",
+            "delay {delay:>2} ticks, loss {loss:.1}: {}; ĥ_h error {human:.3} N (limit \
+             {human_limit}), settle {:?} s; ĥ_int error {internal:.3} N (limit {internal_limit}); \
+             follower pose error {pose:.3} m (limit 0.01); lost {} of {}",
             s.status,
-            s.human_wrench_est_error_final_N,
             s.human_wrench_est_settle_s,
-            s.internal_wrench_est_error_final_N,
-            s.trajectory_est_pose_error_final,
             s.messages_lost,
             s.messages_lost + s.messages_delivered
         );
         assert_eq!(s.status, "completed");
         assert!(finite, "NaN or inf in metrics.csv");
-        assert!(s.human_wrench_est_error_final_N.is_some_and(f64::is_finite));
-        assert!(
-            s.trajectory_est_pose_error_final
-                .is_some_and(f64::is_finite)
-        );
+        assert!(human < human_limit && internal < internal_limit && pose < 0.01);
+        if loss == 0.0 {
+            human_by_delay.push(human);
+        } else {
+            assert!(s.messages_lost > 0);
+        }
     }
+    assert!(
+        human_by_delay.windows(2).all(|w| w[0] < w[1]),
+        "{human_by_delay:?}"
+    );
 }
