@@ -69,6 +69,16 @@ pub struct AdaptiveGains {
     /// With `external_share = "model"`: subtract (1/N)·^iĥ_h from term c through a low-pass of
     /// this time constant [s] (0: not at all; at 0.05 s and below the loop diverged: measured).
     pub human_share_filter_s: f64,
+    /// k₀ of the null-space posture velocity q̇₀ = −k₀ (q − q_home) in
+    /// q̇_r = J⁺ρ + (I − J⁺J) q̇₀ [1/s]: it keeps each 8-DOF robot near its initial
+    /// configuration.
+    pub null_posture_gain: f64,
+    /// The null-space damping of τ, −d (I − J⁺J) q̇ [N·m·s/rad, N·s/m]: it damps the
+    /// self-motion the task-space terms do not see.
+    pub null_damping: f64,
+    /// λ of the damped pseudo-inverse J⁺ = Jᵀ (J Jᵀ + λ I)⁻¹ [m², rad²]: it bounds q̇_r near a
+    /// singular configuration and is negligible elsewhere (J Jᵀ's eigenvalues are ~0.1–10).
+    pub pinv_damping: f64,
 }
 
 impl Default for AdaptiveGains {
@@ -85,6 +95,9 @@ impl Default for AdaptiveGains {
             external_share_filter_s: 0.02,
             external_share: ExternalShare::Measured,
             human_share_filter_s: 0.0,
+            null_posture_gain: 2.0,
+            null_damping: 50.0,
+            pinv_damping: 1e-4,
         }
     }
 }
@@ -366,8 +379,10 @@ pub struct AdaptiveLaw {
     k_p: f64,
     k_f: f64,
     k_fv: f64,
+    /// k₀ and d of the null-space terms, λ of J⁺ (`AdaptiveGains`).
     k_null: f64,
     d_null: f64,
+    pinv_damping: f64,
     q_home: DVector<f64>,
     /// ∫Σ_j(x_j − x_i) and Δ̂u_f.
     sync_integral: Vec6,
@@ -406,8 +421,9 @@ impl AdaptiveLaw {
             k_p: g.k_p,
             k_f: g.k_f,
             k_fv: g.k_f_velocity,
-            k_null: 2.0,
-            d_null: 50.0,
+            k_null: g.null_posture_gain,
+            d_null: g.null_damping,
+            pinv_damping: g.pinv_damping,
             q_home: DVector::from_column_slice(&belief.q_initial),
             sync_integral: Vec6::zeros(),
             du_f: Vec6::zeros(),
@@ -548,7 +564,7 @@ impl AdaptiveLaw {
         let dt = belief.dt_s;
         let ws = &mut self.ws;
         let j = &frame.jacobian;
-        let jjt = gram_6(j.as_slice()) + Mat6::identity() * 1e-4;
+        let jjt = gram_6(j.as_slice()) + Mat6::identity() * self.pinv_damping;
         let Some(a) = jjt.cholesky() else {
             return false;
         };

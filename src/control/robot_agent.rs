@@ -39,6 +39,12 @@ enum Role {
     },
 }
 
+/// h_int,i^d of (41), the internal wrench each robot regulates its own to [N; N·m, at Σ_h]:
+/// zero, as in the paper's study. The internal wrenches of a team sum to zero, so a nonzero
+/// target would be a set of per-robot wrenches that does too, not one team-wide constant.
+const INTERNAL_WRENCH_DESIRED: crate::math::Vec6 =
+    crate::math::Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+
 crate::choice! {
     /// The low-level law every robot runs (`team.low_level`): hold its initial configuration,
     /// track x_v in joint space, or the adaptive law (41)–(47).
@@ -344,7 +350,7 @@ impl RobotAgent {
                     &target,
                     &self.neighbour_states,
                     est,
-                    &crate::math::Vec6::zeros(),
+                    &INTERNAL_WRENCH_DESIRED,
                 ));
             }
         }

@@ -382,6 +382,7 @@ fn check_gains(s: &Scene) -> Check {
             "gains.lqt_resolve_tolerance",
             s.gains.leader.lqt_resolve_tolerance,
         ),
+        ("gains.pinv_damping", s.gains.adaptive.pinv_damping),
         ("record.estimate_band_N", s.record.estimate_band_N),
     ] {
         positive(s, key, v)?;
@@ -406,6 +407,11 @@ fn check_gains(s: &Scene) -> Check {
         ("gains.t_h", s.gains.leader.t_h),
         ("gains.w_hd", s.gains.leader.w_hd),
         ("gains.k_f_velocity", s.gains.adaptive.k_f_velocity),
+        (
+            "gains.null_posture_gain",
+            s.gains.adaptive.null_posture_gain,
+        ),
+        ("gains.null_damping", s.gains.adaptive.null_damping),
         (
             "gains.external_share_filter_s",
             s.gains.adaptive.external_share_filter_s,
