@@ -6,8 +6,8 @@
 //! input takes over from the admittance's linearly, u_v = (1 − β)u_adm + β u_LQT with β going
 //! from 0 to 1 over that time, instead of in one tick. The instant switch steps the team's
 //! internal wrenches, and every ^iĥ_h moves by N times its robot's step faster than the
-//! consensus (35) follows: over seeds 1–8 the worst ĥ_h error after the observer's settling
-//! reached 191 N (seed 4, at t_c + 3 ms); with 0.1 s, 78 N (docs/study.md).
+//! consensus (35) follows, and the worst ĥ_h error after the observer's settling jumps; the
+//! blend keeps it in the band `tests/adaptive.rs` asserts (docs/study.md has the measurements).
 //!
 //! Another (`gains.human_input_ramp_s`, the paper's scene: 0.05 s): the admittance's human
 //! input γ(^lĥ_h) fades in linearly after `observer_settle_s` instead of switching on at once.

@@ -22,7 +22,7 @@
 //! tick, and ε → 0 as dt → 0, the paper's law. A choice the paper leaves open (its discrete
 //! realisation of the sign); the scenes derive c from the graph and the delay so that no mode
 //! of the delayed linear consensus rings (`control::network`; c = 4 on the paper's line of 3,
-//! docs/study.md item 7 for the seeds' figures). The pair terms stay odd, so Σ_i z_i stays 0.
+//! docs/study.md item 7). The pair terms stay odd, so Σ_i z_i stays 0.
 //! The price: inside the layer the disagreement decays by λ₂/(cN) per tick instead of in
 //! finite time, fast on dense graphs, slow on long sparse ones (`tests/estimation.rs`
 //! measures both ways on lines, rings, stars and complete graphs of 3, 6 and 12), and a

@@ -17,11 +17,10 @@
 //! d_i·D ticks later. Nothing integrates the messages: a lost message costs a tick's partial
 //! (the last one heard stands in), never a drift. Messages travel only along graph edges.
 //!
-//! The total is (H + d_i)·D ticks old where robot i uses it; the human's force moves (by
-//! ~150 N/s on the paper's circle), so each robot carries it forward to its own tick with the
-//! totals' rate over the last [`RATE_WINDOW_TICKS`] ticks: a first-order hold, as the relay
-//! carries χ_v forward (on the line of 12 the far end's ‖ĥ_h − h_h‖ goes from 2.4 N without
-//! it; docs/method.md).
+//! The total is (H + d_i)·D ticks old where robot i uses it, and the human's force moves, so
+//! each robot carries it forward to its own tick with the totals' rate over the last
+//! [`RATE_WINDOW_TICKS`] ticks: a first-order hold, as the relay carries χ_v forward
+//! (docs/method.md, "What follows the network", item 6, has what it removes).
 
 use std::collections::VecDeque;
 

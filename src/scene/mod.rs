@@ -37,9 +37,9 @@ crate::choice! {
     /// centrifugal and gyroscopic terms c(q, q̇) of eq. (1).
     pub enum Coriolis {
         /// At the step's start velocities: M⁻¹(τ − c − g) is the continuous dynamics'
-        /// acceleration, and a step is semi-implicit Euler. `comanip compare scenes/paper.toml`
-        /// (20 s): the grasp forces agree with Udwadia–Kalaba to 1.4e-4 RMS of their RMS, where
-        /// `implicit` gives 3.2e-3 (patches/README.md, docs/study.md).
+        /// acceleration, and a step is semi-implicit Euler: the grasp forces then agree with
+        /// Udwadia–Kalaba to the tolerance `tests/analytic.rs` asserts, which `implicit` misses
+        /// (`the_compare_needs_the_explicit_step_and_the_fade_in`; docs/upstream-rapier.md).
         Explicit = "explicit",
         /// rapier's own treatment: c linearised into the mass matrix over the step,
         /// (M + dt ∂c/∂q̇) q̈ = τ − c − g, which damps fast-spinning chains and differs from
