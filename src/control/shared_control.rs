@@ -27,6 +27,14 @@ use crate::math::{Vec3, Vec6};
 
 /// The leader's shared-control layer (keys of `[gains]`; defaults: the paper's Table 2): the
 /// virtual object (8), the LQT (9)–(25), the admittance (18)–(19) and the human RLS (15)–(17).
+
+/// The plausible human arm the LQT's weights are built from (the estimate projected on it,
+/// `SharedControl::step`): stiffness per axis [N/m] (a human arm stays well below 10⁴),
+/// damping per axis [N·s/m], and how far the arm's target may sit from the virtual object
+/// along each axis [m].
+const PLAUSIBLE_STIFFNESS_N_PER_M: f64 = 1e4;
+const PLAUSIBLE_DAMPING_NS_PER_M: f64 = 1e3;
+const PLAUSIBLE_TARGET_M: f64 = 10.0;
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct SharedControlGains {
@@ -332,24 +340,23 @@ impl SharedControl {
             None => self.rls.pi,
         };
         // Parameter projection: the weights use the estimate clipped to a plausible human
-        // arm (0 ≤ k ≤ 10⁴ N/m, 0 ≤ d ≤ 10³ N·s/m, |p_h,d − x_v| ≤ 10 m): raw RLS estimates of
-        // unexcited axes can be anything, and a huge weight would make the explicit
-        // virtual-object integration unstable.
+        // arm (`PLAUSIBLE_*`): raw RLS estimates of unexcited axes can be anything, and a huge
+        // weight would make the explicit virtual-object integration unstable.
         let (k_h, d_h, p_hd) = split(&pi);
         let here = self.virt.x.fixed_rows::<3>(0).into_owned();
         let finite = |v: &Vec3| v.iter().all(|x| x.is_finite());
         let k_h = if finite(&k_h) {
-            k_h.map(|k| k.clamp(0.0, 1e4))
+            k_h.map(|k| k.clamp(0.0, PLAUSIBLE_STIFFNESS_N_PER_M))
         } else {
             Vec3::zeros()
         };
         let d_h = if finite(&d_h) {
-            d_h.map(|d| d.clamp(0.0, 1e3))
+            d_h.map(|d| d.clamp(0.0, PLAUSIBLE_DAMPING_NS_PER_M))
         } else {
             Vec3::zeros()
         };
         let p_hd = if finite(&p_hd) {
-            here + (p_hd - here).map(|e| e.clamp(-10.0, 10.0))
+            here + (p_hd - here).map(|e| e.clamp(-PLAUSIBLE_TARGET_M, PLAUSIBLE_TARGET_M))
         } else {
             here
         };

@@ -14,6 +14,9 @@ use crate::model::dynamics::{crba, rnea};
 use crate::model::ik::pose_error;
 use crate::model::kinematics::FrameState;
 
+/// λ of the damped least squares J Jᵀ + λ I in the tracking law's differential IK [m², rad²]:
+/// it keeps J Jᵀ invertible at a singular configuration and is negligible elsewhere.
+const IK_DAMPING: f64 = 1e-6;
 #[derive(Clone, Debug)]
 pub struct TrackingLaw {
     q_d: DVector<f64>,
@@ -56,7 +59,7 @@ impl TrackingLaw {
         let desired = belief.operational_frame(self.q_d.as_slice(), self.qd_d.as_slice());
         let e = pose_error(&target, &desired.pose);
         let j = &desired.jacobian;
-        let jjt = j * j.transpose() + DMatrix::identity(6, 6) * 1e-6;
+        let jjt = j * j.transpose() + DMatrix::identity(6, 6) * IK_DAMPING;
         let v = DVector::from_column_slice((chi[1] + self.k_ik * e).as_slice());
         // Damped JJᵀ is positive definite for any finite Jacobian; a non-finite one (a state
         // gone wrong) gives non-finite torques, which the run stops on, naming them.
