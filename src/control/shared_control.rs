@@ -25,16 +25,16 @@ use super::reference::Reference;
 use super::trajectory_observer::Chi;
 use crate::math::{Vec3, Vec6};
 
+/// The plausible human arm the LQT's weights are built from (the estimate is projected on it
+/// in `SharedControl::step`): a human arm's stiffness per axis stays well below this [N/m],
+const PLAUSIBLE_STIFFNESS_N_PER_M: f64 = 1e4;
+/// its damping per axis below this [N·s/m],
+const PLAUSIBLE_DAMPING_NS_PER_M: f64 = 1e3;
+/// and its target within this of the virtual object along each axis [m].
+const PLAUSIBLE_TARGET_M: f64 = 10.0;
+
 /// The leader's shared-control layer (keys of `[gains]`; defaults: the paper's Table 2): the
 /// virtual object (8), the LQT (9)–(25), the admittance (18)–(19) and the human RLS (15)–(17).
-
-/// The plausible human arm the LQT's weights are built from (the estimate projected on it,
-/// `SharedControl::step`): stiffness per axis [N/m] (a human arm stays well below 10⁴),
-/// damping per axis [N·s/m], and how far the arm's target may sit from the virtual object
-/// along each axis [m].
-const PLAUSIBLE_STIFFNESS_N_PER_M: f64 = 1e4;
-const PLAUSIBLE_DAMPING_NS_PER_M: f64 = 1e3;
-const PLAUSIBLE_TARGET_M: f64 = 10.0;
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct SharedControlGains {

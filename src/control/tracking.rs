@@ -17,6 +17,7 @@ use crate::model::kinematics::FrameState;
 /// λ of the damped least squares J Jᵀ + λ I in the tracking law's differential IK [m², rad²]:
 /// it keeps J Jᵀ invertible at a singular configuration and is negligible elsewhere.
 const IK_DAMPING: f64 = 1e-6;
+
 #[derive(Clone, Debug)]
 pub struct TrackingLaw {
     q_d: DVector<f64>,
