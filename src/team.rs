@@ -68,7 +68,17 @@ pub struct Message {
     pub chi_valid_tick: u64,
     /// With `gains.human_wrench_sum = "tree"`: the sender's partial sum of ξ over its subtree
     /// and the freshest total, each with its tick (module `control::wrench_tree`).
-    pub wrench_sums: crate::control::wrench_tree::TreeSums,
+    pub wrench_sums: TreeSums,
+}
+
+/// What a robot sends for the tree sum: its partial sum S_i and the freshest total, each
+/// with the tick of the ξ's it sums [N; N·m, at Σ_h].
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TreeSums {
+    /// (tick, S_i): Σ of ξ_j(tick) over this robot's subtree.
+    pub partial: Option<(u64, Vec6)>,
+    /// (tick, −Σ_j ξ_j(tick)): ĥ_h from the leader's sum.
+    pub total: Option<(u64, Vec6)>,
 }
 
 /// Wrench a grasp applied on the object during a step.

@@ -101,7 +101,7 @@ fn value_kind(ty: &str) -> String {
         "Coriolis" => words(Coriolis::ALL),
         "JointSweeps" => words(JointSweeps::ALL),
         "RelayCarry" => words(comanip::control::trajectory_observer::RelayCarry::ALL),
-        "HumanWrenchSum" => words(comanip::control::wrench_tree::HumanWrenchSum::ALL),
+        "HumanWrenchSum" => words(comanip::control::network::HumanWrenchSum::ALL),
         "LowLevelLaw" => words(LowLevelLaw::ALL),
         "LeaderLayer" => words(LeaderLayer::ALL),
         "Topology" => words(Topology::ALL),

@@ -33,7 +33,6 @@
 //!   low-pass the paper's 0.2 s.
 
 use super::graph::Graph;
-use super::wrench_tree::HumanWrenchSum;
 
 /// How fast one robot's internal wrench may move for the consensus to follow it [N/s]: the
 /// paper's γ = 300 on the line of 3 (h = 1) is N·B/h with B = 100.
@@ -43,6 +42,33 @@ pub const PAPER_SETTLE_S: f64 = 0.05;
 pub const PAPER_ADMITTANCE_FILTER_S: f64 = 0.2;
 /// The consensus's slowest time constant on the paper's network, T = dt/(g λ₂) = 12 dt.
 pub const PAPER_TIME_CONSTANT_TICKS: f64 = 12.0;
+
+crate::choice! {
+    /// How each robot gets ĥ_h = −Σ_j ξ_j (`gains.human_wrench_sum`).
+    pub enum HumanWrenchSum {
+        /// `consensus` where its slowest time constant is within the paper's network's
+        /// (T ≤ 12 ticks: the paper's line of 3, complete graphs) and no message is lost,
+        /// `tree` elsewhere.
+        Auto = "auto",
+        /// (35): the finite-time consensus, realised with the boundary layer.
+        Consensus = "consensus",
+        /// The exact sum over the leader's breadth-first tree, H·D ticks old at the leader.
+        Tree = "tree",
+    }
+}
+
+impl HumanWrenchSum {
+    /// `auto` resolved for a consensus whose slowest time constant is `t_ticks`, on a network
+    /// that loses messages or not.
+    pub fn resolve(self, t_ticks: f64, lossy: bool) -> HumanWrenchSum {
+        let slow = t_ticks > PAPER_TIME_CONSTANT_TICKS + 1e-9;
+        match self {
+            HumanWrenchSum::Auto if slow || lossy => HumanWrenchSum::Tree,
+            HumanWrenchSum::Auto => HumanWrenchSum::Consensus,
+            other => other,
+        }
+    }
+}
 
 /// The graph's figures the derived gains use.
 #[derive(Clone, Debug, PartialEq)]

@@ -13,6 +13,7 @@ use nalgebra::DVector;
 use super::adaptive::{AdaptiveGains, AdaptiveLaw, NeighbourState};
 use super::agent::{Agent, Belief, LocalSensors, Message, Oracle, Telemetry};
 use super::hold::{HoldGains, HoldLaw};
+use super::network::HumanWrenchSum;
 use super::reference::{Reference, TrajectorySpec};
 use super::shared_control::{SharedControl, SharedControlGains};
 use super::tracking::TrackingLaw;
@@ -20,7 +21,6 @@ use super::trajectory_observer::{
     Chi, FollowerObserver, FollowerObserverGains, LeaderLog, TrajectoryObserver, predict,
 };
 use super::wrench_observer::{WrenchObserver, WrenchObserverGains};
-use super::wrench_tree::HumanWrenchSum;
 use crate::math::Vec6;
 use crate::model::kinematics::{FrameState, Kinematics};
 

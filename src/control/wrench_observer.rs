@@ -31,9 +31,11 @@
 //! as well), which follows a ramp without lag (docs/method.md measures where it helps).
 //! Wrenches are `[f; moment]`, world frame, at Σ_h unless a name says `_com`.
 
-use crate::control::wrench_tree::{HumanWrenchSum, SumTree, TreeSums, WrenchTree};
+use crate::control::network::HumanWrenchSum;
+use crate::control::wrench_tree::{SumTree, WrenchTree};
 use crate::math::{Iso3, Vec3, Vec6, stack, transport_wrench};
 use crate::team::ObjectModel;
+use crate::team::TreeSums;
 
 /// Every robot's wrench observer (keys of `[gains]`; defaults: Table 2): the momentum
 /// observer (28) and the human-wrench consensus (35).

@@ -26,34 +26,7 @@ use std::collections::VecDeque;
 
 use crate::control::graph::Graph;
 use crate::math::Vec6;
-use crate::team::RobotId;
-
-crate::choice! {
-    /// How each robot gets ĥ_h = −Σ_j ξ_j (`gains.human_wrench_sum`).
-    pub enum HumanWrenchSum {
-        /// `consensus` where its slowest time constant is within the paper's network's
-        /// (T ≤ 12 ticks: the paper's line of 3, complete graphs) and no message is lost,
-        /// `tree` elsewhere.
-        Auto = "auto",
-        /// (35): the finite-time consensus, realised with the boundary layer.
-        Consensus = "consensus",
-        /// The exact sum over the leader's breadth-first tree, H·D ticks old at the leader.
-        Tree = "tree",
-    }
-}
-
-impl HumanWrenchSum {
-    /// `auto` resolved for a consensus whose slowest time constant is `t_ticks`, on a network
-    /// that loses messages or not.
-    pub fn resolve(self, t_ticks: f64, lossy: bool) -> HumanWrenchSum {
-        let slow = t_ticks > crate::control::network::PAPER_TIME_CONSTANT_TICKS + 1e-9;
-        match self {
-            HumanWrenchSum::Auto if slow || lossy => HumanWrenchSum::Tree,
-            HumanWrenchSum::Auto => HumanWrenchSum::Consensus,
-            other => other,
-        }
-    }
-}
+use crate::team::{RobotId, TreeSums};
 
 /// The totals' rate is their change over this many ticks (or the longest span there is).
 pub const RATE_WINDOW_TICKS: u64 = 10;
@@ -111,16 +84,6 @@ impl SumTree {
     pub fn own_lag_ticks(&self) -> u64 {
         (self.height - self.depth) * self.message_age_ticks
     }
-}
-
-/// What a robot sends for the tree sum: its partial sum S_i and the freshest total, each
-/// with the tick of the ξ's it sums [N; N·m, at Σ_h].
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TreeSums {
-    /// (tick, S_i): Σ of ξ_j(tick) over this robot's subtree.
-    pub partial: Option<(u64, Vec6)>,
-    /// (tick, −Σ_j ξ_j(tick)): ĥ_h from the leader's sum.
-    pub total: Option<(u64, Vec6)>,
 }
 
 /// One robot's part of the tree sum.

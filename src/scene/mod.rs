@@ -630,7 +630,7 @@ impl Scene {
             },
         );
         out += &match self.gains.wrench.human_wrench_sum {
-            crate::control::wrench_tree::HumanWrenchSum::Tree => format!(
+            crate::control::network::HumanWrenchSum::Tree => format!(
                 "  gains.human_wrench_sum = \"tree\": ĥ_h summed over the leader's tree, {} ticks \
                  old at the leader (γ and c unused)\n",
                 d.relay_horizon_ticks

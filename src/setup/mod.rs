@@ -38,6 +38,7 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
     let (team, initial) = team(scene)?;
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
+    let sweeps = scene.physics.joint_sweeps.resolve(scene.team.n);
     let world = World::new(
         team.clone(),
         &initial,
@@ -49,7 +50,8 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
             substeps: scene.physics.substeps,
             pgs_iterations: scene.physics.pgs_iterations,
             implicit_coriolis: scene.physics.coriolis == crate::scene::Coriolis::Implicit,
-            joint_sweeps: scene.physics.joint_sweeps.resolve(scene.team.n),
+            symmetric_joint_sweeps: sweeps == crate::scene::JointSweeps::Symmetric,
+            exact_grasp_solve: sweeps == crate::scene::JointSweeps::Exact,
         },
     );
     let params = belief::agent_params(scene);

@@ -15,7 +15,6 @@ use rapier3d_f64::prelude::*;
 
 use crate::math::glam::{pose_from_na, pose_to_na, vec_from_na, vec_to_na};
 use crate::math::{Iso3, Vec3, Vec6, stack};
-use crate::scene::JointSweeps;
 pub use crate::team::ObjectSpec;
 use crate::team::{JointWrench, LocalSensors, RobotId, TeamModel, TeamState};
 use grasp::{separation, wrench_from_impulses};
@@ -94,8 +93,10 @@ pub struct Solver {
     /// rapier's semi-implicit Coriolis terms in the robots' free accelerations
     /// (`physics.coriolis`).
     pub implicit_coriolis: bool,
-    /// How the grasp rows are solved (`physics.joint_sweeps`, resolved: never `auto`).
-    pub joint_sweeps: crate::scene::JointSweeps,
+    /// Grasp rows swept both ways on alternate passes (`physics.joint_sweeps = "symmetric"`).
+    pub symmetric_joint_sweeps: bool,
+    /// Grasp rows solved together, exactly (`physics.joint_sweeps = "exact"`).
+    pub exact_grasp_solve: bool,
 }
 
 impl World {
@@ -111,8 +112,8 @@ impl World {
             // motion test of every body each step: 7 k of the 518 k instructions of a tick at
             // N = 3, callgrind; metrics.csv of the reference runs byte-identical).
             max_ccd_substeps: 0,
-            symmetric_generic_joint_sweeps: solver.joint_sweeps == JointSweeps::Symmetric,
-            exact_star_joint_solve: solver.joint_sweeps == JointSweeps::Exact,
+            symmetric_generic_joint_sweeps: solver.symmetric_joint_sweeps,
+            exact_star_joint_solve: solver.exact_grasp_solve,
             ..IntegrationParameters::default()
         };
         let mut world = World {
