@@ -11,6 +11,7 @@
 
 pub mod analytic;
 pub mod bench;
+pub mod checks;
 pub mod choice;
 pub mod control;
 pub mod deploy;

@@ -10,7 +10,7 @@ mod common;
 /// The layers, lowest first: a module may use only modules of lower layers (and its own
 /// folder). Siblings in one layer do not use each other.
 const LAYERS: [&[&str]; 12] = [
-    &["math", "choice", "seeds"],
+    &["math", "choice", "checks", "seeds"],
     &["model"],
     &["team"],
     &["world", "control", "analytic"],

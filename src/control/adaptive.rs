@@ -102,6 +102,27 @@ impl Default for AdaptiveGains {
     }
 }
 
+impl AdaptiveGains {
+    /// Its keys' ranges (`scene::validate` names a refusal `gains.<field>`).
+    pub fn check(&self) -> crate::checks::Checked {
+        crate::check_fields!(self;
+        positive: [pinv_damping];
+        non_negative: [
+            k_f,
+            human_share_filter_s,
+            k_c,
+            k_p,
+            k_s,
+            k_pi_inv,
+            kappa,
+            k_f_velocity,
+            null_posture_gain,
+            null_damping,
+            external_share_filter_s,
+        ])
+    }
+}
+
 crate::choice! {
     /// Term c of (46) (`gains.external_share`): the measured share (h_i + θ_i − ^iĥ_h)/N, the
     /// paper's, or (1/N)·the object's wrench for ẍ̂_v from its model.

@@ -137,6 +137,23 @@ impl Default for SharedControlGains {
 }
 
 impl SharedControlGains {
+    /// Its keys' ranges (`scene::validate` names a refusal `gains.<field>`).
+    pub fn check(&self) -> crate::checks::Checked {
+        crate::check_fields!(self;
+        positive: [r_v, r_h, p0, alpha, eps_bar, delta_s, lqt_resolve_tolerance];
+        non_negative: [
+            virtual_accel_limit_mps2,
+            observer_settle_s,
+            k_gamma,
+            t_h,
+            w_hd,
+            admittance_filter_s,
+            human_input_ramp_s,
+        ])
+    }
+}
+
+impl SharedControlGains {
     /// The LQT's weights (Table 2) with a human estimate (k_h, d_h, p_h,d).
     pub fn lqt_weights(&self, k_h: Vec3, d_h: Vec3, p_hd: Vec3) -> LqtWeights {
         LqtWeights {

@@ -97,6 +97,13 @@ impl Default for FollowerObserverGains {
     }
 }
 
+impl FollowerObserverGains {
+    /// Its keys' ranges (`scene::validate` names a refusal `gains.<field>`).
+    pub fn check(&self) -> crate::checks::Checked {
+        crate::check_fields!(self; positive: [mu1, mu2]; non_negative: [])
+    }
+}
+
 /// X of the triple integrator's CARE with Q = diag(ω⁶, ω⁴, ω²), R = 1 (P₃⁻¹ of the module
 /// doc): the weights of a loop of bandwidth about ω [rad/s].
 pub fn triple_integrator_p_inv(omega: f64) -> Matrix3<f64> {

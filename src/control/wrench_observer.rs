@@ -76,6 +76,13 @@ impl Default for WrenchObserverGains {
     }
 }
 
+impl WrenchObserverGains {
+    /// Its keys' ranges (`scene::validate` names a refusal `gains.<field>`).
+    pub fn check(&self) -> crate::checks::Checked {
+        crate::check_fields!(self; positive: [k_theta, gamma]; non_negative: [])
+    }
+}
+
 /// Component-wise signum with sign(0) = 0 (`f64::signum(0.0)` is 1).
 pub fn sign(v: &Vec6) -> Vec6 {
     v.map(|x| {

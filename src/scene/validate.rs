@@ -5,8 +5,8 @@
 
 use super::{ExternalShare, Feedforward, LeaderLayer, Scene, SceneError, TrajectoryKind};
 
-/// The largest team a scene may ask for (rapier's solver already fails for N ≥ 8 with the
-/// paper's object: docs/limits.md).
+/// The largest team a scene may ask for (its memory and time stay bounded; the figures are
+/// measured up to 24 robots: docs/limits.md).
 pub const MAX_TEAM: usize = 64;
 /// The physics step's range [s].
 pub const MIN_DT_S: f64 = 1e-5;
@@ -367,63 +367,19 @@ fn check_gains(s: &Scene) -> Check {
             );
         }
     }
-    for (key, v) in [
-        ("gains.k_theta", s.gains.wrench.k_theta),
-        ("gains.gamma", s.gains.wrench.gamma),
-        ("gains.mu1", s.gains.follower.mu1),
-        ("gains.mu2", s.gains.follower.mu2),
-        ("gains.r_v", s.gains.leader.r_v),
-        ("gains.r_h", s.gains.leader.r_h),
-        ("gains.p0", s.gains.leader.p0),
-        ("gains.alpha", s.gains.leader.alpha),
-        ("gains.eps_bar", s.gains.leader.eps_bar),
-        ("gains.delta_s", s.gains.leader.delta_s),
-        (
-            "gains.lqt_resolve_tolerance",
-            s.gains.leader.lqt_resolve_tolerance,
-        ),
-        ("gains.pinv_damping", s.gains.adaptive.pinv_damping),
-        ("record.estimate_band_N", s.record.estimate_band_N),
+    // Each gains block checks its own keys' ranges (next to its Default).
+    for checked in [
+        s.gains.wrench.check(),
+        s.gains.follower.check(),
+        s.gains.leader.check(),
+        s.gains.adaptive.check(),
     ] {
-        positive(s, key, v)?;
+        if let Err(r) = checked {
+            return err(s, &format!("gains.{}", r.field), r.expected);
+        }
     }
+    positive(s, "record.estimate_band_N", s.record.estimate_band_N)?;
     for (key, v) in [
-        ("gains.k_f", s.gains.adaptive.k_f),
-        (
-            "gains.virtual_accel_limit_mps2",
-            s.gains.leader.virtual_accel_limit_mps2,
-        ),
-        (
-            "gains.human_share_filter_s",
-            s.gains.adaptive.human_share_filter_s,
-        ),
-        ("gains.k_c", s.gains.adaptive.k_c),
-        ("gains.k_p", s.gains.adaptive.k_p),
-        ("gains.k_s", s.gains.adaptive.k_s),
-        ("gains.k_pi_inv", s.gains.adaptive.k_pi_inv),
-        ("gains.kappa", s.gains.adaptive.kappa),
-        ("gains.observer_settle_s", s.gains.leader.observer_settle_s),
-        ("gains.k_gamma", s.gains.leader.k_gamma),
-        ("gains.t_h", s.gains.leader.t_h),
-        ("gains.w_hd", s.gains.leader.w_hd),
-        ("gains.k_f_velocity", s.gains.adaptive.k_f_velocity),
-        (
-            "gains.null_posture_gain",
-            s.gains.adaptive.null_posture_gain,
-        ),
-        ("gains.null_damping", s.gains.adaptive.null_damping),
-        (
-            "gains.external_share_filter_s",
-            s.gains.adaptive.external_share_filter_s,
-        ),
-        (
-            "gains.admittance_filter_s",
-            s.gains.leader.admittance_filter_s,
-        ),
-        (
-            "gains.human_input_ramp_s",
-            s.gains.leader.human_input_ramp_s,
-        ),
         ("physics.joint_friction", s.physics.joint_friction),
         (
             "human.initial_estimate_error",
