@@ -289,9 +289,6 @@ fn check_physics_and_record(s: &Scene) -> Check {
             ),
         );
     }
-    if s.physics.joint_friction.is_nan() || s.physics.joint_friction < 0.0 {
-        return err(s, "physics.joint_friction", "expected a number ≥ 0".into());
-    }
     if !(s.record.rate_3d_hz > 0.0 && s.record.rate_3d_hz <= 1.0 / s.physics.dt_s + 1e-9) {
         return err(
             s,
@@ -455,15 +452,6 @@ fn check_gain_vectors(s: &Scene) -> Check {
     }
     for (k, m) in s.gains.leader.m_v.iter().enumerate() {
         positive(s, &format!("gains.m_v[{k}]"), *m)?;
-    }
-    for (k, q) in s.gains.leader.q_rd.iter().enumerate() {
-        if q.is_nan() || *q < 0.0 {
-            return err(
-                s,
-                &format!("gains.q_rd[{k}]"),
-                format!("expected a weight ≥ 0, found {q}"),
-            );
-        }
     }
     Ok(())
 }
