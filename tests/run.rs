@@ -604,9 +604,17 @@ fn a_write_error_fails_the_run_once_and_leaves_a_summary() {
 #[test]
 fn after_sigkill_every_metrics_row_on_disk_is_whole() {
     let dir = common::out_dir("sigkill");
-    // Past the first .rrd flush (after one simulated second): about 2 s of rows.
-    let mut child = long_hold_run(&dir, 2_000_000);
+    let mut child = long_hold_run(&dir, 100_000);
     let csv = dir.join("metrics.csv");
+    // Past the first .rrd flush (after one simulated second): 3 s of rows, then 0.3 s of wall
+    // time for the recording's own thread to write it (a byte count of metrics.csv was a
+    // proxy for the simulated time that moved with the row's width).
+    let t0 = std::time::Instant::now();
+    while std::fs::read(&csv).map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count()) < 3001 {
+        assert!(t0.elapsed().as_secs() < 60, "the run did not reach 3 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
     child.kill().unwrap();
     child.wait().unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
