@@ -77,7 +77,7 @@ pub struct AdaptiveGains {
     /// self-motion the task-space terms do not see.
     pub null_damping: f64,
     /// λ of the damped pseudo-inverse J⁺ = Jᵀ (J Jᵀ + λ I)⁻¹ [m², rad²]: it bounds q̇_r near a
-    /// singular configuration and is negligible elsewhere (J Jᵀ's eigenvalues are ~0.1–10).
+    /// singular configuration and is negligible elsewhere.
     pub pinv_damping: f64,
 }
 

@@ -175,7 +175,8 @@ impl NetworkGains {
         let t = dt_s / (slope * f.lambda_2.max(1e-12));
         let horizon = relay_horizon_ticks(f.leader_eccentricity, f.message_age_ticks);
         // The choice follows the graph (its consensus with fresh messages) and the loss, not the
-        // delay: on the line of 3 the consensus meets the figures with 1–5 ticks of delay.
+        // delay: on the line of 3 the consensus meets the figures with delays
+        // (`tests/network.rs`, `delays_of_one_to_five_ticks_meet_the_figures`).
         let fresh =
             1.0 / (delayed_consensus_critical(1) / f.lambda_max.max(1e-12) * f.lambda_2.max(1e-12));
         let sum = sum.resolve(fresh, f.loss_probability > 0.0);

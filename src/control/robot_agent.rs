@@ -224,7 +224,8 @@ impl RobotAgent {
             let Some(k) = self.belief.neighbours.iter().position(|&j| j == m.from) else {
                 continue; // not a neighbour: the bus never does this, but be strict
             };
-            if let Some(hj) = m.human_wrench {
+            // The consensus pairs, only where (35) runs (the tree sum hears its own fields).
+            if let Some(hj) = m.human_wrench.filter(|_| self.wrench.tree.is_none()) {
                 let own = self
                     .own_history
                     .iter()

@@ -3,7 +3,7 @@
 //!
 //! (35) drives every ^iĥ_h to −Σ_j ξ_j (module `wrench_observer`). Realised at the tick, its
 //! slowest mode decays with the time constant T = dt/(g λ₂), which grows as N² on a line
-//! (231 ms at 12 robots, docs/method.md "What follows the network"); the leader must wait for
+//! (docs/method.md, "What follows the network"); the leader must wait for
 //! it before it trusts ^lĥ_h, and t_c grows with it. The same sum can be had exactly, in a
 //! bounded number of ticks, by a convergecast on the breadth-first tree rooted at the leader
 //! (height H, the leader's eccentricity; messages D ticks old). Robot i at depth d_i sends
