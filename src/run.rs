@@ -23,6 +23,7 @@ pub use crate::sim::summary::{
     human_params_rel_error_xy,
 };
 use crate::sim::{Simulation, TickReport, health};
+use crate::world::Truth;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -88,7 +89,7 @@ fn io_error(p: &Path) -> impl FnOnce(std::io::Error) -> RunError {
 /// The signals' per-tick inputs beside the world, sized for the scene, with the leader's
 /// layer named from the first tick on (so that its signals exist from the start).
 fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
-    let n = sim.world.robots.len();
+    let n = sim.world.robots();
     let mut extras = TickExtras {
         torque_norms: vec![0.0; n],
         ..TickExtras::default()
@@ -100,7 +101,11 @@ fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
     if let Some(l) = sim.host.telemetry()[sim.leader].leader.clone().or_else(|| {
         (scene.team.leader_layer == crate::scene::LeaderLayer::SharedControl).then(Default::default)
     }) {
-        extras.leader = Some((l, sim.world.human.parameters(0.0), Default::default()));
+        extras.leader = Some((
+            l,
+            sim.world.model().human.parameters(0.0),
+            Default::default(),
+        ));
     }
     if sim.comparison().is_some() {
         extras.compare = Some(crate::sim::compare::CompareTick {
@@ -198,11 +203,12 @@ fn record(
     names: &[String],
 ) -> Result<(), String> {
     let world = &sim.world;
+    let tick = world.tick();
     if row.values.len() != names.len() {
         return Err(format!(
             "internal: {} signals at tick {} for {} columns",
             row.values.len(),
-            world.tick,
+            tick,
             names.len()
         ));
     }
@@ -212,16 +218,16 @@ fn record(
             None => format!(
                 "non-finite {} at tick {} (t = {:.3} s)",
                 names.get(k).map_or("signal", String::as_str),
-                world.tick,
+                tick,
                 world.time_s()
             ),
         });
     }
     let frame = sinks
         .frame_every()
-        .is_some_and(|k| world.tick.is_multiple_of(k))
+        .is_some_and(|k| tick.is_multiple_of(k))
         .then(|| Frame::of(world));
-    sinks.record_row(world.tick, world.time_s(), &row.values, frame)
+    sinks.record_row(tick, world.time_s(), &row.values, frame)
 }
 
 /// Runs a scene, writing its outputs into `outputs.dir` (which must exist). Returns the
@@ -272,9 +278,10 @@ impl Recorder {
 
     /// This tick's signals to every sink (also the failing tick's, so the recording shows what
     /// went wrong).
-    fn tick(&mut self, sim: &Simulation, report: &TickReport) -> Result<(), String> {
+    fn tick(&mut self, sim: &Simulation, report: &TickReport, truth: &Truth) -> Result<(), String> {
         self.extras.observe(report);
-        self.row.fill(&sim.world, &self.extras, &self.initial);
+        self.row
+            .fill(&sim.world, truth, &self.extras, &self.initial);
         record(&mut self.sinks, sim, report, &self.row, &self.names)
     }
 
@@ -299,6 +306,8 @@ pub fn run_with_sinks(
     let mut sim = simulation(scene, opts)?;
     let mut recorder = Recorder::new(scene, &sim, outputs, extra)?;
     let mut summary = SummaryBuilder::new(scene, &sim.world);
+    // The truth of each step, computed here because the summary and the recording read it.
+    let mut truth = Truth::default();
     let ticks = scene.ticks();
     let bar = progress_bar(opts.progress, ticks);
     let mut pacer = opts.realtime.then(|| Pacer {
@@ -332,11 +341,12 @@ pub fn run_with_sinks(
         };
         summary.observe(&report);
         let t_record = Instant::now();
-        if let Err(e) = recorder.tick(&sim, &report) {
+        sim.world.truth_into(&mut truth);
+        if let Err(e) = recorder.tick(&sim, &report, &truth) {
             end.fail(e);
             break;
         }
-        summary.observe_state(&sim.world);
+        summary.observe_state(&sim.world, &truth);
         summary.add_record_time(t_record.elapsed());
         done += 1;
         if let Some(p) = pacer.as_mut() {
@@ -346,7 +356,10 @@ pub fn run_with_sinks(
             bar.set_position(done);
             bar.set_message(format!("{:.1} s", sim.world.time_s()));
         }
-        if let Some(e) = report.step_error.or_else(|| health::diverged(&sim.world)) {
+        if let Some(e) = report
+            .step_error
+            .or_else(|| health::diverged(&sim.world, &truth))
+        {
             end.fail(e);
             break;
         }

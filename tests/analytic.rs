@@ -4,9 +4,10 @@
 
 mod common;
 
-use comanip::analytic::integrator::AnalyticSim;
-use comanip::analytic::solve;
+use comanip::analytic::integrator::{AnalyticSim, energy};
+use comanip::analytic::{grasp_separations_into, solve};
 use comanip::math::{Vec3, Vec6};
+use comanip::team::{TeamModel, TeamState};
 
 #[test]
 fn static_team_both_methods_balance_the_weight_and_agree() {
@@ -27,11 +28,11 @@ fn static_team_both_methods_balance_the_weight_and_agree() {
                 if tick + 1 < ticks {
                     return;
                 }
-                let cm = chain.get_or_insert_with(|| w.team.clone());
+                let cm = chain.get_or_insert_with(|| w.model().team.clone());
                 let m = cm.object.mass_kg;
                 if !stepped {
                     // The analytic wrenches at rapier's state and torques, before the step.
-                    let sol = solve(cm, &w.state(), tau, f_h, None);
+                    let sol = solve(cm, &w.state().chain, tau, f_h, None);
                     let sum_f: Vec3 = sol.grasp.iter().map(|g| g.force).sum();
                     balance_analytic = (sum_f + f_h + m * cm.gravity).norm();
                     closure = (sum_f + f_h + m * cm.gravity - m * sol.a_o).norm();
@@ -42,13 +43,13 @@ fn static_team_both_methods_balance_the_weight_and_agree() {
                     );
                 } else {
                     // What rapier measured over that step.
-                    rapier = w.truth.grasp_wrenches.clone();
+                    rapier = w.state().grasp_wrenches.clone();
                     let sum_f: Vec3 = rapier
                         .iter()
                         .map(|h| h.fixed_rows::<3>(0).into_owned())
                         .sum();
                     balance_rapier = (sum_f + f_h + m * cm.gravity).norm();
-                    closure_rapier = w.truth.newton_residual.fixed_rows::<3>(0).norm();
+                    closure_rapier = w.truth().newton_residual.fixed_rows::<3>(0).norm();
                 }
             },
         );
@@ -140,36 +141,42 @@ fn rapier_grasp_wrenches_match_the_analytic_reference_in_motion() {
 fn analytic_integrator_follows_rapier_and_balances_energy() {
     let o = circle(1.5, 3.8);
     let o: Vec<&str> = o.iter().map(String::as_str).collect();
-    let mut sim: Option<AnalyticSim> = None;
+    // The analytic integrator's own state beside the world's (rapier's), from the same start.
+    let mut sim: Option<(AnalyticSim, TeamModel, TeamState)> = None;
     let mut worst_pos: f64 = 0.0;
     let mut worst_q: f64 = 0.0;
     let (mut work, mut e0, mut e1) = (0.0, 0.0, 0.0);
     common::drive(&o, 1000, |tick, w, tau, f_h, stepped| {
-        let sim = sim.get_or_insert_with(|| AnalyticSim::new(w.team.clone(), w.state(), w.dt));
+        let (sim, team, s) = sim.get_or_insert_with(|| {
+            (
+                AnalyticSim::new(w.model().dt),
+                w.model().team.clone(),
+                w.state().chain.clone(),
+            )
+        });
         if !stepped {
             if tick == 0 {
-                let (k, p) = sim.energy();
+                let (k, p) = energy(team, s);
                 e0 = k + p;
             }
             // Power of the joint torques and of the human over the step (velocities after the
             // step: the semi-implicit scheme's own work).
-            sim.step(tau, f_h);
-            let s = &sim.state;
+            sim.step(team, s, tau, f_h);
             let joint_power: f64 = tau.iter().zip(&s.qd).map(|(t, qd)| t.dot(qd)).sum();
-            let (_, v_h) = sim.human_point();
+            let (_, v_h) = w.model().human_point(s);
             work += (joint_power + f_h.dot(&v_h)) * sim.dt;
-            let (k, p) = sim.energy();
+            let (k, p) = energy(team, s);
             e1 = k + p;
         } else {
-            let st = w.state();
-            worst_pos = worst_pos
-                .max((st.x_wo.translation.vector - sim.state.x_wo.translation.vector).norm());
-            for (a, b) in st.q.iter().zip(&sim.state.q) {
+            let st = &w.state().chain;
+            worst_pos =
+                worst_pos.max((st.x_wo.translation.vector - s.x_wo.translation.vector).norm());
+            for (a, b) in st.q.iter().zip(&s.q) {
                 worst_q = worst_q.max((a - b).amax());
             }
         }
     });
-    let moved = sim.as_ref().unwrap().state.x_wo.translation.vector - Vec3::new(0.0, 0.0, 0.94);
+    let moved = sim.as_ref().unwrap().2.x_wo.translation.vector - Vec3::new(0.0, 0.0, 0.94);
     println!(
         "over 1 s of the paper's circle (object moved {:.3} m): |p_o,rapier − p_o,analytic| ≤ {worst_pos:.2e} m (limit 1e-3), \
          joints ≤ {worst_q:.2e} (limit 1e-2); energy: ΔE = {:.3} J vs work {work:.3} J, mismatch {:.2e} J = {:.2e} of the work (limit 2 %)",
@@ -184,6 +191,53 @@ fn analytic_integrator_follows_rapier_and_balances_energy() {
 
 /// The analytic engine runs a scene end to end with the same sensors, agents, recording and
 /// summary, and gives the same findings as rapier.
+/// Each engine measures the grasps' separations in its own kinematics: rapier from its link
+/// bodies, the analytic engine from the model's forward kinematics. At rapier's state, while
+/// the human pushes, the two agree per grasp, and the analytic worst grasp is the one the
+/// Udwadia–Kalaba solve reports (its own pass of the kinematics).
+#[test]
+fn both_engines_measure_the_same_grasp_separations() {
+    let mut worst_d: f64 = 0.0;
+    let mut worst_a: f64 = 0.0;
+    let mut worst_uk: f64 = 0.0;
+    let mut largest: f64 = 0.0;
+    let mut analytic = vec![];
+    common::drive(
+        &["human.desired_position_m=[0.3,-0.2,1.0]"],
+        300,
+        |_, w, tau, f_h, stepped| {
+            let team = &w.model().team;
+            let chain = &w.state().chain;
+            grasp_separations_into(team, chain, &mut analytic);
+            if !stepped {
+                let sol = solve(team, chain, tau, f_h, None);
+                let max = analytic
+                    .iter()
+                    .fold((0.0f64, 0.0f64), |m, s| (m.0.max(s.0), m.1.max(s.1)));
+                worst_uk = worst_uk
+                    .max((max.0 - sol.max_separation.0).abs())
+                    .max((max.1 - sol.max_separation.1).abs());
+                return;
+            }
+            for (r, a) in w.truth().separations.iter().zip(&analytic) {
+                worst_d = worst_d.max((r.0 - a.0).abs());
+                worst_a = worst_a.max((r.1 - a.1).abs());
+                largest = largest.max(r.0);
+            }
+        },
+    );
+    println!(
+        "rapier vs analytic separations over 0.3 s (largest {largest:.2e} m): position {worst_d:.2e} m, \
+         angle {worst_a:.2e} rad (limit 1e-12); vs the solve's worst grasp {worst_uk:.2e} (limit 1e-12)"
+    );
+    assert!(
+        largest > 1e-9,
+        "the grasps must be loaded for the comparison to mean something"
+    );
+    assert!(worst_d < 1e-12 && worst_a < 1e-12);
+    assert!(worst_uk < 1e-12);
+}
+
 #[test]
 fn analytic_engine_runs_the_scene_like_rapier() {
     let common_o = ["duration_s=3.0", "human.desired_position_m=[0.2,-0.1,0.94]"];

@@ -127,7 +127,7 @@ fn internal_wrenches_sum_to_zero() {
             if !stepped {
                 return;
             }
-            let h = &w.truth.grasp_wrenches;
+            let h = &w.state().grasp_wrenches;
             let mean: Vec6 = h.iter().sum::<Vec6>() / h.len() as f64;
             let sum: Vec6 = h.iter().map(|hi| hi - mean).sum();
             worst_sum = worst_sum.max(sum.norm());

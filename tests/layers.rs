@@ -9,11 +9,12 @@ mod common;
 
 /// The layers, lowest first: a module may use only modules of lower layers (and its own
 /// folder). Siblings in one layer do not use each other.
-const LAYERS: [&[&str]; 12] = [
+const LAYERS: [&[&str]; 13] = [
     &["math", "choice", "checks", "seeds"],
     &["model"],
     &["team"],
-    &["world", "control", "analytic"],
+    &["analytic"],
+    &["world", "control"],
     &["scene"],
     &["setup"],
     &["sim"],

@@ -8,6 +8,8 @@ mod common;
 use comanip::math::{Vec3, Vec6, orientation_error, stack};
 use comanip::model::dynamics::{crba, gravity, kinetic_energy, mass_matrix_dot_and_coriolis, rnea};
 use comanip::model::kinematics::{Kinematics, body_poses};
+use comanip::team::TeamModel;
+use comanip::world::{Engine, RapierEngine};
 use nalgebra::{DMatrix, DVector};
 
 const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
@@ -171,14 +173,21 @@ fn mass_matrix_derivative_and_christoffel_coriolis_match_finite_differences() {
     }
 }
 
+/// The rapier engine of a scene at its initial state, and its team.
+fn rapier_engine(scene: &comanip::scene::Scene) -> (TeamModel, RapierEngine) {
+    let (team, initial) = comanip::setup::team(scene).expect("scene builds");
+    let engine = RapierEngine::new(&team, &initial, comanip::setup::solver(scene));
+    (team, engine)
+}
+
 /// Rapier's multibody at the same configuration: link poses, body Jacobians and mass matrix.
 #[test]
 fn model_agrees_with_rapier_multibody() {
     let scene = common::hold_scene(&[]);
-    let mut world = comanip::setup::build(&scene).expect("scene builds").world;
-    let m = world.team.model.clone();
+    let (team, mut world) = rapier_engine(&scene);
+    let m = team.model.clone();
     let n = m.ndof();
-    for (i, x_wr) in world.team.placements.clone().iter().enumerate() {
+    for (i, x_wr) in team.placements.iter().enumerate() {
         for seed in SEEDS {
             let (q, qd, _) = common::random_state(&m, seed + 10 * i as u64);
             world.set_joint_state(i, &q, &qd);
@@ -239,20 +248,20 @@ fn model_agrees_with_rapier_multibody() {
 #[test]
 fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     let scene = common::hold_scene(&[]);
-    let mut a = comanip::setup::build(&scene).expect("scene builds").world;
-    let mut b = comanip::setup::build(&scene).expect("scene builds").world;
-    // `c` is told its state by `World::set_state` (the analytic engine's write-back), which
-    // updates rapier's link poses but not its body Jacobians and marks them stale.
-    let mut c = comanip::setup::build(&scene).expect("scene builds").world;
-    let n = a.team.model.ndof();
-    let step = |w: &mut comanip::world::World, k: usize| {
-        w.clear_forces();
-        for i in 0..w.robots.len() {
-            // Arbitrary torques that move every joint: a state far from rest.
-            let mut tau = DVector::from_fn(n, |j, _| 40.0 * ((k + 3 * i + j) as f64).sin());
-            w.actuate(i, &mut tau);
-        }
-        w.step().expect("finite step");
+    let (team, mut a) = rapier_engine(&scene);
+    let (_, mut b) = rapier_engine(&scene);
+    // `c` is told its state by `RapierEngine::set_state`, which updates rapier's link poses
+    // but not its body Jacobians and marks them stale.
+    let (_, mut c) = rapier_engine(&scene);
+    let n = team.model.ndof();
+    let robots = team.robots();
+    let step = |w: &mut RapierEngine, k: usize| {
+        // Arbitrary torques that move every joint: a state far from rest.
+        let torques: Vec<DVector<f64>> = (0..robots)
+            .map(|i| DVector::from_fn(n, |j, _| 40.0 * ((k + 3 * i + j) as f64).sin()))
+            .collect();
+        let mut chain = w.state();
+        w.step(&team, &mut chain, &torques, &Vec3::zeros(), &mut vec![]);
     };
     for k in 0..20 {
         step(&mut a, k);
@@ -261,14 +270,14 @@ fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     }
     let state = c.state();
     c.set_state(&state);
-    assert!((0..c.robots.len()).all(|i| !c.multibody(i).kinematics_current()));
-    let poses_equal = (0..a.robots.len()).all(|i| a.link_poses(i) == c.link_poses(i));
+    assert!((0..robots).all(|i| !c.multibody(i).kinematics_current()));
+    let poses_equal = (0..robots).all(|i| a.link_poses(i) == c.link_poses(i));
     assert!(
         poses_equal,
         "set_state's poses-only kinematics gives the same link poses"
     );
-    assert!((0..a.robots.len()).all(|i| a.multibody(i).kinematics_current()));
-    for i in 0..b.robots.len() {
+    assert!((0..robots).all(|i| a.multibody(i).kinematics_current()));
+    for i in 0..robots {
         let (q, qd) = b.joint_state(i);
         b.set_joint_state(i, q.as_slice(), qd.as_slice());
         assert!(
@@ -281,7 +290,7 @@ fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     step(&mut c, 20);
     let mut worst: f64 = 0.0;
     for other in [&b, &c] {
-        for i in 0..a.robots.len() {
+        for i in 0..robots {
             let ((qa, qda), (qb, qdb)) = (a.joint_state(i), other.joint_state(i));
             worst = worst.max((qa - qb).amax()).max((qda - qdb).amax());
             assert!(other.multibody(i).kinematics_current());

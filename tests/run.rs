@@ -105,13 +105,14 @@ fn hold_run(overrides: &[&str], ticks: usize, mut each: impl FnMut(usize, &World
 
 /// Σ f_i + f_h + m g (world) after the last step [N].
 fn force_balance(world: &World) -> Vec3 {
-    let t = &world.truth;
+    let t = world.state();
+    let team = &world.model().team;
     t.grasp_wrenches
         .iter()
         .map(|h| h.fixed_rows::<3>(0).into_owned())
         .sum::<Vec3>()
         + t.human_wrench.fixed_rows::<3>(0)
-        + world.team.object.mass_kg * world.team.gravity
+        + team.object.mass_kg * team.gravity
 }
 
 /// At rest the measured grasp forces plus the human force balance the object's weight.
@@ -131,7 +132,7 @@ fn at_rest_grasp_forces_and_human_force_balance_the_weight() {
                 return;
             }
             worst = worst.max(force_balance(w).norm());
-            fz = w.truth.grasp_wrenches.iter().map(|h| h[2]).sum();
+            fz = w.state().grasp_wrenches.iter().map(|h| h[2]).sum();
         });
         println!(
             "N = {n}: |Σ f_i + f_h + m g| ≤ {worst:.2e} N over [0.5, 1] s (limit 1e-6; {first:.1e} N before); Σ f_z = {fz:.9} N (weight 49.05 N)"
@@ -152,10 +153,10 @@ fn newton_euler_on_the_object_closes_while_the_human_pushes() {
             &[&n_s, "human.desired_position_m=[0.3,-0.2,1.0]"],
             2000,
             |_, w| {
-                let r = w.truth.newton_residual;
+                let r = w.truth().newton_residual;
                 worst.0 = worst.0.max(r.fixed_rows::<3>(0).norm());
                 worst.1 = worst.1.max(r.fixed_rows::<3>(3).norm());
-                push = push.max(w.truth.human_wrench.fixed_rows::<3>(0).norm());
+                push = push.max(w.state().human_wrench.fixed_rows::<3>(0).norm());
             },
         );
         println!(

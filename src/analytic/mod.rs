@@ -94,6 +94,25 @@ fn grasp_poses(cm: &TeamModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3, 
     (k.x_wb[cm.ee_body] * x_eg, x_wo * x_og)
 }
 
+/// Per grasp, (position [m], angle [rad]) between its frame through the robot's chain and
+/// through the object, at `state`, into `out`.
+pub fn grasp_separations_into(cm: &TeamModel, state: &TeamState, out: &mut Vec<(f64, f64)>) {
+    out.clear();
+    out.extend((0..cm.robots()).map(|i| {
+        let x_ee = crate::model::kinematics::body_poses(
+            &cm.model,
+            &cm.placements[i],
+            state.q[i].as_slice(),
+        )[cm.ee_body];
+        let (x_eg, x_og) = &cm.grasp_frames[i];
+        let (x_r, x_o) = (x_ee * x_eg, state.x_wo * x_og);
+        (
+            (x_r.translation.vector - x_o.translation.vector).norm(),
+            x_r.rotation.angle_to(&x_o.rotation),
+        )
+    }));
+}
+
 /// Robot i's part of the constrained system: its mass matrix and forces, and grasp i's six
 /// constraint rows J_i q̈_i + C_i ν̇_o = b_i (C_i the object's columns).
 #[derive(Clone, Debug)]

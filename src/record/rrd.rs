@@ -68,16 +68,16 @@ pub struct Frame {
 
 impl Frame {
     pub fn of(world: &World) -> Frame {
-        let n = world.robots.len();
-        let f = world.truth.human_wrench;
+        let n = world.robots();
+        let f = world.state().human_wrench;
         Frame {
-            joints: (0..n).map(|i| world.joint_state(i).0).collect(),
+            joints: world.state().chain.q.clone(),
             links: (0..n).map(|i| world.link_poses(i)).collect(),
             object: world.object_pose(),
             human_point: world.human_point().0,
             human_force: Vec3::new(f[0], f[1], f[2]),
             grasps: world
-                .truth
+                .state()
                 .grasp_wrenches
                 .iter()
                 .zip(world.grasp_points_world())
@@ -133,7 +133,7 @@ impl RrdWriter {
             .map_err(|e| err(&p, e))?;
         let layout = blueprint::layout(
             &scalar_names,
-            world.robots.len(),
+            world.robots(),
             leader,
             Some(pi_true_range(world, duration_s)),
         );
@@ -143,7 +143,7 @@ impl RrdWriter {
         let mut w = RrdWriter {
             rec,
             path: p,
-            dt_ns: (world.dt * 1e9).round() as i64,
+            dt_ns: (world.model().dt * 1e9).round() as i64,
             scalar_names,
             scalar_ticks: vec![],
             scalar_values: vec![vec![]; n_sig],
@@ -152,7 +152,7 @@ impl RrdWriter {
             poses: vec![],
             grasp_arrows: vec![],
             human: vec![],
-            joint_positions: vec![vec![]; world.robots.len()],
+            joint_positions: vec![vec![]; world.robots()],
         };
         w.log_static(world, leader)?;
         Ok(w)
@@ -163,8 +163,8 @@ impl RrdWriter {
         let path = self.path.clone();
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
             .map_err(|x| err(&path, x))?;
-        let model = &world.team.model;
-        for (i, x_wr) in world.team.placements.iter().enumerate() {
+        let model = &world.model().team.model;
+        for (i, x_wr) in world.model().team.placements.iter().enumerate() {
             let base = format!("world/robot_{}", i + 1);
             rec.log_static(format!("{base}/root"), &transform(x_wr))
                 .map_err(|x| err(&path, x))?;
@@ -206,8 +206,8 @@ impl RrdWriter {
         self.poses = (0..self.pose_entities.len()).map(|_| vec![]).collect();
         // The object is a cylinder along its z; its radius and height from its inertia. Grey: the
         // robots' colours are theirs alone.
-        let i = &world.team.object.inertia;
-        let m = world.team.object.mass_kg;
+        let i = &world.model().team.object.inertia;
+        let m = world.model().team.object.mass_kg;
         let r = (2.0 * i[(2, 2)] / m).sqrt();
         let h = (12.0 * i[(0, 0)] / m - 3.0 * r * r).max(0.0).sqrt();
         rec.log_static(
@@ -345,7 +345,10 @@ fn pi_true_range(world: &World, duration_s: f64) -> [(f64, f64); 3] {
     let mut r = [(f64::INFINITY, f64::NEG_INFINITY); 3];
     let steps = (duration_s / 0.01).ceil().max(1.0) as usize;
     for k in 0..=steps {
-        let pi = world.human.parameters(duration_s * k as f64 / steps as f64);
+        let pi = world
+            .model()
+            .human
+            .parameters(duration_s * k as f64 / steps as f64);
         for (g, range) in r.iter_mut().enumerate() {
             for v in &pi[3 * g..3 * g + 3] {
                 range.0 = range.0.min(*v);

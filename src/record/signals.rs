@@ -3,7 +3,7 @@
 
 use super::names::{self as n, per_robot as pr};
 use crate::math::{Vec3, Vec6};
-use crate::world::World;
+use crate::world::{Truth, World};
 
 /// Per-tick quantities the run loop knows besides the world.
 #[derive(Clone, Debug, Default)]
@@ -88,7 +88,7 @@ impl Row {
             names: Some(vec![]),
             values: vec![],
         };
-        r.fill(world, extras, initial);
+        r.fill(world, &world.truth(), extras, initial);
         r.names.unwrap_or_default()
     }
 
@@ -122,8 +122,15 @@ impl Row {
         }
     }
 
-    /// Writes every signal of this tick (entity paths under `plots/`).
-    pub fn fill(&mut self, world: &World, extras: &TickExtras, initial_position: &Vec3) {
+    /// Writes every signal of this tick (entity paths under `plots/`): the world after its
+    /// step and that step's truth.
+    pub fn fill(
+        &mut self,
+        world: &World,
+        truth: &Truth,
+        extras: &TickExtras,
+        initial_position: &Vec3,
+    ) {
         self.values.clear();
         let x = world.object_pose();
         let (v, w) = world.object_velocity();
@@ -137,10 +144,10 @@ impl Row {
         self.put3(n::OBJECT_ANGULAR_VELOCITY, &w);
         let (ph, _) = world.human_point();
         self.put3(n::HUMAN_POSITION, &ph);
-        let hh = world.truth.human_wrench;
+        let hh = world.state().human_wrench;
         self.put3(n::HUMAN_FORCE, &Vec3::new(hh[0], hh[1], hh[2]));
-        for i in 0..world.truth.grasp_wrenches.len() {
-            self.fill_robot(world, extras, i);
+        for i in 0..world.robots() {
+            self.fill_robot(world, truth, extras, i);
         }
         if let Some((l, truth, x_v)) = &extras.leader {
             self.fill_leader(l, truth, x_v);
@@ -148,17 +155,17 @@ impl Row {
         if let Some(c) = &extras.compare {
             self.fill_compare(c);
         }
-        let res = world.truth.newton_residual;
+        let res = truth.newton_residual;
         self.put(|| n::NEWTON_FORCE.into(), res.fixed_rows::<3>(0).norm());
         self.put(|| n::NEWTON_MOMENT.into(), res.fixed_rows::<3>(3).norm());
     }
 
     /// Robot `i`'s signals (0-based; named 1-based).
-    fn fill_robot(&mut self, world: &World, extras: &TickExtras, i: usize) {
-        let h = &world.truth.grasp_wrenches[i];
+    fn fill_robot(&mut self, world: &World, truth: &Truth, extras: &TickExtras, i: usize) {
+        let h = &world.state().grasp_wrenches[i];
         let r = i + 1;
         self.put6(&self.name(|| n::robot(r, pr::GRASP_WRENCH)), h);
-        let (d, a) = world.truth.separations[i];
+        let (d, a) = truth.separations[i];
         self.put(|| n::robot(r, pr::GRASP_SEPARATION), d);
         self.put(|| n::robot(r, pr::GRASP_ROTATION), a);
         let tn = extras.torque_norms.get(i).copied().unwrap_or(0.0);

@@ -11,6 +11,7 @@
 pub mod belief;
 pub mod placement;
 
+use crate::analytic::integrator::AnalyticSim;
 use crate::control::agent::Agent;
 use crate::control::bus::Bus;
 use crate::control::graph::Graph;
@@ -20,13 +21,11 @@ use crate::model::Model;
 use crate::model::human::HumanModel;
 use crate::scene::{BUILTIN_URDF, BUILTIN_URDF_NAME, Scene, SceneError};
 use crate::team::{ObjectSpec, RobotId, TeamModel, TeamState, cylinder_inertia};
-use crate::world::{Solver, World};
+use crate::world::{Engine, RapierEngine, Solver, World, WorldModel};
 
 /// A scene, set up: the world with its truth, the agents, the bus between them.
 pub struct Setup {
     pub world: World,
-    /// The team's initial state (the analytic engine starts from it).
-    pub initial: TeamState,
     pub agents: Vec<Box<dyn Agent>>,
     pub bus: Bus,
     /// The leader.
@@ -38,21 +37,16 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
     let (team, initial) = team(scene)?;
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
-    let sweeps = scene.physics.joint_sweeps.resolve(scene.team.n);
     let world = World::new(
-        team.clone(),
-        &initial,
-        HumanModel {
-            spec: scene.human.clone(),
+        WorldModel {
+            team: team.clone(),
+            human: HumanModel {
+                spec: scene.human.clone(),
+            },
+            dt: scene.physics.dt_s,
         },
-        Solver {
-            dt_s: scene.physics.dt_s,
-            substeps: scene.physics.substeps,
-            pgs_iterations: scene.physics.pgs_iterations,
-            implicit_coriolis: scene.physics.coriolis == crate::scene::Coriolis::Implicit,
-            symmetric_joint_sweeps: sweeps == crate::scene::JointSweeps::Symmetric,
-            exact_grasp_solve: sweeps == crate::scene::JointSweeps::Exact,
-        },
+        initial.clone(),
+        engine(scene, &team, &initial),
     );
     let params = belief::agent_params(scene);
     let oracle = belief::oracle(scene);
@@ -70,11 +64,32 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
     );
     Ok(Setup {
         world,
-        initial,
         agents,
         bus,
         leader,
     })
+}
+
+/// The scene's engine (`physics.*`), built at the team's initial state.
+fn engine(scene: &Scene, team: &TeamModel, initial: &TeamState) -> Box<dyn Engine> {
+    match scene.physics.engine {
+        crate::scene::Engine::Rapier => Box::new(RapierEngine::new(team, initial, solver(scene))),
+        crate::scene::Engine::Analytic => Box::new(AnalyticSim::new(scene.physics.dt_s)),
+    }
+}
+
+/// rapier's settings from `physics.*`.
+pub fn solver(scene: &Scene) -> Solver {
+    let p = &scene.physics;
+    let sweeps = p.joint_sweeps.resolve(scene.team.n);
+    Solver {
+        dt_s: p.dt_s,
+        substeps: p.substeps,
+        pgs_iterations: p.pgs_iterations,
+        implicit_coriolis: p.coriolis == crate::scene::Coriolis::Implicit,
+        symmetric_joint_sweeps: sweeps == crate::scene::JointSweeps::Symmetric,
+        exact_grasp_solve: sweeps == crate::scene::JointSweeps::Exact,
+    }
 }
 
 /// Robot `robot`'s agent and belief alone, exactly as [`build`] makes them for the whole team

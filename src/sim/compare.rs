@@ -16,7 +16,7 @@
 
 use serde::Serialize;
 
-use crate::analytic::{TeamModel, UkSolution, internal_wrenches, solve};
+use crate::analytic::{UkSolution, internal_wrenches, solve};
 use crate::math::{Vec3, Vec6};
 use crate::world::World;
 use nalgebra::DVector;
@@ -107,17 +107,16 @@ pub struct CompareSummary {
 pub const WARMUP_S: f64 = 0.05;
 
 /// The comparison of one run.
+#[derive(Default)]
 pub struct Comparison {
-    chain: TeamModel,
     pending: Option<(UkSolution, Vec3)>,
     pub stats: CompareStats,
     singular_ticks: u64,
 }
 
 impl Comparison {
-    pub fn new(world: &World) -> Self {
+    pub fn new() -> Self {
         Comparison {
-            chain: world.team.clone(),
             pending: None,
             stats: CompareStats::default(),
             singular_ticks: 0,
@@ -126,13 +125,19 @@ impl Comparison {
 
     /// Before the physics step: the analytic solution at rapier's state and torques.
     pub fn before_step(&mut self, world: &World, torques: &[DVector<f64>]) {
-        let f_h = world.truth.human_wrench.fixed_rows::<3>(0).into_owned();
-        let sol = solve(&self.chain, &world.state(), torques, &f_h, None);
+        let f_h = world.state().human_wrench.fixed_rows::<3>(0).into_owned();
+        let sol = solve(
+            &world.model().team,
+            &world.state().chain,
+            torques,
+            &f_h,
+            None,
+        );
         if sol.singular() {
             if self.singular_ticks == 0 {
                 tracing::warn!(
                     "tick {}: the grasp constraint Jacobian has rank {} < {} (singular chain)",
-                    world.tick,
+                    world.tick(),
                     sol.rank,
                     sol.rows
                 );
@@ -149,7 +154,7 @@ impl Comparison {
             return CompareTick::default();
         };
         let analytic = sol.wrenches_at(&p_h);
-        let rapier = &world.truth.grasp_wrenches;
+        let rapier = &world.state().grasp_wrenches;
         let n = rapier.len();
         let s = &mut self.stats;
         // The statistics skip the warm-up; the ticks' errors are plotted from the start.
@@ -159,7 +164,9 @@ impl Comparison {
         // m_G = m_h + (p_h − p_G) × f: the moment about grasp G's point.
         let x_o = world.object_pose();
         let at_grasp = |i: usize, h: &Vec6| {
-            let p_g = (x_o * self.chain.grasp_frames[i].1).translation.vector;
+            let p_g = (x_o * world.model().team.grasp_frames[i].1)
+                .translation
+                .vector;
             bot(h) + (p_h - p_g).cross(&top(h))
         };
         let mut tick = CompareTick::default();

@@ -1,7 +1,7 @@
 //! Whether a run went numerically wrong: a diverged state or a non-finite controller output.
 //! Each check names the tick, the robot and the quantity.
 
-use crate::world::World;
+use crate::world::{Truth, World};
 
 /// A grasp that opens wider than this [m] means the simulation diverged: the fixed joints hold
 /// to about 1e-6 m in every healthy run (2e-6 m on the paper's study), so 1 cm is 10⁴ times that.
@@ -19,17 +19,17 @@ pub const DIVERGED_OBJECT_SPEED_MPS: f64 = 50.0;
 /// [`DIVERGED_SEPARATION_M`], the object faster than [`DIVERGED_OBJECT_SPEED_MPS`], or a joint
 /// faster than [`DIVERGED_SPEED_FACTOR`] times its limit
 /// (a team that flies off together keeps its grasps closed). The message names the tick, the
-/// robot and the quantity.
-pub fn diverged(world: &World) -> Option<String> {
+/// robot and the quantity. `truth` is the world's of its last step.
+pub fn diverged(world: &World, truth: &Truth) -> Option<String> {
     // Checked every tick: the message is formatted only when something diverged.
     let at = || {
         format!(
             "diverged at tick {} (t = {:.3} s)",
-            world.tick,
+            world.tick(),
             world.time_s()
         )
     };
-    for (i, (d, _)) in world.truth.separations.iter().enumerate() {
+    for (i, (d, _)) in truth.separations.iter().enumerate() {
         if *d > DIVERGED_SEPARATION_M {
             return Some(format!(
                 "{}: the grasp of robot {} separated by {d:.3e} m (a rigid grasp holds to \
@@ -49,11 +49,9 @@ pub fn diverged(world: &World) -> Option<String> {
             w.norm()
         ));
     }
-    for (i, robot) in world.robots.iter().enumerate() {
-        // The joint speeds straight from rapier's generalized velocity (no copy).
-        let speeds = world.multibody(i).generalized_velocity();
-        for (&dof, j) in robot.dof.iter().zip(&world.team.model.joints) {
-            let v = speeds[dof];
+    let joints = &world.model().team.model.joints;
+    for (i, speeds) in world.state().chain.qd.iter().enumerate() {
+        for (&v, j) in speeds.iter().zip(joints) {
             if v.abs() > DIVERGED_SPEED_FACTOR * j.velocity {
                 return Some(format!(
                     "{}: joint {} of robot {} moves at {v:.3e} (its URDF limit is {}, the \
@@ -76,9 +74,9 @@ pub fn non_finite_torque(world: &World, torques: &[nalgebra::DVector<f64>]) -> O
         Some(format!(
             "non-finite torque of joint {} of robot {} (its controller's output) at tick {} \
              (t = {:.3} s)",
-            world.team.model.joints[k].name,
+            world.model().team.model.joints[k].name,
             i + 1,
-            world.tick,
+            world.tick(),
             world.time_s()
         ))
     })

@@ -7,11 +7,11 @@
 //! sensors  = world.sense(i)                 for every robot i       (sense)
 //! τ_i, m_i = agent_i.step(sensors_i, inbox_i)                       (agents)
 //! bus.exchange(m)            delivered along the graph, later ticks (bus)
-//! errors   = estimates − truth of the state the sensors saw         (truth; plots only)
+//! seen     = the truth of the state the sensors saw                 (truth; plots only)
 //! stop if some τ_i is non-finite
-//! world.actuate(i, τ_i)      saturated at the URDF limits           (actuate)
+//! τ_i saturated at the URDF limits                                  (actuate)
 //! world.apply_human()        the scripted spring-damper (3)         (human)
-//! engine.step()              one rapier or analytic step            (physics)
+//! world.step(τ)              one rapier or analytic step            (physics)
 //! ```
 //!
 //! The run loop (`run`, above) records what the tick reports, feeds the summary and checks
@@ -26,7 +26,6 @@ use std::time::{Duration, Instant};
 
 use nalgebra::DVector;
 
-use crate::analytic::integrator::AnalyticSim;
 use crate::control::agent::{Agent, LawTerms, Telemetry};
 use crate::control::bus::Bus;
 use crate::control::trajectory_observer::chi_error;
@@ -137,7 +136,6 @@ pub struct Simulation {
     pub world: World,
     /// The agents, in this process or in their own.
     pub host: Box<dyn AgentHost>,
-    pub engine: Engine,
     /// The leader's index (0-based).
     pub leader: usize,
     comparison: Option<Comparison>,
@@ -148,15 +146,6 @@ pub struct Simulation {
     sensors: Vec<LocalSensors>,
     torques: Vec<DVector<f64>>,
     saturated: Vec<bool>,
-}
-
-/// What integrates the world each tick (`physics.engine`).
-pub enum Engine {
-    /// Rapier's multibodies and impulse joints.
-    Rapier,
-    /// The Udwadia–Kalaba closed chain with Baumgarte-stabilised grasps, integrated
-    /// semi-implicitly; its state is written back into the world after each step.
-    Analytic(Box<AnalyticSim>),
 }
 
 impl Simulation {
@@ -182,28 +171,18 @@ impl Simulation {
     ) -> Result<Simulation, SimError> {
         let setup::Setup {
             world,
-            initial,
             agents,
             bus,
             leader,
         } = setup::build(scene)?;
-        let engine = match scene.physics.engine {
-            crate::scene::Engine::Rapier => Engine::Rapier,
-            crate::scene::Engine::Analytic => Engine::Analytic(Box::new(AnalyticSim::new(
-                world.team.clone(),
-                initial,
-                world.dt,
-            ))),
-        };
-        let comparison = compare.then(|| Comparison::new(&world));
-        let n = world.robots.len();
+        let comparison = compare.then(Comparison::new);
+        let n = world.robots();
         Ok(Simulation {
             sensors: (0..n).map(|i| world.sense(RobotId(i))).collect(),
-            torques: vec![DVector::zeros(world.team.model.ndof()); n],
+            torques: vec![DVector::zeros(world.model().team.model.ndof()); n],
             saturated: vec![false; n],
             host: host(agents, bus)?,
             world,
-            engine,
             leader: leader.0,
             comparison,
             human_enabled: scene.human.enabled,
@@ -227,7 +206,7 @@ impl Simulation {
         mut before_physics: impl FnMut(&World, &[DVector<f64>]),
     ) -> Result<TickReport, TickError> {
         let mut clock = PhaseClock::start(Phase::Sense);
-        let index = self.world.tick;
+        let index = self.world.tick();
         for (i, s) in self.sensors.iter_mut().enumerate() {
             self.world.sense_into(RobotId(i), s);
         }
@@ -255,7 +234,7 @@ impl Simulation {
         }
         before_physics(&self.world, &self.torques);
         clock.enter(Phase::Physics);
-        let step_error = self.step_physics().err().map(|e| e.to_string());
+        let step_error = self.world.step(&self.torques).err().map(|e| e.to_string());
         clock.enter(Phase::Compare);
         let compare = self.comparison.as_mut().map(|c| c.after_step(&self.world));
         Ok(TickReport {
@@ -270,29 +249,11 @@ impl Simulation {
         })
     }
 
-    /// One step of the engine with the applied (saturated) torques.
-    fn step_physics(&mut self) -> Result<(), crate::world::NonFinite> {
-        let torques = &self.torques;
-        match &mut self.engine {
-            Engine::Rapier => self.world.step(),
-            Engine::Analytic(sim) => {
-                let f_h = self
-                    .world
-                    .truth
-                    .human_wrench
-                    .fixed_rows::<3>(0)
-                    .into_owned();
-                let solution = sim.step(torques, &f_h);
-                self.world.step_to(&sim.state, &solution.grasp)
-            }
-        }
-    }
-
-    /// Saturates and applies the torques, noting whether a joint of robot i was saturated.
+    /// Saturates the torques at the URDF limits, noting whether a joint of robot i was.
     fn actuate(&mut self) {
-        self.world.clear_forces();
+        let model = self.world.model();
         for (i, tau) in self.torques.iter_mut().enumerate() {
-            self.saturated[i] = self.world.actuate(RobotId(i), tau) > 0;
+            self.saturated[i] = model.saturate(tau) > 0;
         }
     }
 
@@ -305,18 +266,18 @@ impl Simulation {
             p_h,
             v_h,
             human_force_norm: if self.human_enabled {
-                w.truth.human_wrench.fixed_rows::<3>(0).norm()
+                w.state().human_wrench.fixed_rows::<3>(0).norm()
             } else {
                 0.0
             },
-            pi_true: w.human.parameters(w.time_s()),
+            pi_true: w.model().human.parameters(w.time_s()),
         };
         (estimate_errors(w, self.host.telemetry(), self.leader), seen)
     }
 }
 
 fn estimate_errors(world: &World, tel: &[Telemetry], leader: usize) -> EstimateErrors {
-    let t = &world.truth;
+    let t = world.state();
     let n = tel.len();
     let mean: Vec6 = t.grasp_wrenches.iter().sum::<Vec6>() / n as f64;
     let chi_v = tel[leader].chi_v;

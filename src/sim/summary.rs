@@ -11,7 +11,7 @@ use super::{EstimateErrors, Phase, Simulation, TickReport};
 const RECORD: usize = Phase::COUNT;
 use crate::math::Vec3;
 use crate::scene::Scene;
-use crate::world::World;
+use crate::world::{Truth, World};
 
 crate::choice! {
     /// How a run ended.
@@ -387,7 +387,7 @@ pub struct SummaryBuilder {
 
 impl SummaryBuilder {
     pub fn new(scene: &Scene, world: &World) -> SummaryBuilder {
-        let n = world.robots.len();
+        let n = world.robots();
         let per_second = (1.0 / scene.physics.dt_s).round() as u64;
         SummaryBuilder {
             dt_s: scene.physics.dt_s,
@@ -487,16 +487,16 @@ impl SummaryBuilder {
         }
     }
 
-    /// The state after a recorded step: the extremes of the summary.
-    pub fn observe_state(&mut self, world: &World) {
+    /// The state after a recorded step and its truth: the extremes of the summary.
+    pub fn observe_state(&mut self, world: &World, truth: &Truth) {
         let x = &mut self.extremes;
-        for (d, a) in &world.truth.separations {
+        for (d, a) in &truth.separations {
             x.separation_m = x.separation_m.max(*d);
             x.rotation_rad = x.rotation_rad.max(*a);
         }
         let moved = (world.object_pose().translation.vector - self.initial_position).norm();
         x.displacement_m = x.displacement_m.max(moved);
-        let res = world.truth.newton_residual;
+        let res = truth.newton_residual;
         x.residual_force_n = x.residual_force_n.max(res.fixed_rows::<3>(0).norm());
         x.residual_moment_nm = x.residual_moment_nm.max(res.fixed_rows::<3>(3).norm());
     }
@@ -537,7 +537,7 @@ impl SummaryBuilder {
         Summary {
             scene: scene.name.clone(),
             seed: scene.seed,
-            robots: sim.world.robots.len(),
+            robots: sim.world.robots(),
             status: end.status,
             error: end.error,
             controller: controller_description(scene),

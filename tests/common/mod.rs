@@ -162,7 +162,7 @@ pub fn drive(
         let report = sim
             .tick_observed(|w, tau| {
                 torques = tau.to_vec();
-                f_h = w.truth.human_wrench.fixed_rows::<3>(0).into_owned();
+                f_h = w.state().human_wrench.fixed_rows::<3>(0).into_owned();
                 each(tick, w, tau, &f_h, false);
             })
             .expect("finite torques");
