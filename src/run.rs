@@ -10,20 +10,19 @@ use std::time::{Duration, Instant};
 
 use crate::record::rrd::Frame;
 use crate::record::rrd::{RecordError, RrdWriter};
-use crate::record::signals::TickExtras;
 use crate::record::sink::{Background, CsvSink, RrdSink, Sink};
 use crate::record::{Outputs, Row};
 use crate::scene::{Scene, SceneError};
 pub use crate::sim::health::{
     DIVERGED_OBJECT_SPEED_MPS, DIVERGED_SEPARATION_M, DIVERGED_SPEED_FACTOR,
 };
+use crate::sim::signals::TickSignals;
 use crate::sim::summary::{Ending, SummaryBuilder};
 pub use crate::sim::summary::{
     PhaseTimes, RealtimeStats, RunStatus, Summary, human_params_rel_error,
     human_params_rel_error_xy,
 };
 use crate::sim::{Simulation, TickReport, health};
-use crate::world::Truth;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -84,38 +83,6 @@ fn simulation(scene: &Scene, opts: &RunOptions) -> Result<Simulation, RunError> 
 fn io_error(p: &Path) -> impl FnOnce(std::io::Error) -> RunError {
     let path = p.display().to_string();
     move |error| RunError::Io { path, error }
-}
-
-/// The signals' per-tick inputs beside the world, sized for the scene, with the leader's
-/// layer named from the first tick on (so that its signals exist from the start).
-fn initial_extras(scene: &Scene, sim: &Simulation) -> TickExtras {
-    let n = sim.world.robots();
-    let mut extras = TickExtras {
-        torque_norms: vec![0.0; n],
-        ..TickExtras::default()
-    };
-    extras.set_estimates(n);
-    if scene.team.low_level == crate::scene::LowLevelLaw::Adaptive {
-        extras.law = vec![Some(Default::default()); n];
-    }
-    if let Some(l) = sim.host.telemetry()[sim.leader].leader.clone().or_else(|| {
-        (scene.team.leader_layer == crate::scene::LeaderLayer::SharedControl).then(Default::default)
-    }) {
-        extras.leader = Some((
-            l,
-            sim.world.model().human.parameters(0.0),
-            Default::default(),
-        ));
-    }
-    if sim.comparison().is_some() {
-        extras.compare = Some(crate::sim::compare::CompareTick {
-            force_error: vec![0.0; n],
-            moment_error: vec![0.0; n],
-            grasp_moment_error: vec![0.0; n],
-            internal_error: 0.0,
-        });
-    }
-    extras
 }
 
 /// The sinks of `outputs`, created with the signal names.
@@ -239,7 +206,6 @@ pub fn run(scene: &Scene, outputs: &Outputs, opts: &RunOptions) -> Result<Summar
 
 /// A run's recording: the signals' inputs and row, and the sinks they go to.
 struct Recorder {
-    extras: TickExtras,
     row: Row,
     names: Vec<String>,
     initial: crate::math::Vec3,
@@ -251,12 +217,12 @@ impl Recorder {
     fn new(
         scene: &Scene,
         sim: &Simulation,
+        signals: &TickSignals,
         outputs: &Outputs,
         extra: Vec<Box<dyn Sink>>,
     ) -> Result<Recorder, RunError> {
         let initial = sim.world.object_pose().translation.vector;
-        let extras = initial_extras(scene, sim);
-        let names = Row::signal_names(&sim.world, &extras, &initial);
+        let names = Row::signal_names(&sim.world, signals, &initial);
         let mut sinks = open_sinks(scene, sim, outputs, &names)?;
         for mut s in extra {
             s.start(&names);
@@ -268,7 +234,6 @@ impl Recorder {
             error,
         })?;
         Ok(Recorder {
-            extras,
             row: Row::new(),
             names,
             initial,
@@ -278,10 +243,14 @@ impl Recorder {
 
     /// This tick's signals to every sink (also the failing tick's, so the recording shows what
     /// went wrong).
-    fn tick(&mut self, sim: &Simulation, report: &TickReport, truth: &Truth) -> Result<(), String> {
-        self.extras.observe(report);
+    fn tick(
+        &mut self,
+        sim: &Simulation,
+        report: &TickReport,
+        signals: &TickSignals,
+    ) -> Result<(), String> {
         self.row
-            .fill(&sim.world, truth, &self.extras, &self.initial);
+            .fill(&sim.world, signals, &report.torque_norms, &self.initial);
         record(&mut self.sinks, sim, report, &self.row, &self.names)
     }
 
@@ -304,10 +273,10 @@ pub fn run_with_sinks(
     extra: Vec<Box<dyn Sink>>,
 ) -> Result<Summary, RunError> {
     let mut sim = simulation(scene, opts)?;
-    let mut recorder = Recorder::new(scene, &sim, outputs, extra)?;
+    // Each tick's signals, computed once for the recording and the summary.
+    let mut signals = TickSignals::for_run(scene, &sim);
+    let mut recorder = Recorder::new(scene, &sim, &signals, outputs, extra)?;
     let mut summary = SummaryBuilder::new(scene, &sim.world);
-    // The truth of each step, computed here because the summary and the recording read it.
-    let mut truth = Truth::default();
     let ticks = scene.ticks();
     let bar = progress_bar(opts.progress, ticks);
     let mut pacer = opts.realtime.then(|| Pacer {
@@ -339,14 +308,13 @@ pub fn run_with_sinks(
                 break;
             }
         };
-        summary.observe(&report);
         let t_record = Instant::now();
-        sim.world.truth_into(&mut truth);
-        if let Err(e) = recorder.tick(&sim, &report, &truth) {
+        signals.update(&sim, report.compare.as_ref());
+        summary.observe(&report, &signals, sim.seen(), &sim.world);
+        if let Err(e) = recorder.tick(&sim, &report, &signals) {
             end.fail(e);
             break;
         }
-        summary.observe_state(&sim.world, &truth);
         summary.add_record_time(t_record.elapsed());
         done += 1;
         if let Some(p) = pacer.as_mut() {
@@ -358,7 +326,7 @@ pub fn run_with_sinks(
         }
         if let Some(e) = report
             .step_error
-            .or_else(|| health::diverged(&sim.world, &truth))
+            .or_else(|| health::diverged(&sim.world, &signals.truth))
         {
             end.fail(e);
             break;

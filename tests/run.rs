@@ -168,6 +168,94 @@ fn newton_euler_on_the_object_closes_while_the_human_pushes() {
     }
 }
 
+/// summary.json and metrics.csv come from the same per-tick signals: the summary's figures,
+/// recomputed from the recorded columns, are the summary's (exact for maxima; 1e-12 relative
+/// where the columns hold per-robot norms the summary stacks, ‖·‖² against the squared norm).
+#[test]
+fn the_summary_reduces_the_recorded_signals() {
+    let (s, m) = common::run_paper("summary_from_columns", &["duration_s=3.0"]);
+    let n = s.robots;
+    let col = |r: usize, what: &str| m.column(&format!("plots/robot_{r}/{what}"));
+    let per_robot = |what: &str| (1..=n).map(|r| col(r, what)).collect::<Vec<_>>();
+    let max_of = |cols: &[Vec<f64>]| cols.iter().flatten().copied().fold(0.0, f64::max);
+    let rows = m.rows.len();
+    let last = rows - 1000;
+    // Worst robot's mean over the last second.
+    let final_worst = |cols: &[Vec<f64>]| {
+        cols.iter()
+            .map(|c| c[last..].iter().sum::<f64>() / 1000.0)
+            .fold(0.0, f64::max)
+    };
+    let stacked =
+        |cols: &[Vec<f64>], k: usize| cols.iter().map(|c| c[k] * c[k]).sum::<f64>().sqrt();
+    let torque = per_robot("torque_norm");
+    let h_int = per_robot("internal_wrench_N");
+    let h_int_final = (last..rows).map(|k| stacked(&h_int, k)).sum::<f64>() / 1000.0;
+    let control_mean = (0..rows).map(|k| stacked(&torque, k)).sum::<f64>() / rows as f64;
+    let checks = [
+        (
+            "max_grasp_separation_m",
+            s.max_grasp_separation_m,
+            max_of(&per_robot("grasp_separation_m")),
+            0.0,
+        ),
+        (
+            "max_grasp_rotation_rad",
+            s.max_grasp_rotation_rad,
+            max_of(&per_robot("grasp_rotation_rad")),
+            0.0,
+        ),
+        (
+            "max_object_displacement_m",
+            s.max_object_displacement_m,
+            max_of(&[m.column("plots/object/displacement_m")]),
+            0.0,
+        ),
+        (
+            "max_newton_residual_force_N",
+            s.max_newton_residual_force_N,
+            max_of(&[m.column("plots/newton/residual_force_N")]),
+            0.0,
+        ),
+        ("control_norm_max", s.control_norm_max, max_of(&torque), 0.0),
+        (
+            "control_norm_mean",
+            s.control_norm_mean,
+            control_mean,
+            1e-12,
+        ),
+        (
+            "human_wrench_est_error_final_N",
+            s.human_wrench_est_error_final_N.unwrap(),
+            final_worst(&per_robot("human_wrench_est_error_N")),
+            1e-12,
+        ),
+        (
+            "internal_wrench_est_error_final_N",
+            s.internal_wrench_est_error_final_N.unwrap(),
+            final_worst(&per_robot("internal_wrench_est_error_N")),
+            1e-12,
+        ),
+        (
+            "internal_wrench_error_final_N",
+            s.internal_wrench_error_final_N.unwrap(),
+            h_int_final,
+            1e-12,
+        ),
+    ];
+    for (key, summary, columns, rel) in checks {
+        println!(
+            "{key}: summary {summary:e}, from metrics.csv {columns:e} (relative tolerance {rel:e})"
+        );
+        assert!(
+            summary > 0.0,
+            "{key} must be loaded for the comparison to mean something"
+        );
+        assert!((summary - columns).abs() <= rel * summary.abs(), "{key}");
+    }
+    common::discard(&common::out_dir("summary_from_columns"));
+}
+
 #[test]
 fn same_scene_and_seed_give_identical_metrics() {
     let scene = common::hold_scene(&[

@@ -7,28 +7,29 @@
 //! sensors  = world.sense(i)                 for every robot i       (sense)
 //! τ_i, m_i = agent_i.step(sensors_i, inbox_i)                       (agents)
 //! bus.exchange(m)            delivered along the graph, later ticks (bus)
-//! seen     = the truth of the state the sensors saw                 (truth; plots only)
+//! seen     = the truth of the state the sensors saw, kept           (truth; plots only)
 //! stop if some τ_i is non-finite
 //! τ_i saturated at the URDF limits                                  (actuate)
 //! world.apply_human()        the scripted spring-damper (3)         (human)
 //! world.step(τ)              one rapier or analytic step            (physics)
 //! ```
 //!
-//! The run loop (`run`, above) records what the tick reports, feeds the summary and checks
-//! the state for divergence ([`health`]); the tests step the same function.
+//! The run loop (`run`, above) computes the tick's [`signals`] (the estimates against what the
+//! sensors saw, the step's truth), records them, feeds the summary and checks the state for
+//! divergence ([`health`]); the tests step the same function.
 
 pub mod compare;
 pub mod health;
 pub mod host;
+pub mod signals;
 pub mod summary;
 
 use std::time::{Duration, Instant};
 
 use nalgebra::DVector;
 
-use crate::control::agent::{Agent, LawTerms, Telemetry};
+use crate::control::agent::Agent;
 use crate::control::bus::Bus;
-use crate::control::trajectory_observer::chi_error;
 use crate::math::{Vec3, Vec6};
 use crate::scene::{Scene, SceneError};
 use crate::setup;
@@ -59,26 +60,6 @@ impl Phase {
 // The last phase closes the count (a phase added at the end must raise it).
 const _: () = assert!(Phase::Compare as usize + 1 == Phase::COUNT);
 
-/// Errors of the agents' estimates against the truth of the step their sensors saw.
-#[derive(Clone, Debug, Default)]
-pub struct EstimateErrors {
-    /// ‖^iĥ_h − h_h‖, ‖ĥ_int,i − h_int,i‖, ‖^iχ̂_v − χ_v‖ per robot.
-    pub human: Vec<f64>,
-    pub internal: Vec<f64>,
-    pub chi: Vec<f64>,
-    /// ‖^ix̂_v − x_v‖ (position and rotation-vector entries), ‖^iẋ̂_v − ẋ_v‖, ‖^iẍ̂_v − ẍ_v‖.
-    pub chi_parts: Vec<[f64; 3]>,
-    /// The adaptive law's terms per robot.
-    pub law: Vec<Option<LawTerms>>,
-    /// ^iĥ_h per robot and the true h_int,i.
-    pub human_est: Vec<Vec6>,
-    pub internal_true: Vec<Vec6>,
-    /// Whether each robot's low level was at its joint speed limits.
-    pub velocity_limited: Vec<bool>,
-    /// The leader's telemetry.
-    pub leader: Telemetry,
-}
-
 /// The truth of the state the agents' sensors saw this tick (before the step).
 #[derive(Clone, Debug)]
 pub struct Seen {
@@ -91,6 +72,10 @@ pub struct Seen {
     pub human_force_norm: f64,
     /// The human's true π_h = [d; k; K p_h,d] at `time_s`.
     pub pi_true: [f64; 9],
+    /// What each grasp and the human applied on the object in the step before that state
+    /// (about Σ_h, world [N; N·m]): what the sensors read.
+    pub grasp_wrenches: Vec<Vec6>,
+    pub human_wrench: Vec6,
 }
 
 /// What one tick did, for the recorders and the summary.
@@ -98,8 +83,6 @@ pub struct Seen {
 pub struct TickReport {
     /// The tick's index (0-based; the world is at tick `index + 1` after it).
     pub index: u64,
-    pub errors: EstimateErrors,
-    pub seen: Seen,
     /// ‖τ_i‖ after saturation, and whether some joint of robot i was saturated.
     pub torque_norms: Vec<f64>,
     pub saturated: Vec<bool>,
@@ -140,6 +123,8 @@ pub struct Simulation {
     pub leader: usize,
     comparison: Option<Comparison>,
     human_enabled: bool,
+    /// The truth of the state the sensors saw this tick, kept for [`Simulation::seen`].
+    seen: Seen,
     /// Room reused each tick, so that the control side of a tick allocates nothing: every
     /// robot's sensors, its torques (saturated in place by the actuation) and whether a joint
     /// of it saturated.
@@ -177,7 +162,17 @@ impl Simulation {
         } = setup::build(scene)?;
         let comparison = compare.then(Comparison::new);
         let n = world.robots();
+        let seen = Seen {
+            time_s: 0.0,
+            p_h: Vec3::zeros(),
+            v_h: Vec3::zeros(),
+            human_force_norm: 0.0,
+            pi_true: [0.0; 9],
+            grasp_wrenches: vec![Vec6::zeros(); n],
+            human_wrench: Vec6::zeros(),
+        };
         Ok(Simulation {
+            seen,
             sensors: (0..n).map(|i| world.sense(RobotId(i))).collect(),
             torques: vec![DVector::zeros(world.model().team.model.ndof()); n],
             saturated: vec![false; n],
@@ -219,7 +214,7 @@ impl Simulation {
         clock.enter(Phase::Bus);
         self.host.exchange();
         clock.enter(Phase::Truth);
-        let (errors, seen) = self.compare_with_truth();
+        self.keep_seen();
         clock.enter(Phase::Actuate);
         if let Some(e) = health::non_finite_torque(&self.world, &self.torques) {
             clock.finish();
@@ -239,8 +234,6 @@ impl Simulation {
         let compare = self.comparison.as_mut().map(|c| c.after_step(&self.world));
         Ok(TickReport {
             index,
-            errors,
-            seen,
             torque_norms: self.torques.iter().map(|t| t.norm()).collect(),
             saturated: self.saturated.clone(),
             compare,
@@ -257,53 +250,28 @@ impl Simulation {
         }
     }
 
-    /// The agents' estimates against the truth of the state their sensors saw.
-    fn compare_with_truth(&self) -> (EstimateErrors, Seen) {
-        let w = &self.world;
-        let (p_h, v_h) = w.human_point();
-        let seen = Seen {
-            time_s: w.time_s(),
-            p_h,
-            v_h,
-            human_force_norm: if self.human_enabled {
-                w.state().human_wrench.fixed_rows::<3>(0).norm()
-            } else {
-                0.0
-            },
-            pi_true: w.model().human.parameters(w.time_s()),
-        };
-        (estimate_errors(w, self.host.telemetry(), self.leader), seen)
+    /// The truth of the state the agents' sensors saw this tick (before its step).
+    pub fn seen(&self) -> &Seen {
+        &self.seen
     }
-}
 
-fn estimate_errors(world: &World, tel: &[Telemetry], leader: usize) -> EstimateErrors {
-    let t = world.state();
-    let n = tel.len();
-    let mean: Vec6 = t.grasp_wrenches.iter().sum::<Vec6>() / n as f64;
-    let chi_v = tel[leader].chi_v;
-    let mut e = EstimateErrors::default();
-    for (i, ti) in tel.iter().enumerate() {
-        let h_int = t.grasp_wrenches[i] - mean;
-        let hh = ti.human_wrench.unwrap_or_default();
-        e.human.push((hh - t.human_wrench).norm());
-        e.internal
-            .push(ti.internal_wrench.map_or(0.0, |w| (w - h_int).norm()));
-        let (full, parts) = match (ti.chi_v, chi_v) {
-            (Some(a), Some(b)) => (
-                chi_error(&a, &b),
-                std::array::from_fn(|d| (a[d] - b[d]).norm()),
-            ),
-            _ => (0.0, [0.0; 3]),
+    /// Keeps the truth of the state the sensors saw, for the signals computed after the step
+    /// (in place: no allocation).
+    fn keep_seen(&mut self) {
+        let w = &self.world;
+        let state = w.state();
+        let s = &mut self.seen;
+        s.time_s = w.time_s();
+        (s.p_h, s.v_h) = w.human_point();
+        s.human_force_norm = if self.human_enabled {
+            state.human_wrench.fixed_rows::<3>(0).norm()
+        } else {
+            0.0
         };
-        e.chi.push(full);
-        e.chi_parts.push(parts);
-        e.law.push(ti.law);
-        e.human_est.push(hh);
-        e.internal_true.push(h_int);
-        e.velocity_limited.push(ti.velocity_limited);
+        s.pi_true = w.model().human.parameters(s.time_s);
+        s.grasp_wrenches.clone_from(&state.grasp_wrenches);
+        s.human_wrench = state.human_wrench;
     }
-    e.leader = tel[leader].clone();
-    e
 }
 
 thread_local! {

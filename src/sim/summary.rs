@@ -5,13 +5,14 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use super::{EstimateErrors, Phase, Simulation, TickReport};
+use super::signals::TickSignals;
+use super::{Phase, Seen, Simulation, TickReport};
 
 /// The recording's slot in `phase_totals`, after the tick's phases.
 const RECORD: usize = Phase::COUNT;
 use crate::math::Vec3;
 use crate::scene::Scene;
-use crate::world::{Truth, World};
+use crate::world::World;
 
 crate::choice! {
     /// How a run ended.
@@ -34,7 +35,7 @@ pub struct PhaseTimes {
     pub agents_us: f64,
     /// Delivering their messages along the graph.
     pub bus_us: f64,
-    /// Comparing their estimates with the truth (plots and summary only).
+    /// Keeping the truth of the state the sensors saw (for the signals).
     pub truth_us: f64,
     /// Saturating and applying the torques.
     pub actuate_us: f64,
@@ -42,7 +43,8 @@ pub struct PhaseTimes {
     pub human_us: f64,
     /// The engine's step (rapier or analytic).
     pub physics_us: f64,
-    /// The signals to metrics.csv and the `.rrd`, and the summary's accumulators.
+    /// The tick's signals (the estimates against the truth, the step's truth), their rows to
+    /// metrics.csv and the `.rrd`, and the summary's accumulators.
     pub record_us: f64,
     /// The analytic reference of `comanip compare` (0 otherwise).
     pub compare_us: f64,
@@ -288,19 +290,19 @@ struct EstimateStats {
 }
 
 impl EstimateStats {
-    fn add(&mut self, tick: u64, e: &EstimateErrors, in_last_second: bool, band: f64) {
-        if e.human.iter().any(|&x| x > band) {
+    fn add(&mut self, tick: u64, e: &TickSignals, in_last_second: bool, band: f64) {
+        if e.human_est_error.iter().any(|&x| x > band) {
             self.last_violation = Some(tick);
         }
         if in_last_second {
             if self.last_second_sums.is_empty() {
-                self.last_second_sums = vec![[0.0; 4]; e.human.len()];
+                self.last_second_sums = vec![[0.0; 4]; e.human_est_error.len()];
             }
             for (i, s) in self.last_second_sums.iter_mut().enumerate() {
-                s[0] += e.human[i];
-                s[1] += e.internal[i];
-                s[2] += e.chi[i];
-                s[3] += e.chi_parts[i][0];
+                s[0] += e.human_est_error[i];
+                s[1] += e.internal_est_error[i];
+                s[2] += e.chi_est_error[i];
+                s[3] += e.chi_est_parts[i][0];
             }
             self.last_second_ticks += 1;
         }
@@ -355,9 +357,8 @@ pub struct Ending {
     pub realtime: Option<RealtimeStats>,
 }
 
-/// Builds `summary.json` from the [`TickReport`]s of a run (the estimates, tracking and
-/// motion figures, [`SummaryBuilder::observe`]) and the states after each step (the extremes,
-/// [`SummaryBuilder::observe_state`]).
+/// Builds `summary.json` from a run's ticks ([`SummaryBuilder::observe`]): their
+/// [`TickSignals`], the same values the recording writes, reduced over the run.
 pub struct SummaryBuilder {
     dt_s: f64,
     band_n: f64,
@@ -414,19 +415,19 @@ impl SummaryBuilder {
         }
     }
 
-    /// The estimates, tracking and effort of one tick.
-    pub fn observe(&mut self, r: &TickReport) {
+    /// One tick: its signals (estimates, tracking, the step's truth), what the sensors saw,
+    /// the effort, and the world after the step.
+    pub fn observe(&mut self, r: &TickReport, e: &TickSignals, seen: &Seen, world: &World) {
         let tick = r.index;
         let last_second = tick >= self.last_second_from;
-        let e = &r.errors;
         self.estimates.add(tick, e, last_second, self.band_n);
         if tick >= self.after_first_second {
-            for (samples, x) in self.human_err_samples.iter_mut().zip(&e.human) {
+            for (samples, x) in self.human_err_samples.iter_mut().zip(&e.human_est_error) {
                 samples.0.push(*x);
             }
         }
         if tick >= self.settle_tick && self.human_enabled {
-            let worst = e.human.iter().copied().fold(0.0, f64::max);
+            let worst = e.human_est_error.iter().copied().fold(0.0, f64::max);
             self.human_err_max = Some(self.human_err_max.map_or(worst, |m| m.max(worst)));
         }
         for (count, limited) in self
@@ -436,45 +437,33 @@ impl SummaryBuilder {
         {
             *count += u64::from(*limited);
         }
-        let lt = &e.leader;
-        if let (Some(l), Some(_)) = (&lt.leader, lt.chi_v) {
+        if let Some(l) = e.leader.as_ref().filter(|_| e.leader_fresh) {
             if last_second {
                 self.params
-                    .add(human_params_rel_error(&l.pi_hat, &r.seen.pi_true));
+                    .add(human_params_rel_error(&l.layer.pi_hat, &seen.pi_true));
                 self.params_xy
-                    .add(human_params_rel_error_xy(&l.pi_hat, &r.seen.pi_true));
+                    .add(human_params_rel_error_xy(&l.layer.pi_hat, &seen.pi_true));
             }
-            let u = l.u_v.norm();
+            let u = l.layer.u_v.norm();
             self.motion.u.add(u);
             self.motion.u_max = self.motion.u_max.max(u);
         }
-        let (p_h, v_h) = (r.seen.p_h, r.seen.v_h);
+        let (p_h, v_h) = (seen.p_h, seen.v_h);
         if self.human_enabled {
-            let values = [
-                r.seen.human_force_norm,
-                (p_h - self.p_hd).norm(),
-                v_h.norm(),
-            ];
+            let values = [seen.human_force_norm, (p_h - self.p_hd).norm(), v_h.norm()];
             for (mean, v) in self.motion.human.iter_mut().zip(values) {
                 mean.add(v);
             }
         }
-        if let Some(chi) = lt.chi_v {
-            self.motion.a.add(chi[2].fixed_rows::<3>(0).norm());
-            let e_p = (chi[0].fixed_rows::<3>(0) - p_h).norm();
-            let e_v = (chi[1].fixed_rows::<3>(0) - v_h).norm();
-            let h_int = e
-                .internal_true
-                .iter()
-                .map(|h| h.norm_squared())
-                .sum::<f64>()
-                .sqrt();
-            self.track.add(e_p, e_v, h_int, last_second);
+        if let Some(t) = e.tracking {
+            self.motion.a.add(t.acceleration_mps2);
+            self.track
+                .add(t.pos_m, t.vel_mps, e.internal_stacked, last_second);
             if tick >= self.after_first_second {
-                self.h_int_samples.0.push(h_int);
+                self.h_int_samples.0.push(e.internal_stacked);
             }
             if last_second {
-                self.z_error.add((chi[0][2] - p_h[2]).abs());
+                self.z_error.add(t.z_m);
             }
         }
         for (i, (norm, saturated)) in r.torque_norms.iter().zip(&r.saturated).enumerate() {
@@ -485,18 +474,14 @@ impl SummaryBuilder {
         for (total, d) in self.phase_totals.iter_mut().zip(&r.phases) {
             *total += *d;
         }
-    }
-
-    /// The state after a recorded step and its truth: the extremes of the summary.
-    pub fn observe_state(&mut self, world: &World, truth: &Truth) {
         let x = &mut self.extremes;
-        for (d, a) in &truth.separations {
+        for (d, a) in &e.truth.separations {
             x.separation_m = x.separation_m.max(*d);
             x.rotation_rad = x.rotation_rad.max(*a);
         }
         let moved = (world.object_pose().translation.vector - self.initial_position).norm();
         x.displacement_m = x.displacement_m.max(moved);
-        let res = truth.newton_residual;
+        let res = e.truth.newton_residual;
         x.residual_force_n = x.residual_force_n.max(res.fixed_rows::<3>(0).norm());
         x.residual_moment_nm = x.residual_moment_nm.max(res.fixed_rows::<3>(3).norm());
     }
