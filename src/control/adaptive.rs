@@ -139,6 +139,11 @@ fn pose_difference_to(a: &Vec6, p_i: &Vec3, q_i: &Quat) -> Vec6 {
     stack(&(a.fixed_rows::<3>(0) - p_i), &orientation_error(&q_a, q_i))
 }
 
+/// The floors of a body's natural scales in [`adaptation_gains`]: a massless or point-like
+/// link in the robot's estimate still gets a finite, physical rate [kg, m].
+pub const MIN_SCALE_MASS_KG: f64 = 1e-3;
+pub const MIN_SCALE_LENGTH_M: f64 = 0.05;
+
 /// The diagonal of K_π⁻¹ for (47): `k` times the square of each parameter's natural scale
 /// in the robot's own estimate (body b of mass m and length ℓ = max(|c|, radius of gyration,
 /// 5 cm): m for the mass, m ℓ for the first moments, m ℓ² for the inertias; 1 N·m·s for the
@@ -150,9 +155,9 @@ pub fn adaptation_gains(estimate: &crate::model::Model, k: f64) -> DVector<f64> 
     let n = estimate.ndof();
     let mut gain = DVector::from_element(PARAMS_PER_BODY * n + n, k);
     for (b, body) in estimate.bodies.iter().enumerate() {
-        let m = body.mass.max(1e-3);
+        let m = body.mass.max(MIN_SCALE_MASS_KG);
         let gyration = (body.inertia.trace() / m).sqrt();
-        let l = body.com.norm().max(gyration).max(0.05);
+        let l = body.com.norm().max(gyration).max(MIN_SCALE_LENGTH_M);
         let scales = [
             m,
             m * l,

@@ -73,10 +73,21 @@ pub fn spectral_abscissa(m: &DMatrix<f64>) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
+/// The sign iteration's cap and its convergence test (relative change of Z per step; the
+/// iteration converges quadratically).
+const SIGN_MAX_ITERATIONS: usize = 100;
+const SIGN_TOLERANCE: f64 = 1e-13;
+/// Relative singular-value cut of the stable-subspace least squares.
+const SUBSPACE_RCOND: f64 = 1e-13;
+/// Newton–Kleinman refinement: at most this many Lyapunov solves, stopped once the relative
+/// residual is below the tolerance (rounding level) or stops decreasing.
+const REFINEMENT_STEPS: usize = 6;
+const REFINEMENT_TOLERANCE: f64 = 1e-14;
+
 /// The matrix sign function of the Hamiltonian `z` by the scaled Newton iteration
 /// Z ← (Z/c + c Z⁻¹)/2 (c = |det Z|^(1/2n) balances the eigenvalue magnitudes).
 fn matrix_sign(mut z: DMatrix<f64>, n: usize) -> Result<DMatrix<f64>, CareError> {
-    for _ in 0..100 {
+    for _ in 0..SIGN_MAX_ITERATIONS {
         let lu = z.clone().lu();
         let det = lu.determinant();
         let Some(z_inv) = lu.try_inverse() else {
@@ -93,7 +104,7 @@ fn matrix_sign(mut z: DMatrix<f64>, n: usize) -> Result<DMatrix<f64>, CareError>
         if !z.iter().all(|v| v.is_finite()) {
             return Err(CareError::NoStabilisingSolution);
         }
-        if change < 1e-13 {
+        if change < SIGN_TOLERANCE {
             return Ok(z);
         }
     }
@@ -116,7 +127,7 @@ fn stable_subspace(w: &DMatrix<f64>, n: usize) -> Result<DMatrix<f64>, CareError
         .copy_from(&(-w.view((n, 0), (n, n))));
     let svd = lhs.svd(true, true);
     let x = svd
-        .solve(&rhs, 1e-13)
+        .solve(&rhs, SUBSPACE_RCOND)
         .map_err(|_| CareError::NoStabilisingSolution)?;
     Ok((&x + x.transpose()) * 0.5)
 }
@@ -156,8 +167,8 @@ pub fn solve_care(
     // Newton–Kleinman refinement: each step solves a Lyapunov equation on the closed loop.
     let scale = |x: &DMatrix<f64>| 1f64.max(q.norm()).max(x.norm());
     let mut res = care_residual(a, b, q, &r_inv, &x).norm() / scale(&x);
-    for _ in 0..6 {
-        if res < 1e-14 {
+    for _ in 0..REFINEMENT_STEPS {
+        if res < REFINEMENT_TOLERANCE {
             break;
         }
         let k = &r_inv * b.transpose() * &x;

@@ -28,6 +28,14 @@ impl Default for HoldGains {
     }
 }
 
+impl HoldGains {
+    /// Its keys' ranges (`scene::validate` names a refusal `gains.hold.<field>`; their lengths
+    /// need the URDF and are checked in `setup`).
+    pub fn check(&self) -> crate::checks::Checked {
+        crate::check_fields!(self; non_negative_entries: [kp, kd])
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct HoldLaw {
     /// Joint PD gains, n.

@@ -37,13 +37,28 @@ pub fn regressor(p: &Vec3, v: &Vec3) -> Regressor {
     y
 }
 
+/// Below this stiffness [N/m] an axis has no recoverable p_h,d (K p_h,d / k would only amplify
+/// the estimate's noise); `split` reports 0 there.
+pub const MIN_STIFFNESS_FOR_TARGET_N_PER_M: f64 = 1e-6;
+
+/// The anti-wind-up clips P's eigenvalues once its largest diagonal entry exceeds this
+/// multiple of P₀ (the eigendecomposition then runs once every ~350 unexcited ticks rather
+/// than every tick).
+pub const COVARIANCE_CLIP_MARGIN: f64 = 2.0;
+
 /// Stiffness k_h, damping d_h and desired position p_h,d of a parameter vector.
 pub fn split(pi: &Pi) -> (Vec3, Vec3, Vec3) {
     let d = Vec3::new(pi[0], pi[1], pi[2]);
     let k = Vec3::new(pi[3], pi[4], pi[5]);
     let kp = Vec3::new(pi[6], pi[7], pi[8]);
     // p_h,d = K_h⁻¹ (K_h p_h,d), guarded where the stiffness is (near) zero.
-    let pd = Vec3::from_fn(|i, _| if k[i].abs() > 1e-6 { kp[i] / k[i] } else { 0.0 });
+    let pd = Vec3::from_fn(|i, _| {
+        if k[i].abs() > MIN_STIFFNESS_FOR_TARGET_N_PER_M {
+            kp[i] / k[i]
+        } else {
+            0.0
+        }
+    });
     (k, d, pd)
 }
 
@@ -117,9 +132,8 @@ impl HumanRls {
             let p = (self.p - l * (y * self.p)) / self.lambda;
             self.p = (p + p.transpose()) * 0.5;
             // Anti-wind-up: clip P's eigenvalues at P₀ (only the unexcited directions grow; a
-            // uniform rescaling would also freeze the excited ones). Checked against 2 P₀ so
-            // the decomposition runs once every ~350 unexcited ticks, not every tick.
-            if self.p.diagonal().max() > 2.0 * self.p_max {
+            // uniform rescaling would also freeze the excited ones).
+            if self.p.diagonal().max() > COVARIANCE_CLIP_MARGIN * self.p_max {
                 let eig = self.p.symmetric_eigen();
                 let clipped = eig.eigenvalues.map(|l| l.min(self.p_max));
                 self.p = eig.eigenvectors

@@ -40,6 +40,22 @@ impl Default for TrajectorySpec {
     }
 }
 
+impl TrajectorySpec {
+    /// Its keys' ranges (`scene::validate` names a refusal `trajectory.<field>`).
+    pub fn check(&self) -> crate::checks::Checked {
+        if self.kind == TrajectoryKind::Circle {
+            crate::check_fields!(self; positive: [radius_m, period_s])?;
+        }
+        if !self.ramp_s.is_finite() || self.ramp_s < 0.0 {
+            return Err(crate::checks::Refusal::new(
+                "ramp_s",
+                format!("expected a finite time ≥ 0, found {}", self.ramp_s),
+            ));
+        }
+        crate::check_fields!(self; finite_entries: [centre_m])
+    }
+}
+
 #[derive(Clone, Debug)]
 pub enum Reference {
     /// Stay at a pose.

@@ -149,7 +149,30 @@ impl SharedControlGains {
             w_hd,
             admittance_filter_s,
             human_input_ramp_s,
-        ])
+        ])?;
+        if !(self.lambda > 0.0 && self.lambda <= 1.0) {
+            return Err(crate::checks::Refusal::new(
+                "lambda",
+                format!(
+                    "expected a forgetting factor in (0, 1], found {}",
+                    self.lambda
+                ),
+            ));
+        }
+        // The Section 5 shorthands (already written into m_v and q_rd) under their own key.
+        for (field, v) in [
+            ("q_rp", self.q_rp),
+            ("q_ro", self.q_ro),
+            ("m_vp", self.m_vp),
+            ("m_vo", self.m_vo),
+        ] {
+            if let Some(v) = v {
+                crate::checks::positive(field, &v)?;
+            }
+        }
+        crate::check_fields!(self;
+        non_negative_entries: [d_v, q_rd];
+        positive_entries: [m_v])
     }
 }
 

@@ -97,10 +97,23 @@ impl Default for FollowerObserverGains {
     }
 }
 
+/// Upper bound on `gains.observer_bandwidth` [rad/s] (its Riccati weights grow as ω⁶).
+pub const MAX_OBSERVER_BANDWIDTH: f64 = 1e3;
+
 impl FollowerObserverGains {
     /// Its keys' ranges (`scene::validate` names a refusal `gains.<field>`).
     pub fn check(&self) -> crate::checks::Checked {
-        crate::check_fields!(self; positive: [mu1, mu2]; non_negative: [])
+        crate::check_fields!(self; positive: [mu1, mu2, observer_bandwidth])?;
+        if self.observer_bandwidth > MAX_OBSERVER_BANDWIDTH {
+            return Err(crate::checks::Refusal::new(
+                "observer_bandwidth",
+                format!(
+                    "expected at most {MAX_OBSERVER_BANDWIDTH} rad/s, found {}",
+                    self.observer_bandwidth
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -79,7 +79,17 @@ impl Default for WrenchObserverGains {
 impl WrenchObserverGains {
     /// Its keys' ranges (`scene::validate` names a refusal `gains.<field>`).
     pub fn check(&self) -> crate::checks::Checked {
-        crate::check_fields!(self; positive: [k_theta, gamma]; non_negative: [])
+        crate::check_fields!(self; positive: [k_theta, gamma])?;
+        if !(1..=2).contains(&self.consensus_order) {
+            return Err(crate::checks::Refusal::new(
+                "consensus_order",
+                format!(
+                    "expected 1 ((35) as written) or 2 (a second consensus stage), found {}",
+                    self.consensus_order
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -41,6 +41,19 @@ impl Default for Human {
     }
 }
 
+impl Human {
+    /// Its keys' ranges (`scene::validate` names a refusal `human.<field>`; that the grasp
+    /// point lies inside the object is checked there, with the object).
+    pub fn check(&self) -> crate::checks::Checked {
+        for (table, s) in [("stiffness", &self.stiffness), ("damping", &self.damping)] {
+            s.check().map_err(|r| r.within(table))?;
+        }
+        crate::check_fields!(self;
+        non_negative: [initial_estimate_error];
+        finite_entries: [desired_position_m, grasp_point_m])
+    }
+}
+
 /// Keyframes `[[t_s, value], …]` per axis; linear between keyframes, constant outside.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -51,6 +64,16 @@ pub struct AxisSchedules {
 }
 
 impl AxisSchedules {
+    /// Each axis's schedule usable.
+    pub fn check(&self) -> crate::checks::Checked {
+        for (axis, s) in [("x", &self.x), ("y", &self.y), ("z", &self.z)] {
+            if let Some(p) = s.problem() {
+                return Err(crate::checks::Refusal::new(axis, p));
+            }
+        }
+        Ok(())
+    }
+
     pub fn constant(v: [f64; 3]) -> Self {
         AxisSchedules {
             x: Schedule::constant(v[0]),

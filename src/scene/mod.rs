@@ -7,6 +7,9 @@
 
 mod validate;
 
+use crate::checks::{self, Checked, Refusal};
+use validate::{MAX_DELAY_TICKS, MAX_DT_S, MAX_PGS_ITERATIONS, MAX_SUBSTEPS, MAX_TEAM, MIN_DT_S};
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -231,6 +234,53 @@ impl Default for Team {
     }
 }
 
+impl Team {
+    /// Its keys' ranges (`scene::validate` names a refusal `team.<field>`; what needs the
+    /// URDF — the tool frame, the IK seed's length, reachability — is checked in `setup`).
+    pub fn check(&self) -> Checked {
+        if self.n > MAX_TEAM {
+            return Err(Refusal::new(
+                "n",
+                format!("expected at most {MAX_TEAM} robots, found {}", self.n),
+            ));
+        }
+        if self.n < 2 {
+            return Err(Refusal::new(
+                "n",
+                format!("expected at least 2 robots, found {}", self.n),
+            ));
+        }
+        if self.leader < 1 || self.leader > self.n {
+            return Err(Refusal::new(
+                "leader",
+                format!(
+                    "expected a robot between 1 and {} (1-based), found {}",
+                    self.n, self.leader
+                ),
+            ));
+        }
+        self.formation.check().map_err(|r| r.within("formation"))?;
+        if !self.grasps_m.is_empty() && self.grasps_m.len() != self.n {
+            return Err(Refusal::new(
+                "grasps_m",
+                format!(
+                    "expected {} grasp points (team.n), found {}",
+                    self.n,
+                    self.grasps_m.len()
+                ),
+            ));
+        }
+        checks::in_half_open(
+            "object_model_error",
+            self.object_model_error,
+            0.0,
+            0.5,
+            "a relative error",
+        )?;
+        crate::check_fields!(self; finite_entries: [ik_seed])
+    }
+}
+
 /// Where the robots stand: facing the object, `standoff_m` behind their grasp point.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -250,6 +300,20 @@ impl Default for Formation {
             standoff_m: 1.2,
             phase_deg: 0.0,
         }
+    }
+}
+
+impl Formation {
+    /// Its keys' ranges.
+    pub fn check(&self) -> Checked {
+        crate::check_fields!(self; positive: [standoff_m])?;
+        if !self.phase_deg.is_finite() {
+            return Err(Refusal::new(
+                "phase_deg",
+                format!("expected a finite angle, found {}", self.phase_deg),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -280,6 +344,15 @@ impl Default for Object {
     }
 }
 
+impl Object {
+    /// Its keys' ranges (`scene::validate` names a refusal `object.<field>`).
+    pub fn check(&self) -> Checked {
+        crate::check_fields!(self;
+        positive: [mass_kg, radius_m, height_m];
+        finite_entries: [position_m, rpy_rad])
+    }
+}
+
 /// The communication graph and the channel.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -302,6 +375,29 @@ impl Default for GraphSpec {
             delay_ticks: 0,
             loss_probability: 0.0,
         }
+    }
+}
+
+impl GraphSpec {
+    /// The channel's ranges (`scene::validate` names a refusal `graph.<field>`; the graph
+    /// itself, and the followers' observer on it, are checked where it is built: `setup`).
+    pub fn check(&self) -> Checked {
+        if self.delay_ticks > MAX_DELAY_TICKS {
+            return Err(Refusal::new(
+                "delay_ticks",
+                format!(
+                    "expected at most {MAX_DELAY_TICKS} ticks, found {}",
+                    self.delay_ticks
+                ),
+            ));
+        }
+        checks::in_half_open(
+            "loss_probability",
+            self.loss_probability,
+            0.0,
+            1.0,
+            "a probability",
+        )
     }
 }
 
@@ -349,6 +445,25 @@ impl Default for Gains {
     }
 }
 
+impl Gains {
+    /// Every block's ranges, then this table's own keys (`scene::validate` names a refusal
+    /// `gains.<field>`).
+    pub fn check(&self) -> Checked {
+        self.wrench.check()?;
+        self.follower.check()?;
+        self.leader.check()?;
+        self.adaptive.check()?;
+        self.hold.check().map_err(|r| r.within("hold"))?;
+        checks::in_half_open(
+            "robot_model_error",
+            self.robot_model_error,
+            0.0,
+            0.5,
+            "a relative error",
+        )
+    }
+}
+
 /// Physics settings (docs/architecture.md, "The physics with rapier").
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -393,6 +508,38 @@ impl Default for Physics {
     }
 }
 
+impl Physics {
+    /// Its keys' ranges (`scene::validate` names a refusal `physics.<field>`).
+    pub fn check(&self) -> Checked {
+        crate::check_fields!(self; positive: [dt_s])?;
+        if !(MIN_DT_S..=MAX_DT_S).contains(&self.dt_s) {
+            return Err(Refusal::new(
+                "dt_s",
+                format!(
+                    "expected a step in [{MIN_DT_S}, {MAX_DT_S}] s, found {:?}",
+                    self.dt_s
+                ),
+            ));
+        }
+        if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
+            return Err(Refusal::new(
+                "substeps",
+                format!("expected 1 to {MAX_SUBSTEPS}, found {}", self.substeps),
+            ));
+        }
+        if !(1..=MAX_PGS_ITERATIONS).contains(&self.pgs_iterations) {
+            return Err(Refusal::new(
+                "pgs_iterations",
+                format!(
+                    "expected 1 to {MAX_PGS_ITERATIONS}, found {}",
+                    self.pgs_iterations
+                ),
+            ));
+        }
+        crate::check_fields!(self; non_negative: [joint_friction])
+    }
+}
+
 /// What a run writes.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -419,6 +566,14 @@ impl Default for RecordSpec {
             metrics: true,
             estimate_band_N: 3.0,
         }
+    }
+}
+
+impl RecordSpec {
+    /// Its keys' ranges (`scene::validate` names a refusal `record.<field>`; the 3D rate
+    /// against the step is checked there).
+    pub fn check(&self) -> Checked {
+        crate::check_fields!(self; positive: [estimate_band_N])
     }
 }
 
