@@ -451,32 +451,44 @@ fn the_rls_forgetting_of_table_2_limits_the_final_human_parameter_error() {
 }
 
 /// Issue 10, item 7: what the study keeps beside the paper's letter, each shown failing at the
-/// letter (the run stops as diverged; measured times in brackets) while the committed scene
-/// meets the issue's figures (`the_papers_study_closes_on_both_engines`):
-/// the admittance's low-pass (0: diverges at 0.57 s), the bound on ‖p̈_v‖ (none: 2.32 s),
-/// the synchronised relay (the paper's (39): 4.13 s), the weight of Δ̂u_f in ρ (the letter's 1:
-/// 0.84 s) and the low-pass on the measured term c (0.02 s: 0.62 s).
+/// letter (the run stops as diverged) while the committed scene
+/// meets the issue's figures (`the_papers_study_closes_on_both_engines`): the admittance's
+/// low-pass, the bound on ‖p̈_v‖, the synchronised relay, the weight of Δ̂u_f in ρ and the
+/// low-pass on the measured term c. When each run fails is published in docs/study.md.
 #[test]
 fn the_letter_fails_where_the_study_departs_from_it() {
-    for (name, overrides) in [
+    let mut md = String::from(
+        "| the study's choice | the paper's letter | the letter's run |\n|---|---|---|\n",
+    );
+    for (name, choice, letter, overrides) in [
         (
             "no_admittance_filter",
+            "the admittance's low-pass (`gains.admittance_filter_s`)",
+            "none, `= 0`",
             vec!["gains.admittance_filter_s=0", "duration_s=1.5"],
         ),
         (
             "no_accel_limit",
+            "the bound on ‖p̈_v‖ (`gains.virtual_accel_limit_mps2`)",
+            "none, `= 0`",
             vec!["gains.virtual_accel_limit_mps2=0", "duration_s=3"],
         ),
         (
             "observer_39",
+            "the synchronised relay (`gains.follower_observer = \"relay\"`)",
+            "the observer (39), `\"finite_time\"`",
             vec!["gains.follower_observer=\"finite_time\"", "duration_s=10"],
         ),
         (
             "du_f_unit_weight",
+            "Δ̂u_f's weight in ρ (`gains.k_f_velocity`)",
+            "`= 1`",
             vec!["gains.k_f_velocity=1", "duration_s=6"],
         ),
         (
             "term_c_20ms",
+            "the low-pass on the measured term c (`gains.external_share_filter_s`)",
+            "a fast one, `= 0.02`",
             vec!["gains.external_share_filter_s=0.02", "duration_s=1.5"],
         ),
     ] {
@@ -486,7 +498,18 @@ fn the_letter_fails_where_the_study_departs_from_it() {
             s.status, s.sim_time_s, s.error
         );
         assert_eq!(s.status, "failed", "{name}");
+        md.push_str(&format!(
+            "| {choice} | {letter} | {} at {} s |\n",
+            s.status,
+            common::figures::sig3(Some(s.sim_time_s))
+        ));
     }
+    common::figures::publish(
+        "docs/study.md",
+        "study-letter",
+        "--test adaptive the_letter_fails_where_the_study_departs_from_it",
+        &md,
+    );
 }
 
 /// Issue 10, item 5: t_c is in [0.15, 0.30] s and items 1–3 hold for every seed 1–8 of the
@@ -558,5 +581,63 @@ fn items_1_to_3_hold_for_every_seed() {
         "columns: {}",
         limits.map(|(k, l)| format!("{k} ≤ {l}")).join(", ")
     );
+    publish_study(&summaries);
     assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// The study's figures over seeds 1–8 into docs/study.md and the README (their one source).
+fn publish_study(summaries: &[serde_json::Value]) {
+    use common::figures::{publish, sig3};
+    let f = |s: &serde_json::Value, key: &str, scale: f64| sig3(s[key].as_f64().map(|v| v * scale));
+    let mut md = String::from(
+        "| seed | t_c [s] | ‖h_int‖ last s / median [N] | ‖p_v − p_o‖ last s / RMS [mm] | \
+         ‖ṗ_v − ṗ_o‖ [mm/s] | sag [mm] | ĥ_h error last s / p90 / max [N] | π̂_h x, y error |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    for (k, s) in summaries.iter().enumerate() {
+        md.push_str(&format!(
+            "| {} | {} | {} / {} | {} / {} | {} | {} | {} / {} / {} | {} |\n",
+            k + 1,
+            f(s, "t_confidence_s", 1.0),
+            f(s, "internal_wrench_error_final_N", 1.0),
+            f(s, "internal_wrench_error_p50_N", 1.0),
+            f(s, "tracking_error_pos_final_m", 1e3),
+            f(s, "tracking_error_pos_rms_m", 1e3),
+            f(s, "tracking_error_vel_final_mps", 1e3),
+            f(s, "tracking_error_z_final_m", 1e3),
+            f(s, "human_wrench_est_error_final_N", 1.0),
+            f(s, "human_wrench_est_error_p90_N", 1.0),
+            f(s, "human_wrench_est_error_max_N", 1.0),
+            f(s, "human_params_rel_error_xy_final", 1.0),
+        ));
+    }
+    md.push_str(
+        "| limit | 0.15–0.30 | 2 / 5 | 5 / 15 | 20 | 2 | 1.5 / 3 / 100 | (0.1: not met) |\n",
+    );
+    let test = "--test adaptive items_1_to_3_hold_for_every_seed";
+    publish("docs/study.md", "study-seeds", test, &md);
+    // The README's line: the range over the seeds of the headline figures.
+    let range = |key: &str, scale: f64| {
+        let v: Vec<f64> = summaries
+            .iter()
+            .filter_map(|s| s[key].as_f64())
+            .map(|v| v * scale)
+            .collect();
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        format!("{}–{}", sig3(Some(lo)), sig3(Some(hi)))
+    };
+    let readme = format!(
+        "| `scenes/paper.toml`, seeds 1–8, 20 s, rapier | measured | the test's limit |\n\
+         |---|---|---|\n\
+         | ‖h_int − h_int^d‖, last second (Theorem 1: → 0) | {} N | 2 N |\n\
+         | ‖p_v − p_o‖ of Σ_h, last second (→ 0) | {} mm | 5 mm |\n\
+         | worst ‖^iĥ_h − h_h‖, last second | {} N | 1.5 N |\n\
+         | t_c, the leader's confidence time | {} s | 0.15–0.30 s |\n",
+        range("internal_wrench_error_final_N", 1.0),
+        range("tracking_error_pos_final_m", 1e3),
+        range("human_wrench_est_error_final_N", 1.0),
+        range("t_confidence_s", 1.0),
+    );
+    publish("README.md", "readme-study", test, &readme);
 }

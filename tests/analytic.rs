@@ -391,19 +391,43 @@ fn the_papers_study_rapier_wrenches_match_udwadia_kalaba() {
     assert!(c.compare_moment_rms_rel <= 0.01);
     assert!(c.compare_grasp_moment_rms_rel <= 0.01 && c.compare_grasp_moment_max_rel <= 0.05);
     assert_eq!(c.compare_singular_ticks, 0);
+    use common::figures::sig3;
+    let md = format!(
+        "| `comanip compare scenes/paper.toml`, 20 s, relative to the RMS wrench | RMS | max | limit (RMS / max) |\n\
+         |---|---|---|---|\n\
+         | grasp force | {} | {} | 0.01 / 0.05 |\n\
+         | grasp moment about Σ_h | {} | {} | 0.01 / – |\n\
+         | grasp moment about the grasp | {} | {} | 0.01 / 0.05 |\n\
+         | internal wrench [N] | {} | – | – |\n",
+        sig3(Some(c.compare_force_rms_rel)),
+        sig3(Some(c.compare_force_max_rel)),
+        sig3(Some(c.compare_moment_rms_rel)),
+        sig3(Some(c.compare_moment_max_rel)),
+        sig3(Some(c.compare_grasp_moment_rms_rel)),
+        sig3(Some(c.compare_grasp_moment_max_rel)),
+        sig3(Some(c.compare_internal_rms_N)),
+    );
+    common::figures::publish(
+        "docs/study.md",
+        "study-compare",
+        "--test analytic the_papers_study_rapier_wrenches_match_udwadia_kalaba",
+        &md,
+    );
 }
 
-/// What item 6 needed, each undone alone on the 20 s study (measured: moment at Σ_h RMS
-/// 8.2e-2 and 1.3e-2, against 3.2e-3 as committed):
+/// What the compare needs, each undone alone on the 20 s study (the figures are published
+/// in docs/study.md):
 /// - rapier's own semi-implicit Coriolis step (`physics.coriolis = "implicit"`): the robots'
-///   free accelerations use M + dt ∂c/∂q̇, so every grasp force is off by ~3e-3 of itself
-///   wherever the arms move (force RMS 3.2e-3 against 1.4e-4);
+///   free accelerations use M + dt ∂c/∂q̇, so every grasp force is off the continuous one
+///   wherever the arms move;
 /// - the human input as a step at `gains.observer_settle_s` (`gains.human_input_ramp_s = 0`):
-///   the team's torques step by ~2.9 kN·m in one tick and PGS, warm-started from the tick
-///   before, misses the grasp forces by up to 1.7 N for a few ticks (force max 5.0e-2 against
-///   3.5e-3).
+///   the team's torques step in one tick and PGS, warm-started from the tick before, misses
+///   the grasp forces for a few ticks.
 #[test]
 fn the_compare_needs_the_explicit_step_and_the_fade_in() {
+    let mut md = String::from(
+        "| undone alone | force RMS | force max | moment about Σ_h RMS |\n|---|---|---|---|\n",
+    );
     for (name, key) in [
         ("implicit_coriolis", "physics.coriolis=\"implicit\""),
         ("input_step", "gains.human_input_ramp_s=0"),
@@ -414,5 +438,18 @@ fn the_compare_needs_the_explicit_step_and_the_fade_in() {
             c.compare_force_rms_rel, c.compare_force_max_rel, c.compare_moment_rms_rel
         );
         assert!(c.compare_moment_rms_rel > 0.01, "{name}");
+        use common::figures::sig3;
+        md.push_str(&format!(
+            "| `{key}` | {} | {} | {} |\n",
+            sig3(Some(c.compare_force_rms_rel)),
+            sig3(Some(c.compare_force_max_rel)),
+            sig3(Some(c.compare_moment_rms_rel)),
+        ));
     }
+    common::figures::publish(
+        "docs/study.md",
+        "study-compare-undone",
+        "--test analytic the_compare_needs_the_explicit_step_and_the_fade_in",
+        &md,
+    );
 }

@@ -440,3 +440,35 @@ fn outputs_reference_is_generated_from_the_summary_and_names() {
     );
     check("docs/outputs.md", &md);
 }
+
+/// The generated figure blocks' comparison: one unit in the last printed digit passes,
+/// anything else fails; `sig3` prints three significant digits.
+#[test]
+fn figure_blocks_tolerate_a_last_digit_and_nothing_else() {
+    use common::figures::{same_figures, sig3};
+    let ok = [
+        ("h_int 1.23 N, t_c 0.249 s", "h_int 1.24 N, t_c 0.248 s"),
+        ("separation 1.93e-15 m.", "separation 1.94e-15 m."),
+        ("| line | 12 | 4.2 |", "| line | 12 | 4.2 |"),
+        ("robot_1: 850", "robot_1: 851"),
+    ];
+    for (a, b) in ok {
+        assert_eq!(same_figures(a, b), Ok(()), "{a} ~ {b}");
+    }
+    let bad = [
+        ("h_int 1.23 N", "h_int 1.25 N"),
+        ("separation 1.9e-15 m", "separation 1.9e-14 m"),
+        ("h_int 1.23 N", "h_int 1.23 mm"),
+        ("1.23", "1.2"),
+        ("a | b", "a | b | c"),
+    ];
+    for (a, b) in bad {
+        assert!(same_figures(a, b).is_err(), "{a} vs {b} must differ");
+    }
+    let printed: Vec<String> = [1.2345, 0.045678, 123.45, 1234.5, 1.934e-15, 0.0]
+        .iter()
+        .map(|&v| sig3(Some(v)))
+        .collect();
+    assert_eq!(printed, ["1.23", "0.0457", "123", "1234", "1.93e-15", "0"]);
+    assert_eq!(sig3(None), "–");
+}

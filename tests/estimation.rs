@@ -349,9 +349,8 @@ fn followers_track_the_leaders_circle_in_finite_time_on_a_line_of_six() {
 
 /// The hold scene (its consensus (35) as the letter has it: no boundary layer) on the line of
 /// 3 with 1, 5 and 20 ticks of delay and with 10 % loss, 2 s. Each figure over the last second
-/// is bounded by its measured value with a margin of about 1.4 (measured 2026-12-18, seed 1:
-/// ĥ_h 2.18 / 5.51 / 17.9 / 0.144 N, ĥ_int 0.77 / 1.85 / 5.97 / 0.37 N, followers' pose
-/// 0.007 / 0.001 / 0.005 / 0.007 m), and the human-wrench error grows with the delay: the
+/// is bounded by its value on seed 1 with a margin of about 1.4 (the test prints both), and
+/// the human-wrench error grows with the delay: the
 /// consensus compares values D ticks old. The lossy network sums ĥ_h over the leader's tree
 /// (`gains.human_wrench_sum = "auto"`), where a loss costs a tick's partial sum.
 #[test]

@@ -60,6 +60,58 @@ fn every_family_and_size_meets_the_figures() {
     for f in ["matrix.csv", "matrix.md", "matrix.png"] {
         assert!(out.join(f).is_file(), "{f} written");
     }
+    publish_teams(&outcomes, &criteria);
+}
+
+/// The matrix's figures into docs/teams.md (one row per family and size) and its summary into
+/// the README: their one source.
+fn publish_teams(outcomes: &[comanip::matrix::Outcome], criteria: &Criteria) {
+    use common::figures::{publish, sig3};
+    let mut md = String::from(
+        "| graph | N | ‖h_int‖ [N] (limit) | ‖p_v − p_o‖ [mm] | ĥ_h error [N] | t_c [s] | grasp separation [m] |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    let mut worst_ratio: f64 = 0.0;
+    for o in outcomes {
+        let s = &o.summary;
+        let limit = criteria.internal_wrench_limit(o.case.n);
+        worst_ratio = worst_ratio.max(s.internal_wrench_error_final_N.unwrap_or(f64::NAN) / limit);
+        md.push_str(&format!(
+            "| {} | {} | {} ({}) | {} | {} | {} | {} |\n",
+            o.case.family,
+            o.case.n,
+            sig3(s.internal_wrench_error_final_N),
+            sig3(Some(limit)),
+            sig3(s.tracking_error_pos_final_m.map(|v| v * 1e3)),
+            sig3(s.human_wrench_est_error_final_N),
+            sig3(s.t_confidence_s),
+            sig3(Some(s.max_grasp_separation_m)),
+        ));
+    }
+    let test = "--test network every_family_and_size_meets_the_figures";
+    publish("docs/teams.md", "teams", test, &md);
+    let worst = |get: &dyn Fn(&comanip::run::Summary) -> Option<f64>| {
+        sig3(
+            outcomes
+                .iter()
+                .filter_map(|o| get(&o.summary))
+                .reduce(f64::max),
+        )
+    };
+    let readme = format!(
+        "| {} teams (N = 2–12; line, ring, star, complete, random tree and graph), 20 s, rapier | worst | limit |\n\
+         |---|---|---|\n\
+         | ‖h_int − h_int^d‖ over its limit 2·√(N/3) N | {} | 1 |\n\
+         | ‖p_v − p_o‖ of Σ_h | {} mm | 5 mm |\n\
+         | worst ‖^iĥ_h − h_h‖ | {} N | 1.5 N |\n\
+         | t_c | {} s | 0.5 s |\n",
+        outcomes.len(),
+        sig3(Some(worst_ratio)),
+        worst(&|s| s.tracking_error_pos_final_m.map(|v| v * 1e3)),
+        worst(&|s| s.human_wrench_est_error_final_N),
+        worst(&|s| s.t_confidence_s),
+    );
+    publish("README.md", "readme-teams", test, &readme);
 }
 
 /// One to five ticks of delay on every link, the line of 3 and the ring of 6 (issue 27,
@@ -128,6 +180,29 @@ fn delays_of_one_to_five_ticks_meet_the_figures() {
         }
     }
     assert!(failures.is_empty(), "{failures:?}");
+    use common::figures::sig3;
+    let mut md = String::from(
+        "| graph | delay [ticks] | ‖h_int‖ [N] | ‖p_v − p_o‖ [mm] | ĥ_h error [N] | t_c [s] |\n\
+         |---|---|---|---|---|---|\n",
+    );
+    let mut rows = summaries.clone();
+    rows.sort_by_key(|((n, _, d), _)| (*n, *d));
+    for ((n, t, d), s) in &rows {
+        md.push_str(&format!(
+            "| {t} of {n} | {d} | {} | {} | {} | {} |\n",
+            sig3(s.internal_wrench_error_final_N),
+            sig3(s.tracking_error_pos_final_m.map(|v| v * 1e3)),
+            sig3(s.human_wrench_est_error_final_N),
+            sig3(s.t_confidence_s),
+        ));
+    }
+    md.push_str("| limit | | 4 | 5 | 3 | |\n");
+    common::figures::publish(
+        "docs/teams.md",
+        "network-delays",
+        "--test network delays_of_one_to_five_ticks_meet_the_figures",
+        &md,
+    );
 }
 
 /// The derived gains follow the graph, and a scene key still wins: the paper's line of 3

@@ -3,8 +3,8 @@
 //! relaxation after it), run in parallel by `comanip::sweep`. Each asserts the paper's trend
 //! over the paper's value set: monotonic between neighbours (allowed to go the wrong way by
 //! under 2 % where neighbouring values barely change the motion, e.g. R_v = 0.1 and 1, or
-//! M_v,p = 5 and 10 kg: measured 1.2 % and 0.3 % apart, both the paper's way) and a stated
-//! overall change.
+//! M_v,p = 5 and 10 kg) and a stated overall change; each publishes what it measured into
+//! docs/study.md (`common::figures`).
 
 mod common;
 
@@ -49,7 +49,7 @@ fn check_trend(
     rising: bool,
     tolerance: f64,
     overall: f64,
-) {
+) -> String {
     let values: Vec<f64> = points.iter().map(|(_, s)| get(s)).collect();
     let table: Vec<String> = points
         .iter()
@@ -75,6 +75,23 @@ fn check_trend(
         change >= overall,
         "{what} changes by ×{change:.2} only along {key}: {table:?}"
     );
+    let cells: Vec<String> = values
+        .iter()
+        .map(|v| common::figures::sig3(Some(*v)))
+        .collect();
+    format!("| {what} | {} |", cells.join(" | "))
+}
+
+/// The sweep's measured trends as docs/study.md's block `name`: one column per swept value.
+fn publish_sweep(name: &str, test: &str, key: &str, points: &[(f64, Summary)], rows: &[String]) {
+    let values: Vec<String> = points.iter().map(|(v, _)| format!("{key} = {v}")).collect();
+    let md = format!(
+        "| mean over 10 s | {} |\n|---|{}\n{}\n",
+        values.join(" | "),
+        "---|".repeat(values.len()),
+        rows.join("\n")
+    );
+    common::figures::publish("docs/study.md", name, &format!("--test sweeps {test}"), &md);
 }
 
 /// Figs. 11–12: the lower Q_r,p, the closer the object stays to the human's target p_h,d and
@@ -83,23 +100,32 @@ fn check_trend(
 #[test]
 fn lower_robot_weight_lets_the_human_lead() {
     let p = sweep("sweep_q_rp", "gains.q_rp=10,500,2500,10000");
-    check_trend(
-        &p,
+    let rows = [
+        check_trend(
+            &p,
+            "Q_r,p",
+            "‖p_h − p_h,d‖ [m]",
+            |s| s.human_target_distance_mean_m.unwrap(),
+            true,
+            0.0,
+            2.0,
+        ),
+        check_trend(
+            &p,
+            "Q_r,p",
+            "‖f_h‖ [N]",
+            |s| s.human_force_mean_N.unwrap(),
+            true,
+            0.0,
+            4.0,
+        ),
+    ];
+    publish_sweep(
+        "sweep-q_rp",
+        "lower_robot_weight_lets_the_human_lead",
         "Q_r,p",
-        "mean ‖p_h − p_h,d‖ [m]",
-        |s| s.human_target_distance_mean_m.unwrap(),
-        true,
-        0.0,
-        2.0,
-    );
-    check_trend(
         &p,
-        "Q_r,p",
-        "mean ‖f_h‖ [N]",
-        |s| s.human_force_mean_N.unwrap(),
-        true,
-        0.0,
-        4.0,
+        &rows,
     );
 }
 
@@ -108,23 +134,32 @@ fn lower_robot_weight_lets_the_human_lead() {
 #[test]
 fn higher_effort_weight_lowers_the_robots_effort() {
     let p = sweep("sweep_r_v", "gains.r_v=0.1,1,10,100,1000,10000");
-    check_trend(
-        &p,
+    let rows = [
+        check_trend(
+            &p,
+            "R_v",
+            "‖u‖ = ‖[τ_1; τ_2; τ_3]‖ [N·m, N]",
+            |s| s.control_norm_mean,
+            false,
+            0.02,
+            1.6,
+        ),
+        check_trend(
+            &p,
+            "R_v",
+            "‖u_v‖ [N]",
+            |s| s.virtual_input_norm_mean.unwrap(),
+            false,
+            0.02,
+            3.0,
+        ),
+    ];
+    publish_sweep(
+        "sweep-r_v",
+        "higher_effort_weight_lowers_the_robots_effort",
         "R_v",
-        "mean ‖u‖ = ‖[τ_1; τ_2; τ_3]‖ [N·m, N]",
-        |s| s.control_norm_mean,
-        false,
-        0.02,
-        1.6,
-    );
-    check_trend(
         &p,
-        "R_v",
-        "mean ‖u_v‖ [N]",
-        |s| s.virtual_input_norm_mean.unwrap(),
-        false,
-        0.02,
-        3.0,
+        &rows,
     );
 }
 
@@ -133,31 +168,45 @@ fn higher_effort_weight_lowers_the_robots_effort() {
 #[test]
 fn heavier_virtual_object_moves_slower_with_less_effort() {
     let p = sweep("sweep_m_vp", "gains.m_vp=2,5,10,50,500");
-    check_trend(
-        &p,
-        "M_v,p",
-        "mean ‖p̈_v‖ [m/s²]",
-        |s| s.virtual_acceleration_mean_mps2.unwrap(),
-        false,
-        0.02,
-        3.0,
-    );
-    check_trend(
-        &p,
-        "M_v,p",
-        "mean ‖u‖ = ‖[τ_1; τ_2; τ_3]‖ [N·m, N]",
-        |s| s.control_norm_mean,
-        false,
-        0.02,
-        1.6,
-    );
-    // The speed falls over the set (not between every pair: 2 → 5 kg differ by under 2 %).
+    let mut rows = vec![
+        check_trend(
+            &p,
+            "M_v,p",
+            "‖p̈_v‖ [m/s²]",
+            |s| s.virtual_acceleration_mean_mps2.unwrap(),
+            false,
+            0.02,
+            3.0,
+        ),
+        check_trend(
+            &p,
+            "M_v,p",
+            "‖u‖ = ‖[τ_1; τ_2; τ_3]‖ [N·m, N]",
+            |s| s.control_norm_mean,
+            false,
+            0.02,
+            1.6,
+        ),
+    ];
+    // The speed falls over the set (not between every pair: neighbours may barely differ).
     let speed: Vec<f64> = p
         .iter()
         .map(|(_, s)| s.object_speed_mean_mps.unwrap())
         .collect();
     println!("M_v,p → mean ‖ṗ_h‖ [m/s]: {speed:.4?}");
     assert!(speed[4] < 0.5 * speed[0] && speed[3] < speed[0]);
+    let cells: Vec<String> = speed
+        .iter()
+        .map(|v| common::figures::sig3(Some(*v)))
+        .collect();
+    rows.push(format!("| ‖ṗ_h‖ [m/s] | {} |", cells.join(" | ")));
+    publish_sweep(
+        "sweep-m_vp",
+        "heavier_virtual_object_moves_slower_with_less_effort",
+        "M_v,p",
+        &p,
+        &rows,
+    );
 }
 
 /// The sweep table (`sweep.csv`): one column per key, `status` and `error` once each and the

@@ -313,8 +313,8 @@ pub fn solve_with(
 
 /// Ratio of the smallest to the largest squared Cholesky pivot of D_i (≈ its inverse condition
 /// number) below which the structured solve leaves the grasp to the dense route: D_i⁻¹ would
-/// amplify rounding by more than 1e8 (measured: a robot near a wrist singularity inside a
-/// well-conditioned team of 12 gave 5e-6 relative error at 1e-16).
+/// amplify rounding by more than 1e8 (`tests/analytic.rs`, `the_structured_solve_is_the_dense_one`,
+/// compares the two routes).
 const SINGULAR_PIVOT: f64 = 1e-8;
 
 /// The structured solve, or `None` when a block is not safely positive definite.

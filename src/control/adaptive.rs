@@ -20,9 +20,10 @@
 //! κ_i(t) at its bound); K_π⁻¹ is diagonal, `gains.k_pi_inv` times each parameter's squared
 //! scale ([`adaptation_gains`]); Δ̂u_f enters Δu as in (46) and ρ with the weight k_fv
 //! (`gains.k_f_velocity`, m/(N·s)) instead of the paper's 1 (a force integral in N·s added to a
-//! velocity: the study diverges at 0.86 s with 1; it runs with 0.01); term c is the measured
-//! one (`external_share = "measured"`) through a low-pass (`external_share_filter_s`) or the
-//! object model's (`"model"`). The study's values and their measurements: docs/study.md.
+//! velocity); term c is the measured one (`external_share = "measured"`) through a low-pass
+//! (`external_share_filter_s`) or the object model's (`"model"`). Each departure fails at the
+//! letter in `tests/adaptive.rs` (`the_letter_fails_where_the_study_departs_from_it`; the
+//! results in docs/study.md).
 
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
@@ -61,13 +62,14 @@ pub struct AdaptiveGains {
     pub k_f_velocity: f64,
     /// Time constant of the low-pass on term c of (46), the measured external share [s]:
     /// unfiltered, that unit-gain wrench feedback through the rigid grasps, one tick late,
-    /// oscillates and saturates the joints (measured).
+    /// oscillates and saturates the joints (`tests/adaptive.rs`, a fast filter fails).
     pub external_share_filter_s: f64,
     /// Term c of (46): `measured` ((h_i + θ_i − ^iĥ_h)/N, the paper's) or `model` ((1/N)·the
     /// object's wrench for ẍ̂_v from its model).
     pub external_share: ExternalShare,
     /// With `external_share = "model"`: subtract (1/N)·^iĥ_h from term c through a low-pass of
-    /// this time constant [s] (0: not at all; at 0.05 s and below the loop diverged: measured).
+    /// this time constant [s] (0: not at all; a fast filter closes the loop through ^iĥ_h
+    /// without margin).
     pub human_share_filter_s: f64,
     /// k₀ of the null-space posture velocity q̇₀ = −k₀ (q − q_home) in
     /// q̇_r = J⁺ρ + (I − J⁺J) q̇₀ [1/s]: it keeps each 8-DOF robot near its initial
@@ -148,7 +150,7 @@ pub const MIN_SCALE_LENGTH_M: f64 = 0.05;
 /// in the robot's own estimate (body b of mass m and length ℓ = max(|c|, radius of gyration,
 /// 5 cm): m for the mass, m ℓ for the first moments, m ℓ² for the inertias; 1 N·m·s for the
 /// friction). A uniform K_π⁻¹ moves a 0.01 kg·m² inertia as fast as a 300 kg mass: the small
-/// parameters become unphysical within seconds and the update drifts (measured). With this
+/// parameters become unphysical within seconds and the update drifts. With this
 /// scaling the relative rate π̂̇_k / scale_k = k (Y_k scale_k) s is the same for all, so `k`
 /// has units 1/(J·rad) whatever the link.
 pub fn adaptation_gains(estimate: &crate::model::Model, k: f64) -> DVector<f64> {
@@ -182,8 +184,7 @@ pub fn adaptation_gains(estimate: &crate::model::Model, k: f64) -> DVector<f64> 
 /// I ← D I D with D = diag(√(1 + ε))). Perturbing the physical quantities keeps the estimate
 /// physically consistent: perturbing the ten joint-frame parameters independently can make
 /// the inertia about the COM indefinite (links whose I_O is mostly m c²; 19 of 160 links at
-/// ±30 %, `tests/model.rs`). Measured on the study at ±15 %: that way every joint saturated
-/// within a second; this way it runs (t_c = 0.283 s, 157 of 60 000 robot-ticks saturated).
+/// ±30 %, `tests/model.rs`), and an indefinite estimate drives the law's torques to saturation.
 pub fn perturbed_model(
     model: &crate::model::Model,
     e: f64,
@@ -518,10 +519,8 @@ impl AdaptiveLaw {
         // N_dynᵀ = I − Jᵀ Λ J M̂⁻¹ (Λ = (J M̂⁻¹ Jᵀ)⁻¹, M̂ from the robot's own model estimate;
         // none if M̂ or Λ is not invertible): its torques cause no task-space acceleration.
         // The plain projector I − J⁺J does not decouple: damping the null-space velocity
-        // through it leaked into the grasp and, with an exact model and no adaptation on the
-        // paper's study, left 18.5 N of internal wrench against 7.3 N this way (the same as
-        // with no null-space damping at all). The estimate's joints are the URDF's, so the
-        // robot's own kinematic pass serves its M̂.
+        // through it leaks into the grasp as internal wrench. The estimate's joints are the
+        // URDF's, so the robot's own kinematic pass serves its M̂.
         crate::model::dynamics::crba_into(&self.estimate, k, &mut ws.ic, &mut ws.projection.m);
         ws.damping.copy_from(&ws.s_q);
         ws.damping *= self.d_null;
@@ -566,8 +565,8 @@ impl AdaptiveLaw {
         self.du_f += dt * self.k_f * e_int;
         let e_x = pose_difference_to(&chi[0], &p_i, &q_i) + self.k_c * self.sync_integral;
         // Δ̂u_f is an integral of a force: in the velocity reference ρ it enters through the
-        // admittance `k_fv` [m/(N·s)] (the paper adds it with unit weight, which in SI turns a
-        // 10 N·s integral into 5 m/s and destabilises the chain: measured).
+        // admittance `k_fv` [m/(N·s)] (the paper adds it with unit weight, which in SI turns an
+        // integral of a few N·s into metres per second: `tests/adaptive.rs` shows it failing).
         let rho = chi[1] + self.k_c * sync + self.k_p * e_x + self.k_fv * self.du_f;
         let rho_d = chi[2]
             + self.k_c * sync_d
@@ -604,9 +603,8 @@ impl AdaptiveLaw {
         ws.qd_r.copy_from(&ws.posture);
         ws.qd_r.gemv_tr(1.0, j, &a.solve(&(rho + j_p)), -1.0);
         // q̈_r = d/dt q̇_r = J̇⁺ρ + J⁺ρ̇ − Ṅp − N k₀q̇, with J̇⁺ and Ṅ by a backward difference
-        // over the tick (the common J⁺(ρ̇ − J̇q̇) drops them; measured on the paper's circle with
-        // an exact model: 5.4 cm tracking error and 76 N internal wrench with it, 1.8 cm and
-        // 42 N with this). Written with J⁺ applied, not formed:
+        // over the tick (the common J⁺(ρ̇ − J̇q̇) drops them, and on a moving redundant arm
+        // the dropped terms are a tracking error). Written with J⁺ applied, not formed:
         //   q̈_r = Jᵀ A⁻¹ [ρ̇ + (ρ + J p)/dt + k₀ J q̇] − J₋ᵀ A₋⁻¹ (ρ + J₋ p)/dt − k₀ q̇,
         // J₋, A₋ the previous tick's. The first tick uses J⁺(ρ̇ − J̇q̇) − N k₀q̇.
         let mut j_qd = Vec6::zeros();
@@ -666,8 +664,7 @@ impl AdaptiveLaw {
         let nn = belief.team_size as f64;
         if self.model_share {
             // (1/N)·(the object's wrench at Σ_h for ẍ̂_v, from its model): no feedback of the
-            // measured wrenches; the human's share only with `human_share_filter_s` > 0 (at
-            // 0.05 s and below it diverged: measured).
+            // measured wrenches; the human's share only with `human_share_filter_s` > 0.
             let o = &belief.object;
             let f = o.mass_kg * (chi[2].fixed_rows::<3>(0) - belief.gravity);
             let r_hc = frame.pose.rotation * o.com_in_h;

@@ -2,22 +2,20 @@
 //! confidence index, and the virtual object driven by the admittance (I_c = 0) or the LQT
 //! (I_c = 1). Its output is χ_v, which the leader publishes.
 //!
-//! A choice not in the paper (`gains.lqt_blend_s`, the paper's scene: 0.1 s): at t_c the LQT's
+//! A choice not in the paper (`gains.lqt_blend_s`): at t_c the LQT's
 //! input takes over from the admittance's linearly, u_v = (1 − β)u_adm + β u_LQT with β going
 //! from 0 to 1 over that time, instead of in one tick. The instant switch steps the team's
 //! internal wrenches, and every ^iĥ_h moves by N times its robot's step faster than the
 //! consensus (35) follows, and the worst ĥ_h error after the observer's settling jumps; the
-//! blend keeps it in the band `tests/adaptive.rs` asserts (docs/study.md has the measurements).
+//! blend keeps it in the band `tests/adaptive.rs` asserts.
 //!
-//! Another (`gains.human_input_ramp_s`, the paper's scene: 0.05 s): the admittance's human
-//! input γ(^lĥ_h) fades in linearly after `observer_settle_s` instead of switching on at once.
-//! The step asked the virtual object for its full acceleration in one tick, the robots' torques
-//! stepped by ~2.9 kN·m, and rapier's joint solver, warm-started from the tick before, missed
-//! the grasp forces by up to 1.7 N for three ticks: `comanip compare` moment at Σ_h 1.7e-2 of
-//! its RMS with the step, 3.2e-3 with the fade (docs/study.md, items 10–11). The departure
-//! that remains here is `admittance_filter_s` (0.2 s on the paper's scene: the letter, 0,
-//! diverges at 0.57 s; 0.5 s kept seed 5's t_c at 0.327 s through the RLS's memory of the
-//! start-up).
+//! Another (`gains.human_input_ramp_s`): the admittance's human input γ(^lĥ_h) fades in
+//! linearly after `observer_settle_s` instead of switching on at once. The step asks the
+//! virtual object for its full acceleration in one tick, the robots' torques step with it, and
+//! rapier's joint solver, warm-started from the tick before, misses the grasp forces for a few
+//! ticks (`tests/analytic.rs`, `the_compare_needs_the_explicit_step_and_the_fade_in`). The
+//! departure from the letter that remains here is `admittance_filter_s` (the letter, 0,
+//! diverges: `tests/adaptive.rs`, `the_letter_fails_where_the_study_departs_from_it`).
 
 use super::human_rls::{HumanRls, Pi, split};
 use super::lqt::{Feedforward, Lqt, LqtWeights, VirtualObject, dead_zone};
@@ -357,7 +355,7 @@ impl SharedControl {
     /// The layer reads ^lĥ_h through a first-order low-pass (`admittance_filter_s`):
     /// unfiltered, its fast errors (^iĥ_h moves by N·Δh_int,i whenever the team's internal
     /// wrenches change) drive the light virtual object, the team follows, the internal wrenches
-    /// change again: measured to diverge within 0.6 s on the paper's scene. The RLS gets the
+    /// change again (`tests/adaptive.rs` shows the letter diverging). The RLS gets the
     /// hand's position and velocity through the same filter, which keeps f = Y(p, ṗ)π exact
     /// for constant π (the filter is linear and time-invariant).
     fn filter_inputs(&mut self, dt: f64, p_h: &Vec3, v_h: &Vec3, human_wrench: &Vec6) {

@@ -15,14 +15,14 @@
 //!
 //! Explicit Euler at the tick, as the paper's gains assume. Taken literally at the tick, the
 //! sign terms chatter with an amplitude of about γ·dt per neighbour on z_i (0.3 N per
-//! component per neighbour with Table 2's γ = 300 at 1 ms): on the paper's study that alone
-//! kept the middle robot's ‖^iĥ_h − h_h‖ near 1.5 N. With `gains.consensus_layer` = c > 0
+//! component per neighbour with Table 2's γ = 300 at 1 ms), a floor under every estimate's
+//! error (`tests/estimation.rs` shows the letter chattering). With `gains.consensus_layer` = c > 0
 //! the sign is realised as sat(d/ε) with the boundary layer ε = c·N·γ·dt: outside it the
 //! update is the sign's, inside it the pair terms are linear, (1/(cN))·Σ_j(^jĥ_h − ^iĥ_h) per
 //! tick, and ε → 0 as dt → 0, the paper's law. A choice the paper leaves open (its discrete
 //! realisation of the sign); the scenes derive c from the graph and the delay so that no mode
 //! of the delayed linear consensus rings (`control::network`; c = 4 on the paper's line of 3,
-//! docs/study.md item 7). The pair terms stay odd, so Σ_i z_i stays 0.
+//! `tests/network.rs`). The pair terms stay odd, so Σ_i z_i stays 0.
 //! The price: inside the layer the disagreement decays by λ₂/(cN) per tick instead of in
 //! finite time, fast on dense graphs, slow on long sparse ones (`tests/estimation.rs`
 //! measures both ways on lines, rings, stars and complete graphs of 3, 6 and 12), and a

@@ -71,8 +71,8 @@ pub fn robot_color(i: usize, leader: usize) -> Color {
     Color::from_rgb(r, g, b)
 }
 
-/// The y range of the Fig. 9 plot [N]: the first second's peak (~40 N) would flatten the
-/// error's convergence to ~1.5 N.
+/// The y range of the Fig. 9 plot [N]: the observer's start-up peak, tens of newtons, would
+/// flatten the error's convergence below the 1.5 N band.
 const FIG9_RANGE_N: (f64, f64) = (0.0, 10.0);
 
 /// "robot 2" or "robot 1 (leader)" (0-based `i`).
@@ -151,7 +151,7 @@ fn per_robot(n: usize, leader: usize, signal: &str) -> Vec<Series> {
 
 /// A y range that shows `lo..hi` (the true values over the run) with a margin of a third of
 /// the span (at least 10 % of the largest magnitude), so the estimates' start-up transient
-/// (k̂ reaches −2800 N/m at 0.5 s against true 0–400 N/m) does not squeeze the figure.
+/// (k̂ swings far outside the true range before I_c rises) does not squeeze the figure.
 pub fn padded_range(lo: f64, hi: f64) -> (f64, f64) {
     let margin = ((hi - lo) / 3.0)
         .max(0.1 * lo.abs().max(hi.abs()))

@@ -75,12 +75,10 @@ impl Sink for CsvSink {
 /// The `.rrd`: scalars every tick, 3D frames every `every_3d` ticks, written at tick
 /// `first_flush` and then once per `flush_every` ticks.
 ///
-/// Every flush makes one Rerun chunk per entity (≈ 300 series and 160 link poses at N = 3),
-/// and each chunk pays its Arrow schema, compression and manifest entry: flushing each
-/// simulated second, the encoder thread spent 330 M instructions per 1000 ticks (callgrind) and
-/// the paper's bench ran at 15.0–15.9× with recording on; every 5 s, 16.4–16.7× (and a 4 %
-/// smaller file). The first flush comes after 1 s so that a run killed early still leaves a
-/// readable recording.
+/// Every flush makes one Rerun chunk per entity (each series and each link's pose), and each
+/// chunk pays its Arrow schema, compression and manifest entry: fewer, longer chunks cost the
+/// encoder less and make a smaller file (docs/performance.md). The first flush comes after 1 s
+/// so that a run killed early still leaves a readable recording (`tests/run.rs`).
 pub struct RrdSink {
     pub writer: RrdWriter,
     pub every_3d: u64,

@@ -8,11 +8,11 @@
 //! at the grasp shows as r × Δf with r ≈ 1–2 m. And at each grasp's own point, where the weld
 //! acts: that is the constraint solver's moment itself, free of the force error's lever.
 //!
-//! What the comparison sees (measured on the paper's study, docs/study.md items 9–10): with
+//! What the comparison sees (`tests/analytic.rs`; the figures in docs/study.md): with
 //! rapier's own semi-implicit Coriolis step (`physics.coriolis = "implicit"`) every grasp force
-//! is ~3e-3 of itself off, following the object's acceleration; with the explicit step
-//! (the default) the forces agree to ~1e-4, and what is left sits in the few ticks after a step
-//! of the torques, where the joint solver's warm start is off.
+//! is off in proportion to the object's acceleration; with the explicit step (the default)
+//! what is left sits in the few ticks after a step of the torques, where the joint solver's
+//! warm start is off.
 
 use serde::Serialize;
 

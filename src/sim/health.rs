@@ -4,15 +4,16 @@
 use crate::world::{Truth, World};
 
 /// A grasp that opens wider than this [m] means the simulation diverged: the fixed joints hold
-/// to about 1e-6 m in every healthy run (2e-6 m on the paper's study), so 1 cm is 10⁴ times that.
+/// to about 1e-6 m in every healthy run (docs/teams.md lists each run's largest), so 1 cm is
+/// 10⁴ times that.
 pub const DIVERGED_SEPARATION_M: f64 = 0.01;
 
 /// A joint faster than this many times its URDF speed limit means the simulation diverged
-/// (the adaptive law keeps its references within the limits; a healthy run stays below 1.1×).
+/// (the adaptive law keeps its references within the limits).
 pub const DIVERGED_SPEED_FACTOR: f64 = 10.0;
 
 /// An object faster than this [m/s, and rad/s] means the simulation diverged (the paper's
-/// study moves it at up to 2.5 m/s).
+/// circle moves it at r·2π/T = 2.5 m/s).
 pub const DIVERGED_OBJECT_SPEED_MPS: f64 = 50.0;
 
 /// Whether the state after a step shows a diverged simulation: a grasp opened past

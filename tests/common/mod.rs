@@ -1,6 +1,8 @@
 //! Shared helpers of the integration tests.
 #![allow(dead_code)]
 
+pub mod figures;
+
 use std::path::PathBuf;
 
 use comanip::math::{Iso3, Quat, Vec3};
