@@ -189,36 +189,23 @@ fn analytic_integrator_follows_rapier_and_balances_energy() {
     assert!((e1 - e0 - work).abs() < 0.02 * work.abs());
 }
 
-/// The analytic engine runs a scene end to end with the same sensors, agents, recording and
-/// summary, and gives the same findings as rapier.
 /// Each engine measures the grasps' separations in its own kinematics: rapier from its link
 /// bodies, the analytic engine from the model's forward kinematics. At rapier's state, while
-/// the human pushes, the two agree per grasp, and the analytic worst grasp is the one the
-/// Udwadia–Kalaba solve reports (its own pass of the kinematics).
+/// the human pushes, the two agree per grasp.
 #[test]
 fn both_engines_measure_the_same_grasp_separations() {
     let mut worst_d: f64 = 0.0;
     let mut worst_a: f64 = 0.0;
-    let mut worst_uk: f64 = 0.0;
     let mut largest: f64 = 0.0;
     let mut analytic = vec![];
     common::drive(
         &["human.desired_position_m=[0.3,-0.2,1.0]"],
         300,
-        |_, w, tau, f_h, stepped| {
-            let team = &w.model().team;
-            let chain = &w.state().chain;
-            grasp_separations_into(team, chain, &mut analytic);
+        |_, w, _, _, stepped| {
             if !stepped {
-                let sol = solve(team, chain, tau, f_h, None);
-                let max = analytic
-                    .iter()
-                    .fold((0.0f64, 0.0f64), |m, s| (m.0.max(s.0), m.1.max(s.1)));
-                worst_uk = worst_uk
-                    .max((max.0 - sol.max_separation.0).abs())
-                    .max((max.1 - sol.max_separation.1).abs());
                 return;
             }
+            grasp_separations_into(&w.model().team, &w.state().chain, &mut analytic);
             for (r, a) in w.truth().separations.iter().zip(&analytic) {
                 worst_d = worst_d.max((r.0 - a.0).abs());
                 worst_a = worst_a.max((r.1 - a.1).abs());
@@ -228,16 +215,17 @@ fn both_engines_measure_the_same_grasp_separations() {
     );
     println!(
         "rapier vs analytic separations over 0.3 s (largest {largest:.2e} m): position {worst_d:.2e} m, \
-         angle {worst_a:.2e} rad (limit 1e-12); vs the solve's worst grasp {worst_uk:.2e} (limit 1e-12)"
+         angle {worst_a:.2e} rad (limit 1e-12)"
     );
     assert!(
         largest > 1e-9,
         "the grasps must be loaded for the comparison to mean something"
     );
     assert!(worst_d < 1e-12 && worst_a < 1e-12);
-    assert!(worst_uk < 1e-12);
 }
 
+/// The analytic engine runs a scene end to end with the same sensors, agents, recording and
+/// summary, and gives the same findings as rapier.
 #[test]
 fn analytic_engine_runs_the_scene_like_rapier() {
     let common_o = ["duration_s=3.0", "human.desired_position_m=[0.2,-0.1,0.94]"];

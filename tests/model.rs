@@ -261,7 +261,15 @@ fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
             .map(|i| DVector::from_fn(n, |j, _| 40.0 * ((k + 3 * i + j) as f64).sin()))
             .collect();
         let mut chain = w.state();
-        w.step(&team, &mut chain, &torques, &Vec3::zeros(), &mut vec![]);
+        let p_h = chain.x_wo.translation.vector;
+        w.step(
+            &team,
+            &mut chain,
+            &torques,
+            &Vec3::zeros(),
+            &p_h,
+            &mut vec![],
+        );
     };
     for k in 0..20 {
         step(&mut a, k);

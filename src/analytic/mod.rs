@@ -88,10 +88,11 @@ impl UkSolution {
     }
 }
 
-/// Grasp-frame pose through robot i's chain and through the object.
-fn grasp_poses(cm: &TeamModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3, Iso3) {
+/// Grasp-frame pose through robot i's chain (its end-effector body at `x_ee`) and through the
+/// object.
+fn grasp_poses(cm: &TeamModel, x_ee: &Iso3, x_wo: &Iso3, i: usize) -> (Iso3, Iso3) {
     let (x_eg, x_og) = &cm.grasp_frames[i];
-    (k.x_wb[cm.ee_body] * x_eg, x_wo * x_og)
+    (x_ee * x_eg, x_wo * x_og)
 }
 
 /// Per grasp, (position [m], angle [rad]) between its frame through the robot's chain and
@@ -99,18 +100,23 @@ fn grasp_poses(cm: &TeamModel, k: &Kinematics, x_wo: &Iso3, i: usize) -> (Iso3, 
 pub fn grasp_separations_into(cm: &TeamModel, state: &TeamState, out: &mut Vec<(f64, f64)>) {
     out.clear();
     out.extend((0..cm.robots()).map(|i| {
-        let x_ee = crate::model::kinematics::body_poses(
+        let x_wb = crate::model::kinematics::body_poses(
             &cm.model,
             &cm.placements[i],
             state.q[i].as_slice(),
-        )[cm.ee_body];
-        let (x_eg, x_og) = &cm.grasp_frames[i];
-        let (x_r, x_o) = (x_ee * x_eg, state.x_wo * x_og);
-        (
-            (x_r.translation.vector - x_o.translation.vector).norm(),
-            x_r.rotation.angle_to(&x_o.rotation),
-        )
+        );
+        let (x_r, x_o) = grasp_poses(cm, &x_wb[cm.ee_body], &state.x_wo, i);
+        separation(&x_r, &x_o)
     }));
+}
+
+/// Position [m] and angle [rad] between a grasp's frame through the robot and through the
+/// object.
+fn separation(x_r: &Iso3, x_o: &Iso3) -> (f64, f64) {
+    (
+        (x_r.translation.vector - x_o.translation.vector).norm(),
+        x_r.rotation.angle_to(&x_o.rotation),
+    )
 }
 
 /// Robot i's part of the constrained system: its mass matrix and forces, and grasp i's six
@@ -224,7 +230,7 @@ fn robot_block_into(
     for (r, q) in out.q.iter_mut().enumerate() {
         *q = (tau[i][r] - room.bias[r]) - state.qd[i][r] * cm.joint_friction;
     }
-    let (x_r, x_o) = grasp_poses(cm, k, &state.x_wo, i);
+    let (x_r, x_o) = grasp_poses(cm, &k.x_wb[cm.ee_body], &state.x_wo, i);
     let p = x_r.translation.vector;
     k.point_jacobian_into(&cm.model, Some(cm.ee_body), &p, &mut out.j);
     let jdqd = k.point_acceleration(Some(cm.ee_body), &p);
@@ -253,10 +259,7 @@ fn robot_block_into(
     out.c = c_i;
     out.b = bi;
     out.point = x_o.translation.vector;
-    out.separation = (
-        (p - x_o.translation.vector).norm(),
-        x_r.rotation.angle_to(&x_o.rotation),
-    );
+    out.separation = separation(&x_r, &x_o);
 }
 
 /// The object's block at its COM: M_o = blockdiag(m_o I, I_w) and Q_o = [m_o g + f_h;

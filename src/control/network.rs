@@ -47,8 +47,8 @@ crate::choice! {
     /// How each robot gets ĥ_h = −Σ_j ξ_j (`gains.human_wrench_sum`).
     pub enum HumanWrenchSum {
         /// `consensus` where its slowest time constant with fresh messages is within the
-        /// paper's network's (T ≤ 12 ticks: the paper's line of 3, complete graphs) and no
-        /// message is lost, `tree` elsewhere.
+        /// paper's network's (`PAPER_TIME_CONSTANT_TICKS`, 12 ticks: the paper's line of 3,
+        /// complete graphs) and no message is lost, `tree` elsewhere.
         Auto = "auto",
         /// (35): the finite-time consensus, realised with the boundary layer.
         Consensus = "consensus",

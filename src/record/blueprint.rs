@@ -71,8 +71,8 @@ pub fn robot_color(i: usize, leader: usize) -> Color {
     Color::from_rgb(r, g, b)
 }
 
-/// The y range of the Fig. 9 plot [N]: the observer's start-up peak, tens of newtons, would
-/// flatten the error's convergence below the 1.5 N band.
+/// The y range of the Fig. 9 plot [N]: the observer's start-up peak (the `max` column of
+/// docs/study.md's table) would flatten the error's convergence into the 1.5 N band.
 const FIG9_RANGE_N: (f64, f64) = (0.0, 10.0);
 
 /// "robot 2" or "robot 1 (leader)" (0-based `i`).

@@ -3,9 +3,9 @@
 
 use crate::world::{Truth, World};
 
-/// A grasp that opens wider than this [m] means the simulation diverged: the fixed joints hold
-/// to about 1e-6 m in every healthy run (docs/teams.md lists each run's largest), so 1 cm is
-/// 10⁴ times that.
+/// A grasp that opens wider than this [m] means the simulation diverged: the fixed joints of a
+/// healthy run hold orders of magnitude tighter (docs/teams.md lists each run's largest
+/// separation, and `tests/run.rs` bounds the hold scene's).
 pub const DIVERGED_SEPARATION_M: f64 = 0.01;
 
 /// A joint faster than this many times its URDF speed limit means the simulation diverged

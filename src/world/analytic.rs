@@ -15,6 +15,8 @@ impl Engine for AnalyticSim {
         chain: &mut TeamState,
         torques: &[DVector<f64>],
         f_h: &Vec3,
+        // Its object block applies f_h at Σ_h of `chain`, the same point.
+        _p_h: &Vec3,
         wrenches: &mut Vec<JointWrench>,
     ) {
         let solution = AnalyticSim::step(self, team, chain, torques, f_h);

@@ -91,25 +91,22 @@ pub struct State {
 /// What advances a [`State`] by one step.
 pub trait Engine: Send {
     /// One step of `dt` from `chain` with the (saturated) joint torques `torques` (per robot,
-    /// n) and the human force `f_h` at Σ_h (world, [N]): `chain` after it and, per grasp, what
-    /// the grasp applied on the object during it. A non-finite result is the world's to find.
+    /// n) and the human force `f_h` (world, [N]) at Σ_h, which is at `p_h` at the step's start
+    /// (world, [m]): `chain` after it and, per grasp, what the grasp applied on the object
+    /// during it. A non-finite result is the world's to find.
     fn step(
         &mut self,
         team: &TeamModel,
         chain: &mut TeamState,
         torques: &[DVector<f64>],
         f_h: &Vec3,
+        p_h: &Vec3,
         wrenches: &mut Vec<JointWrench>,
     );
 
     /// Per grasp, (position [m], angle [rad]) between the grasp's frame on the robot and the
     /// one on the object, in the engine's own kinematics of `chain`, into `out`.
     fn separations(&self, team: &TeamModel, chain: &TeamState, out: &mut Vec<(f64, f64)>);
-
-    /// The engine as rapier, for the tests that query rapier's multibodies.
-    fn as_rapier(&self) -> Option<&RapierEngine> {
-        None
-    }
 }
 
 /// Ground truth of the last step, for diagnostics and tests (never given to agents).
@@ -167,10 +164,6 @@ impl World {
 
     pub fn state(&self) -> &State {
         &self.state
-    }
-
-    pub fn engine(&self) -> &dyn Engine {
-        self.engine.as_ref()
     }
 
     /// Team size N.
@@ -248,6 +241,7 @@ impl World {
             &mut self.state.chain,
             torques,
             &f_h,
+            &p_h0,
             &mut self.last.wrenches,
         );
         self.state.tick += 1;

@@ -153,12 +153,7 @@ impl RapierEngine {
     }
 
     /// Applies robot `i`'s joint torques `tau` (model order, already saturated).
-    pub fn apply_torques(
-        &mut self,
-        team: &TeamModel,
-        robot: impl Into<RobotId>,
-        tau: &DVector<f64>,
-    ) {
+    fn apply_torques(&mut self, team: &TeamModel, robot: impl Into<RobotId>, tau: &DVector<f64>) {
         let i = robot.into().0;
         self.robots[i].apply_torques(tau, &mut self.bodies, &team.model.joints);
     }
@@ -178,7 +173,7 @@ impl RapierEngine {
 
     /// One rapier step of the bodies as they are, with the forces applied so far; what each
     /// grasp applied on the object into `wrenches`.
-    pub fn step_bodies(&mut self, wrenches: &mut Vec<JointWrench>) {
+    fn step_bodies(&mut self, wrenches: &mut Vec<JointWrench>) {
         let mut frames = std::mem::take(&mut self.frames);
         self.grasp_frames_into(&mut frames);
         self.pipeline.step(
@@ -217,7 +212,7 @@ impl RapierEngine {
     }
 
     /// The chain's state as rapier's bodies hold it, into `out` (sized for the team).
-    pub fn state_into(&self, out: &mut TeamState) {
+    fn state_into(&self, out: &mut TeamState) {
         for (i, r) in self.robots.iter().enumerate() {
             let mb = self
                 .multibody_joints
@@ -339,19 +334,14 @@ impl Engine for RapierEngine {
         chain: &mut TeamState,
         torques: &[DVector<f64>],
         f_h: &Vec3,
+        p_h: &Vec3,
         wrenches: &mut Vec<JointWrench>,
     ) {
         self.clear_forces();
         for (i, tau) in torques.iter().enumerate() {
             self.apply_torques(team, i, tau);
         }
-        // Σ_h of rapier's object, which holds `chain`'s pose.
-        let p_h = self.object_pose() * nalgebra::Point3::from(team.object.human_point);
-        self.bodies[self.object].add_force_at_point(
-            vec_from_na(f_h),
-            vec_from_na(&p_h.coords),
-            true,
-        );
+        self.bodies[self.object].add_force_at_point(vec_from_na(f_h), vec_from_na(p_h), true);
         self.step_bodies(wrenches);
         self.state_into(chain);
     }
@@ -365,9 +355,5 @@ impl Engine for RapierEngine {
                 &(*self.bodies[j.body2()].position() * j.data.local_frame2),
             )
         }));
-    }
-
-    fn as_rapier(&self) -> Option<&RapierEngine> {
-        Some(self)
     }
 }
