@@ -327,8 +327,9 @@ fn real_main() -> anyhow::Result<()> {
         Command::Check { scene, set } => {
             let scene = Scene::load(&scene, &set)?;
             // Setting it up also checks the URDF, every grasp's reachability and the graph.
-            comanip::setup::check(&scene)?;
+            let robot = comanip::setup::check(&scene)?;
             comanip::out!("{}", scene.to_toml());
+            eprint!("{robot}");
             eprint!("{}", scene.engine_report());
             if let Some(report) = scene.network_report() {
                 eprint!("{report}");

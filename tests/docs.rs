@@ -110,6 +110,8 @@ fn value_kind(ty: &str) -> String {
         "Feedforward" => words(Feedforward::ALL),
         "ExternalShare" => words(ExternalShare::ALL),
         "FollowerObserver" => words(FollowerObserver::ALL),
+        "InertiaPolicy" => words(comanip::model::InertiaPolicy::ALL),
+        "Vec<String>" => "array of strings".into(),
         t if t.starts_with("[f64; ") => format!("array of {} numbers", &t[6..t.len() - 1]),
         t => panic!("no scene kind for the Rust type {t} (add it to value_kind)"),
     }

@@ -5,8 +5,8 @@ usage: python3 tests/read_rrd_poses.py RUN_DIR SAMPLES
 
 Prints one JSON object: for SAMPLES frames spread over the run, the time [s], each robot's
 recorded joint positions (`state/robot_i/joint_positions`, f64) and the world pose of each
-link entity (`world/robot_i/<link>`, as recorded); and once, each visual's parent entity and
-its static local pose. Poses are [tx, ty, tz, qx, qy, qz, qw]. Needs
+link entity (`world/robot_i/<link>`, as recorded); and once, each visual's parent entity, its
+static local pose, the archetypes it holds (Boxes3D, Asset3D, ...) and a mesh's scale. Poses are [tx, ty, tz, qx, qy, qz, qw]. Needs
 `pip install "rerun-sdk[datafusion]==0.36.3"`.
 """
 
@@ -37,7 +37,17 @@ for r in robots:
             # static: the same value in every row; take the first non-null
             tr = next(v for v in table.column(f"{e}:Transform3D:translation").to_pylist() if v)
             qu = next(v for v in table.column(f"{e}:Transform3D:quaternion").to_pylist() if v)
-            out["visuals"][e] = {"parent": e.rsplit("/", 1)[0], "pose": tr[0] + qu[0]}
+            # what the entity draws: the archetypes with a column under it, and a mesh's scale
+            kinds = sorted({c.split(":")[1] for c in cols if c.startswith(f"{e}:")} - {"Transform3D"})
+            scale = None
+            if f"{e}:Transform3D:scale" in cols:
+                scale = next((v for v in table.column(f"{e}:Transform3D:scale").to_pylist() if v), None)
+            out["visuals"][e] = {
+                "parent": e.rsplit("/", 1)[0],
+                "pose": tr[0] + qu[0],
+                "kinds": kinds,
+                "scale": scale[0] if scale else None,
+            }
     q = state.column(f"/state/{r}/joint_positions:Scalars:scalars").to_pylist()
     for k in picks:
         row = int(np.nonzero(t_ns == state_ns[k])[0][0])

@@ -903,14 +903,47 @@ fn f32_rounded(x: &comanip::math::Iso3) -> [f64; 7] {
 /// metres, and 1e-6 rad).
 #[test]
 fn every_recorded_visual_sits_on_its_link_at_the_fk_of_the_recorded_joints() {
-    use comanip::model::kinematics::body_poses;
     let scene = common::run_paper_scene(&["duration_s=2"]);
-    let dir = common::out_dir("visual_poses");
+    recorded_visuals_sit_on_their_links(&scene, "visual_poses");
+}
+
+/// Issue 30, item 3: a URDF's meshes (the xArm6's STL, found through `package://`) are in the
+/// recording as Asset3D entities, each once (static) with its URDF scale, under its link, and
+/// drawn where FK puts them (the checks above, on a 1 s hold run of three xArm6).
+#[test]
+fn recorded_meshes_sit_on_their_links_at_the_fk_of_the_recorded_joints() {
+    let dir = common::out_dir("mesh_scene");
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = common::repo().join("assets/robots/xarm6/xarm6_robot.urdf");
+    std::fs::write(
+        dir.join("scene.toml"),
+        format!(
+            "name = \"xarm6\"\nduration_s = 1.0\n[team]\nurdf = {:?}\ntool_frame = \"link6\"\n\
+             inertia = \"balance\"\n[object]\nmass_kg = 1.0\nradius_m = 0.3\n",
+            urdf.display().to_string()
+        ),
+    )
+    .unwrap();
+    let scene = comanip::scene::Scene::load(&dir.join("scene.toml"), &[]).unwrap();
+    let meshes = recorded_visuals_sit_on_their_links(&scene, "mesh_poses");
+    println!("{meshes} mesh entities");
+    // Each robot's six links' meshes (its base's hangs from its root, drawn the same way).
+    assert_eq!(meshes, 3 * 6, "three robots, six link meshes each");
+}
+
+/// Runs `scene` with its recording and checks every visual of the `.rrd` against the model:
+/// each link's pose is FK at the recorded joints, each visual under its link at its URDF
+/// offset, each mesh an Asset3D with its scale. Returns how many mesh entities it checked.
+fn recorded_visuals_sit_on_their_links(scene: &comanip::scene::Scene, name: &str) -> usize {
+    use comanip::model::Shape;
+    use comanip::model::kinematics::body_poses;
+    let dir = common::out_dir(name);
     let outputs = Outputs::new(&dir, true, false);
-    let s = run(&scene, &outputs, &RunOptions::default()).expect("run");
+    let s = run(scene, &outputs, &RunOptions::default()).expect("run");
     assert_eq!(s.status, "completed");
-    let (team, _) = comanip::setup::team(&scene).expect("team");
+    let (team, _) = comanip::setup::team(scene).expect("team");
     let model = &team.model;
+    let mut meshes = std::collections::BTreeSet::new();
     let out = Command::new(common::rerun_python())
         .arg(common::repo().join("tests/read_rrd_poses.py"))
         .arg(&dir)
@@ -980,6 +1013,26 @@ fn every_recorded_visual_sits_on_its_link_at_the_fk_of_the_recorded_joints() {
                     vis["parent"].as_str().unwrap(),
                     format!("/world/{robot}/{}", body.name)
                 );
+                let kinds: Vec<&str> = vis["kinds"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|k| k.as_str().unwrap())
+                    .collect();
+                match &v.shape {
+                    Shape::Mesh { scale, .. } => {
+                        assert_eq!(kinds, ["Asset3D"], "{e}");
+                        let recorded = nums(&vis["scale"]);
+                        for (a, b) in recorded.iter().zip(scale) {
+                            assert!(
+                                (a - b).abs() < 1e-6,
+                                "{e}: scale {recorded:?}, URDF {scale:?}"
+                            );
+                        }
+                        meshes.insert(e.clone());
+                    }
+                    _ => assert!(!kinds.contains(&"Asset3D"), "{e}: {kinds:?}"),
+                }
                 let drawn = iso_of(&rec) * iso_of(&nums(&vis["pose"]));
                 let truth = fk[b] * v.x_bv;
                 worst_t = worst_t.max((drawn.translation.vector - truth.translation.vector).norm());
@@ -999,4 +1052,6 @@ fn every_recorded_visual_sits_on_its_link_at_the_fk_of_the_recorded_joints() {
     assert!(n_vis >= 3 * (model.visuals.len() - 1));
     assert!(worst_stored <= 1e-9);
     assert!(worst_t <= 2e-6 && worst_r <= 1e-6);
+    common::discard(&dir);
+    meshes.len()
 }

@@ -130,13 +130,23 @@ fn grasp_outside_the_object() {
 
 #[test]
 fn unreachable_grasp() {
+    // Beyond the reach from the shoulder: refused before IK, with the reach.
     let e = rejected(&["team.formation.standoff_m=3.0"]);
     assert!(
-        e.contains("`team.formation.standoff_m`") && e.contains("cannot reach"),
+        e.contains("`team.formation.standoff_m`")
+            && e.contains("cannot reach")
+            && e.contains("beyond the arm's reach of 1.459 m")
+            && e.contains("joint `j2`"),
         "{e}"
     );
     let e = rejected(&["object.position_m=[0.0,0.0,2.6]"]);
     assert!(e.contains("cannot reach"), "{e}");
+    // Within the reach, but not at that orientation: refused by the IK, with how far it got.
+    let e = rejected(&["team.formation.standoff_m=0.3"]);
+    assert!(
+        e.contains("`team.formation.standoff_m`") && e.contains("IK stops"),
+        "{e}"
+    );
 }
 
 #[test]

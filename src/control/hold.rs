@@ -9,23 +9,16 @@ use crate::math::{Iso3, Vec6, stack};
 use crate::model::dynamics;
 use crate::model::kinematics::FrameState;
 
-/// Joint PD gains of the hold controller, per joint (base_x, base_y, j1 … j6).
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+/// Joint PD gains of the hold controller, one per joint of the URDF in its order.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HoldGains {
-    /// [N/m or N·m/rad]
+    /// [N/m or N·m/rad]; empty = derived from the URDF: effort / 0.1 per joint, capped at
+    /// M_jj (0.1/dt)² (the built-in robot: its tuned gains).
     pub kp: Vec<f64>,
-    /// [N·s/m or N·m·s/rad]
+    /// [N·s/m or N·m·s/rad]; empty = derived: 2 √(K_p M_jj), critically damped on the joint's
+    /// own inertia M_jj (the built-in robot: its tuned gains).
     pub kd: Vec<f64>,
-}
-
-impl Default for HoldGains {
-    fn default() -> Self {
-        HoldGains {
-            kp: vec![2.0e4, 2.0e4, 8.0e3, 8.0e3, 6.0e3, 1.0e3, 1.0e3, 3.0e2],
-            kd: vec![4.0e3, 4.0e3, 1.2e3, 1.2e3, 8.0e2, 6.0e1, 6.0e1, 1.5e1],
-        }
-    }
 }
 
 impl HoldGains {

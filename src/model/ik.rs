@@ -87,3 +87,72 @@ pub fn solve_frame(
         at_limit,
     })
 }
+
+/// How far configuration `q` is from a singularity of the frame at `x_bf` on `body`: the
+/// smallest singular value of its 6 × (active joints) Jacobian, with the linear rows divided by
+/// `length_m` so that metres and radians weigh alike.
+pub fn dexterity(
+    model: &Model,
+    x_wr: &Iso3,
+    q: &[f64],
+    body: usize,
+    x_bf: &Iso3,
+    active: &[bool],
+    length_m: f64,
+) -> f64 {
+    let cols: Vec<usize> = (0..model.ndof()).filter(|&i| active[i]).collect();
+    let k = Kinematics::at_rest(model, x_wr, q);
+    let p = (k.x_wb[body] * x_bf).translation.vector;
+    let j_full = k.point_jacobian(model, Some(body), &p);
+    let j = DMatrix::from_fn(6, cols.len(), |r, c| {
+        j_full[(r, cols[c])] / if r < 3 { length_m } else { 1.0 }
+    });
+    let s = j.singular_values();
+    // Fewer active joints than 6: the rank is at most their number.
+    s.iter()
+        .take(6.min(cols.len()))
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// [`solve_frame`] from each seed in turn; of the solutions, the one with the largest
+/// [`dexterity`] (the first, on a tie). Fails as the seed that came closest did.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_frame_dexterous(
+    model: &Model,
+    x_wr: &Iso3,
+    seeds: &[Vec<f64>],
+    body: usize,
+    x_bf: &Iso3,
+    target: &Iso3,
+    active: &[bool],
+    length_m: f64,
+) -> Result<Vec<f64>, IkFailure> {
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    let mut closest: Option<IkFailure> = None;
+    for seed in seeds {
+        match solve_frame(model, x_wr, seed, body, x_bf, target, active) {
+            Ok(q) => {
+                let d = dexterity(model, x_wr, &q, body, x_bf, active, length_m);
+                if best.as_ref().is_none_or(|(b, _)| d > *b) {
+                    best = Some((d, q));
+                }
+            }
+            Err(f) => {
+                let size = |f: &IkFailure| f.position_error + f.orientation_error;
+                if closest.as_ref().is_none_or(|c| size(&f) < size(c)) {
+                    closest = Some(f);
+                }
+            }
+        }
+    }
+    match (best, closest) {
+        (Some((_, q)), _) => Ok(q),
+        (None, Some(f)) => Err(f),
+        (None, None) => Err(IkFailure {
+            position_error: f64::INFINITY,
+            orientation_error: f64::INFINITY,
+            at_limit: false,
+        }),
+    }
+}

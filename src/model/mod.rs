@@ -7,6 +7,7 @@
 //! body). One body per movable joint, in depth-first order of the URDF tree, which for the mobile
 //! Smart SiX is `base_x, base_y, j1 … j6` (docs/architecture.md, "Frames and conventions").
 
+pub mod derive;
 pub mod dynamics;
 pub mod human;
 pub mod ik;
@@ -17,7 +18,7 @@ mod urdf;
 
 use crate::math::{Iso3, Mat3, Vec3};
 
-pub use urdf::ModelError;
+pub use urdf::{InertiaPolicy, LoadOptions, Loaded, MESH_FORMATS, ModelError, balanced_moments};
 
 /// Kind of a movable joint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -78,11 +79,23 @@ pub struct Visual {
     pub shape: Shape,
 }
 
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub enum Shape {
-    Box { size: [f64; 3] },
-    Cylinder { radius: f64, length: f64 },
-    Sphere { radius: f64 },
+    Box {
+        size: [f64; 3],
+    },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
+    /// A mesh file in one of [`MESH_FORMATS`], resolved; `scale` per axis of its own frame.
+    Mesh {
+        path: std::path::PathBuf,
+        scale: [f64; 3],
+    },
 }
 
 /// A robot model: a kinematic tree of 1-DOF joints.

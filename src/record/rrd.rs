@@ -177,9 +177,13 @@ impl RrdWriter {
                     format!("{base}/{}", model.bodies[b].name)
                 });
                 let path = format!("{parent}/visual_{k}");
-                rec.log_static(path.as_str(), &transform(&v.x_bv))
+                let mut placed = transform(&v.x_bv);
+                if let Shape::Mesh { scale, .. } = &v.shape {
+                    placed = placed.with_scale(scale.map(|s| s as f32));
+                }
+                rec.log_static(path.as_str(), &placed)
                     .map_err(|x| err(&path, x))?;
-                match v.shape {
+                match &v.shape {
                     Shape::Box { size } => rec.log_static(
                         path.as_str(),
                         &Boxes3D::from_half_sizes([[
@@ -191,13 +195,24 @@ impl RrdWriter {
                     ),
                     Shape::Cylinder { radius, length } => rec.log_static(
                         path.as_str(),
-                        &Cylinders3D::from_lengths_and_radii([length as f32], [radius as f32])
+                        &Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32])
                             .with_colors([color]),
                     ),
                     Shape::Sphere { radius } => rec.log_static(
                         path.as_str(),
-                        &Ellipsoids3D::from_radii([radius as f32]).with_colors([color]),
+                        &Ellipsoids3D::from_radii([*radius as f32]).with_colors([color]),
                     ),
+                    // Read when the model was loaded to exist; a file that vanished since is
+                    // an error naming it, like any other write.
+                    Shape::Mesh { path: file, .. } => {
+                        let asset = rerun::Asset3D::from_file_path(file).map_err(|e| {
+                            err(
+                                &file.display().to_string(),
+                                format!("cannot read the mesh: {e}"),
+                            )
+                        })?;
+                        rec.log_static(path.as_str(), &asset.with_albedo_factor(color.0))
+                    }
                 }
                 .map_err(|x| err(&path, x))?;
             }

@@ -23,6 +23,7 @@ pub use crate::control::robot_agent::{LeaderLayer, LowLevelLaw};
 pub use crate::control::shared_control::SharedControlGains;
 pub use crate::control::trajectory_observer::{FollowerObserver, FollowerObserverGains};
 pub use crate::control::wrench_observer::WrenchObserverGains;
+pub use crate::model::InertiaPolicy;
 pub use crate::model::human::{AxisSchedules, Human};
 pub use crate::model::schedule::Schedule;
 
@@ -118,6 +119,17 @@ impl SceneError {
 
 /// The built-in robot model (used when `team.urdf` is not given).
 pub const BUILTIN_URDF: &str = include_str!("../../assets/urdf/mobile_smart_six.urdf");
+
+/// The built-in robot's own values where a scene leaves a robot's keys unset (tuned on it;
+/// any other URDF gets values derived from it, `model::derive`): its IK seed (a grasping
+/// posture, elbow up), its standoff [m] and its hold gains per joint (base_x, base_y,
+/// j1 … j6) [N/m or N·m/rad; N·s/m or N·m·s/rad].
+pub mod builtin {
+    pub const IK_SEED: [f64; 8] = [0.0, 0.0, 0.0, 0.6, -1.6, 0.0, -0.6, 0.0];
+    pub const STANDOFF_M: f64 = 1.2;
+    pub const HOLD_KP: [f64; 8] = [2.0e4, 2.0e4, 8.0e3, 8.0e3, 6.0e3, 1.0e3, 1.0e3, 3.0e2];
+    pub const HOLD_KD: [f64; 8] = [4.0e3, 4.0e3, 1.2e3, 1.2e3, 8.0e2, 6.0e1, 6.0e1, 1.5e1];
+}
 pub const BUILTIN_URDF_NAME: &str = "builtin:mobile_smart_six";
 
 /// A whole scene. Every field has a default; `scenes/paper.toml` spells the paper's study out.
@@ -202,9 +214,18 @@ pub struct Team {
     /// Explicit grasp points in the object frame [m], one per robot; empty = equally spaced on
     /// the rim, starting at `formation.phase_deg`.
     pub grasps_m: Vec<[f64; 3]>,
-    /// Initial guess of the joint configuration for the inverse kinematics
-    /// (base_x, base_y, j1 … j6) [m, rad].
+    /// Initial guess of the joint configuration for the inverse kinematics, one value per
+    /// joint of the URDF in its order [m, rad]; empty = derived from the URDF: mid-range of
+    /// each joint's limits, 0 for a continuous joint (the built-in robot: its grasping posture
+    /// [0, 0, 0, 0.6, −1.6, 0, −0.6, 0]).
     pub ik_seed: Vec<f64>,
+    /// A URDF link whose principal moments break the triangle inequality: `refuse` it, or
+    /// `balance` it (raise its two smaller moments until the largest is their sum, as MuJoCo's
+    /// `balanceinertia` does; every change is printed).
+    pub inertia: InertiaPolicy,
+    /// Joints of the URDF to lock at 0 (clamped into their limits), by name; a gripper's mimic
+    /// joints and the joints they mimic are always locked.
+    pub locked_joints: Vec<String>,
     /// What the leader publishes as χ_v: `shared_control` (the virtual object of eqs. 8–25)
     /// or `reference` (x_v = x_r,d).
     pub leader_layer: LeaderLayer,
@@ -226,7 +247,9 @@ impl Default for Team {
             tool_frame: "grasp".into(),
             formation: Formation::default(),
             grasps_m: vec![],
-            ik_seed: vec![0.0, 0.0, 0.0, 0.6, -1.6, 0.0, -0.6, 0.0],
+            ik_seed: vec![],
+            inertia: InertiaPolicy::Refuse,
+            locked_joints: vec![],
             object_model_error: 0.03,
             low_level: LowLevelLaw::Hold,
             leader_layer: LeaderLayer::SharedControl,
@@ -287,8 +310,10 @@ impl Team {
 pub struct Formation {
     /// Only `ring` for now: each robot faces the object centre from outside its grasp point.
     pub kind: FormationKind,
-    /// Horizontal distance from a grasp point to the robot's root (on the floor) [m].
-    pub standoff_m: f64,
+    /// Horizontal distance from a grasp point to the robot's root (on the floor) [m]; unset =
+    /// derived from the arm's reach: the grasp 0.7 of the reach from the arm's shoulder
+    /// (docs/robots.md; the built-in robot: 1.2 m).
+    pub standoff_m: Option<f64>,
     /// Angle of the first rim grasp about the object's z axis [deg].
     pub phase_deg: f64,
 }
@@ -297,7 +322,7 @@ impl Default for Formation {
     fn default() -> Self {
         Formation {
             kind: FormationKind::Ring,
-            standoff_m: 1.2,
+            standoff_m: None,
             phase_deg: 0.0,
         }
     }
@@ -306,7 +331,9 @@ impl Default for Formation {
 impl Formation {
     /// Its keys' ranges.
     pub fn check(&self) -> Checked {
-        crate::check_fields!(self; positive: [standoff_m])?;
+        if let Some(s) = &self.standoff_m {
+            checks::positive("standoff_m", s)?;
+        }
         if !self.phase_deg.is_finite() {
             return Err(Refusal::new(
                 "phase_deg",

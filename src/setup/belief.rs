@@ -109,14 +109,14 @@ pub fn human_prior(scene: &Scene) -> [f64; 9] {
     })
 }
 
-/// The controllers' parameters of a scene (the same for every robot).
-pub fn agent_params(scene: &Scene) -> AgentParams {
+/// The controllers' parameters of a scene for a robot (its hold gains are its own).
+pub fn agent_params(scene: &Scene, robot: &super::robot::RobotSpec) -> AgentParams {
     let g = &scene.gains;
     AgentParams {
         low_level: scene.team.low_level,
         leader_layer: scene.team.leader_layer,
         trajectory: scene.trajectory.clone(),
-        hold: g.hold.clone(),
+        hold: robot.hold.clone(),
         wrench: g.wrench.clone(),
         follower: g.follower.clone(),
         adaptive: g.adaptive.clone(),

@@ -10,18 +10,19 @@
 
 pub mod belief;
 pub mod placement;
+pub mod robot;
 
 use crate::analytic::integrator::AnalyticSim;
 use crate::control::agent::Agent;
 use crate::control::bus::Bus;
 use crate::control::graph::Graph;
 use crate::control::trajectory_observer;
-use crate::math::{Iso3, pose_xyz_rpy};
-use crate::model::Model;
+use crate::math::pose_xyz_rpy;
 use crate::model::human::HumanModel;
-use crate::scene::{BUILTIN_URDF, BUILTIN_URDF_NAME, Scene, SceneError};
+use crate::scene::{Scene, SceneError};
 use crate::team::{ObjectSpec, RobotId, TeamModel, TeamState, cylinder_inertia};
 use crate::world::{Engine, RapierEngine, Solver, World, WorldModel};
+use robot::RobotSpec;
 
 /// A scene, set up: the world with its truth, the agents, the bus between them.
 pub struct Setup {
@@ -34,7 +35,10 @@ pub struct Setup {
 
 /// Sets a scene up; fails naming the key when the URDF, the graph or a grasp does not fit it.
 pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
-    let (team, initial) = team(scene)?;
+    let (team, initial, robot) = team_and_robot(scene)?;
+    for note in &robot.notes {
+        tracing::warn!("{}: {note}", robot.source);
+    }
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
     let world = World::new(
@@ -48,7 +52,7 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
         initial.clone(),
         engine(scene, &team, &initial),
     );
-    let params = belief::agent_params(scene);
+    let params = belief::agent_params(scene, &robot);
     let oracle = belief::oracle(scene);
     let agents = (0..team.robots())
         .map(|k| {
@@ -105,12 +109,12 @@ pub fn agent_of(
             format!("robot {} is not in a team of {}", robot.0 + 1, scene.team.n),
         ));
     }
-    let (team, initial) = team(scene)?;
+    let (team, initial, spec) = team_and_robot(scene)?;
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
     let belief = belief::belief(scene, &team, &initial, &graph, leader, robot.0);
     let agent = belief::agent(
-        &belief::agent_params(scene),
+        &belief::agent_params(scene, &spec),
         belief.clone(),
         belief::oracle(scene),
     );
@@ -119,22 +123,26 @@ pub fn agent_of(
 
 /// Every refusal [`build`] can give, without building the world and the agents: the URDF
 /// fits the scene, every grasp is reachable, the graph is connected and its observer stable.
-pub fn check(scene: &Scene) -> Result<(), SceneError> {
-    team(scene)?;
+/// Returns what `comanip check` says of the robot ([`RobotSpec::report`]).
+pub fn check(scene: &Scene) -> Result<String, SceneError> {
+    let (_, _, robot) = team_and_robot(scene)?;
     graph(scene, scene.leader())?;
-    Ok(())
+    Ok(robot.report())
 }
 
 /// The true team of a scene and its initial state: the URDF, the object, where each robot
 /// stands and its joints from IK.
 pub fn team(scene: &Scene) -> Result<(TeamModel, TeamState), SceneError> {
-    let model = load_model(scene)?;
-    let (ee_body, x_eg) = tool_frame(scene, &model)?;
-    check_joint_vectors(scene, &model)?;
+    team_and_robot(scene).map(|(team, initial, _)| (team, initial))
+}
+
+/// [`team`], and the robot it is made of.
+fn team_and_robot(scene: &Scene) -> Result<(TeamModel, TeamState, RobotSpec), SceneError> {
+    let robot = robot::robot(scene)?;
     let o = &scene.object;
     let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
-    let placements = placement::place_robots(scene, &model, ee_body, &x_eg, &x_wo)?;
-    let n = model.ndof();
+    let placements = placement::place_robots(scene, &robot, &x_wo)?;
+    let n = robot.model.ndof();
     let initial = TeamState {
         q: placements
             .iter()
@@ -146,83 +154,19 @@ pub fn team(scene: &Scene) -> Result<(TeamModel, TeamState), SceneError> {
         w_o: Default::default(),
     };
     let team = TeamModel {
-        gravity: model.gravity,
+        gravity: robot.model.gravity,
         placements: placements.iter().map(|p| p.x_wr).collect(),
-        ee_body,
-        grasp_frames: placements.iter().map(|p| (x_eg, p.x_og)).collect(),
+        ee_body: robot.ee_body,
+        grasp_frames: placements.iter().map(|p| (robot.x_eg, p.x_og)).collect(),
         object: ObjectSpec {
             mass_kg: o.mass_kg,
             inertia: cylinder_inertia(o.mass_kg, o.radius_m, o.height_m),
             human_point: scene.human.grasp_point_m.into(),
         },
         joint_friction: scene.physics.joint_friction,
-        model,
+        model: robot.model.clone(),
     };
-    Ok((team, initial))
-}
-
-/// Loads the robot model a scene names.
-pub fn load_model(scene: &Scene) -> Result<Model, SceneError> {
-    let result = if scene.team.urdf.is_empty() {
-        Model::from_urdf_str(BUILTIN_URDF, BUILTIN_URDF_NAME)
-    } else {
-        Model::from_urdf_file(&scene.base_dir.join(&scene.team.urdf))
-    };
-    result.map_err(|e| SceneError::new(&scene.source, "team.urdf", e.to_string()))
-}
-
-/// The robot's tool: the body that carries the grasp frame, and the grasp frame in it.
-fn tool_frame(scene: &Scene, model: &Model) -> Result<(usize, Iso3), SceneError> {
-    let file = &scene.source;
-    let tool = model.frame_id(&scene.team.tool_frame).ok_or_else(|| {
-        SceneError::new(
-            file,
-            "team.tool_frame",
-            format!(
-                "the URDF has no link named {:?}; links: {:?}",
-                scene.team.tool_frame,
-                model
-                    .frames
-                    .iter()
-                    .map(|f| f.name.as_str())
-                    .collect::<Vec<_>>()
-            ),
-        )
-    })?;
-    let Some(ee_body) = model.frames[tool].body else {
-        return Err(SceneError::new(
-            file,
-            "team.tool_frame",
-            "the tool frame does not move with any joint",
-        ));
-    };
-    Ok((ee_body, model.frames[tool].x_bf))
-}
-
-/// The per-joint vectors of the scene have one value per joint of the URDF.
-fn check_joint_vectors(scene: &Scene, model: &Model) -> Result<(), SceneError> {
-    let n = model.ndof();
-    for (key, v) in [
-        ("team.ik_seed", scene.team.ik_seed.len()),
-        ("gains.hold.kp", scene.gains.hold.kp.len()),
-        ("gains.hold.kd", scene.gains.hold.kd.len()),
-    ] {
-        if v != n {
-            return Err(SceneError::new(
-                &scene.source,
-                key,
-                format!(
-                    "expected {n} values (one per joint of the URDF: {:?}), found {v}",
-                    model
-                        .joints
-                        .iter()
-                        .map(|j| j.name.as_str())
-                        .collect::<Vec<_>>()
-                ),
-            ));
-        }
-    }
-    Ok(())
+    Ok((team, initial, robot))
 }
 
 /// The communication graph of a scene (the only place it is built), connected, and, when the

@@ -1,10 +1,12 @@
 //! Where the robots stand (`team.formation`, kind `ring`): robot k's root on the floor,
 //! `standoff_m` outside its grasp point, facing the object; its initial configuration from IK
-//! (damped least squares on the arm joints) so that its grasp frame sits on the grasp point with
-//! the tool's x axis pointing into the object and its z along the object's z.
+//! (damped least squares on the arm's joints: every joint but the mobile base's) so that its
+//! grasp frame sits on the grasp point with the tool's x axis pointing into the object and its
+//! z along the object's z.
 
+use super::robot::RobotSpec;
 use crate::math::{Iso3, Quat, Vec3};
-use crate::model::{JointKind, Model, ik};
+use crate::model::{derive, ik};
 use crate::scene::{Scene, SceneError};
 
 /// One robot's place: its root (world ← root), its initial joints, and its grasp frame in the
@@ -20,17 +22,25 @@ pub struct Placement {
 /// is an error naming `team.formation.standoff_m`.
 pub fn place_robots(
     scene: &Scene,
-    model: &Model,
-    ee_body: usize,
-    x_eg: &Iso3,
+    robot: &RobotSpec,
     x_wo: &Iso3,
 ) -> Result<Vec<Placement>, SceneError> {
-    // The base stays where it is placed: IK moves the (revolute) arm joints only.
-    let active: Vec<bool> = model
-        .joints
-        .iter()
-        .map(|j| j.kind == JointKind::Revolute)
-        .collect();
+    let (model, ee_body, x_eg) = (&robot.model, robot.ee_body, &robot.x_eg);
+    // The base stays where it is placed: IK moves the arm's joints only.
+    let chain = derive::chain(model, ee_body);
+    let mut active = vec![false; model.ndof()];
+    for &i in &chain[robot.base_joints..] {
+        active[i] = true;
+    }
+    let key = "team.formation.standoff_m";
+    let derived = if robot.derived.contains(&key) {
+        format!(
+            " (the standoff is unset, so {:.3} m from the arm's reach of {:.3} m)",
+            robot.standoff_m, robot.reach_m
+        )
+    } else {
+        String::new()
+    };
     scene
         .grasp_points()
         .iter()
@@ -50,29 +60,48 @@ pub fn place_robots(
             } else {
                 Vec3::x()
             };
-            let root_p = p_wg.coords + outward * scene.team.formation.standoff_m;
+            let root_p = p_wg.coords + outward * robot.standoff_m;
             let yaw = outward.y.atan2(outward.x) + std::f64::consts::PI;
             let x_wr = Iso3::from_parts(
                 Vec3::new(root_p.x, root_p.y, 0.0).into(),
                 Quat::from_axis_angle(&Vec3::z_axis(), yaw),
             );
-            let q0 = ik::solve_frame(
+            // Farther than the reach from the shoulder, no IK gets there: say so with the reach.
+            let shoulder = x_wr * nalgebra::Point3::from(robot.shoulder);
+            let distance = (p_wg - shoulder).norm();
+            if distance > robot.reach_m {
+                return Err(SceneError::new(
+                    &scene.source,
+                    key,
+                    format!(
+                        "robot {} cannot reach its grasp at {:.3?} m (world): it is \
+                         {distance:.3} m from the arm's shoulder (joint `{}`), beyond the arm's \
+                         reach of {:.3} m{derived}; move the robots (standoff) or the object",
+                        k + 1,
+                        p_wg.coords.as_slice(),
+                        model.joints[robot.shoulder_joint].name,
+                        robot.reach_m
+                    ),
+                ));
+            }
+            let q0 = ik::solve_frame_dexterous(
                 model,
                 &x_wr,
-                &scene.team.ik_seed,
+                &robot.ik_starts,
                 ee_body,
                 x_eg,
                 &target,
                 &active,
+                robot.reach_m,
             )
             .map_err(|f| {
                 SceneError::new(
                     &scene.source,
-                    "team.formation.standoff_m",
+                    key,
                     format!(
                         "robot {} cannot reach its grasp at {:.3?} m (world) from its root at \
-                         {:.3?} m: IK stops {:.3e} m / {:.3e} rad away{}; move the robots \
-                         (standoff) or the object",
+                         {:.3?} m: IK stops {:.3e} m / {:.3e} rad away{}{derived}; move the \
+                         robots (standoff) or the object",
                         k + 1,
                         p_wg.coords.as_slice(),
                         x_wr.translation.vector.as_slice(),
