@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
 
-use comanip::record::Outputs;
+use comanip::record::{Live, Outputs};
 use comanip::run::{RunOptions, RunStatus, run};
 use comanip::scene::Scene;
 
@@ -184,7 +184,8 @@ struct DeployArgs {
     /// `external`: the endpoints the plant listens on.
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     listen: Vec<String>,
-    /// Endpoints the plant connects to (another Zenoh router).
+    /// Endpoints the plant connects to (another Zenoh router); a Rerun address
+    /// (`rerun+http://127.0.0.1:9876/proxy`) instead streams the recording to that viewer.
     #[arg(long)]
     connect: Vec<String>,
     /// The run's id in the key expressions (default: `comanip` for `external`, unique for
@@ -248,6 +249,14 @@ struct RunArgs {
     /// Replace the files of a non-empty output directory.
     #[arg(long)]
     force: bool,
+    /// Spawn the Rerun viewer (`rerun` on PATH) and stream the recording to it as it is
+    /// written; run.rrd is written too. (`run --connect rerun+http://…/proxy` streams to a
+    /// viewer already open.)
+    #[arg(long)]
+    viewer: bool,
+    /// Set by `run --connect` with a Rerun URL.
+    #[arg(skip)]
+    viewer_url: Option<String>,
 }
 
 fn prepare_out_dir(dir: &Path, force: bool) -> anyhow::Result<()> {
@@ -279,10 +288,23 @@ fn real_main() -> anyhow::Result<()> {
     match cli.command {
         Command::Compare { run } => run_command(run, false, true, Default::default()),
         Command::Run {
-            run,
+            mut run,
             realtime,
-            deploy,
+            mut deploy,
         } => {
+            // `--connect` takes Zenoh endpoints and, by its scheme, a Rerun viewer's address.
+            let (viewers, zenoh): (Vec<String>, Vec<String>) = deploy
+                .connect
+                .drain(..)
+                .partition(|e| e.starts_with("rerun"));
+            deploy.connect = zenoh;
+            if viewers.len() > 1 {
+                bail!(
+                    "--connect names {} Rerun viewers ({viewers:?}): give one",
+                    viewers.len()
+                );
+            }
+            run.viewer_url = viewers.into_iter().next();
             let agents = deploy.agents(realtime);
             run_command(run, realtime, false, agents)
         }
@@ -517,14 +539,29 @@ fn run_command(
         duration,
         mut set,
         force,
+        viewer,
+        viewer_url,
     } = args;
+    let live = match (viewer, viewer_url) {
+        (true, Some(_)) => {
+            bail!("--viewer spawns a viewer and --connect rerun+… names one: give one")
+        }
+        (true, None) => Some(Live::Spawn),
+        (false, Some(url)) => Some(Live::Connect(url)),
+        (false, None) => None,
+    };
+    if live.is_some() {
+        // A viewer watches the recording: make it whatever the scene says.
+        set.push("record.rrd=true".into());
+    }
     if let Some(d) = duration {
         set.push(format!("duration_s={d}"));
     }
     let scene = Scene::load(&scene, &set)?;
     let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&scene.name));
     prepare_out_dir(&dir, force)?;
-    let outputs = Outputs::new(&dir, scene.record.rrd, scene.record.metrics);
+    let mut outputs = Outputs::new(&dir, scene.record.rrd, scene.record.metrics);
+    outputs.live = live;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     // Ctrl-C stops at the next tick so the recording is closed properly.

@@ -97,19 +97,36 @@ fn open_sinks(
         sinks.push(Box::new(CsvSink::create(p, names).map_err(io_error(p))?));
     }
     if let Some(p) = &outputs.rrd {
-        let mut writer =
-            RrdWriter::create(p, &sim.world, names.to_vec(), sim.leader, scene.duration_s)?;
+        let mut writer = RrdWriter::create(
+            p,
+            &sim.world,
+            names.to_vec(),
+            sim.leader,
+            scene.duration_s,
+            outputs.live.as_ref(),
+        )?;
         writer.push_frame(0, &Frame::of(&sim.world));
         let dt = scene.physics.dt_s;
+        // A viewer watching live gets the buffered columns every 0.1 s of simulated time; a
+        // file alone after the first second, then every 5 s (fewer, larger chunks).
+        let (first_s, every_s) = if outputs.live.is_some() {
+            (LIVE_FLUSH_S, LIVE_FLUSH_S)
+        } else {
+            (1.0, 5.0)
+        };
         sinks.push(Box::new(RrdSink {
             writer,
             every_3d: ((1.0 / (scene.record.rate_3d_hz * dt)).round() as u64).max(1),
-            first_flush: ((1.0 / dt).round() as u64).max(1),
-            flush_every: ((5.0 / dt).round() as u64).max(1),
+            first_flush: ((first_s / dt).round() as u64).max(1),
+            flush_every: ((every_s / dt).round() as u64).max(1),
         }));
     }
     Ok(sinks)
 }
+
+/// How often a recording streamed to a live viewer is flushed [s of simulated time]: with
+/// `--realtime`, ten updates a second.
+pub const LIVE_FLUSH_S: f64 = 0.1;
 
 /// Paces a `--realtime` run to the wall clock and keeps its tick times.
 struct Pacer {

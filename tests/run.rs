@@ -1055,3 +1055,110 @@ fn recorded_visuals_sit_on_their_links(scene: &comanip::scene::Scene, name: &str
     common::discard(&dir);
     meshes.len()
 }
+
+/// Issue 30, item 8: `--connect URL` streams the recording to a viewer already listening while
+/// run.rrd is written. A Rerun gRPC server from the tests' Rerun SDK (`rerun --port P --save`)
+/// receives a 1 s paper run; read back with Rerun's reader, what it saved holds the same
+/// entities, the same components and the same rows as the file.
+#[test]
+fn a_live_stream_reaches_a_grpc_server_with_the_files_entities() {
+    use std::net::{TcpListener, TcpStream};
+    use std::time::{Duration, Instant};
+    let dir = common::out_dir("live_stream");
+    std::fs::create_dir_all(&dir).unwrap();
+    let python = common::rerun_python();
+    // The CLI binary itself (the venv's `rerun` is a Python wrapper that would outlive a kill).
+    let rerun_cli = std::fs::read_dir(python.parent().unwrap().parent().unwrap().join("lib"))
+        .unwrap()
+        .map(|e| {
+            e.unwrap()
+                .path()
+                .join("site-packages/rerun_sdk/rerun_cli/rerun")
+        })
+        .find(|p| p.is_file())
+        .expect("the Rerun SDK ships its CLI");
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let saved = dir.join("received.rrd");
+    /// Stops the server however the test ends.
+    struct Server(std::process::Child);
+    impl Drop for Server {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut server = Server(
+        Command::new(&rerun_cli)
+            .args(["--port", &port.to_string(), "--save"])
+            .arg(&saved)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("the Rerun CLI of the SDK starts"),
+    );
+    let start = Instant::now();
+    while TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no server on {port}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let scene = common::run_paper_scene(&["duration_s=1"]);
+    std::fs::create_dir_all(dir.join("run")).unwrap();
+    let mut outputs = Outputs::new(&dir.join("run"), true, false);
+    outputs.live = Some(comanip::record::Live::Connect(format!(
+        "rerun+http://127.0.0.1:{port}/proxy"
+    )));
+    let s = run(&scene, &outputs, &RunOptions::default()).expect("run");
+    assert_eq!(s.status, "completed");
+    // The run flushed its stream before returning; the server writes what it got. Wait until
+    // the file stops growing, then stop the server as Ctrl-C would.
+    let mut size = 0;
+    loop {
+        std::thread::sleep(Duration::from_millis(500));
+        let now = std::fs::metadata(&saved).map(|m| m.len()).unwrap_or(0);
+        if now > 0 && now == size {
+            break;
+        }
+        size = now;
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the server saved nothing"
+        );
+    }
+    let _ = Command::new("kill")
+        .args(["-INT", &server.0.id().to_string()])
+        .status();
+    let _ = server.0.wait();
+    let read = |rrd: &std::path::Path| -> serde_json::Value {
+        let out = Command::new(&python)
+            .arg(common::repo().join("tests/read_rrd_entities.py"))
+            .arg(rrd)
+            .output()
+            .expect("python3 runs");
+        assert!(
+            out.status.success(),
+            "reader failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).expect("JSON")
+    };
+    let file = read(&dir.join("run/run.rrd"));
+    let live = read(&saved);
+    let n = file["entities"].as_object().unwrap().len();
+    println!(
+        "file: {n} entities, rows {}; received: {} entities, rows {}",
+        file["rows"],
+        live["entities"].as_object().unwrap().len(),
+        live["rows"]
+    );
+    assert!(n > 100, "the paper run records {n} entities");
+    assert_eq!(file["entities"], live["entities"]);
+    assert_eq!(file["rows"], live["rows"]);
+    common::discard(&dir);
+}

@@ -34,9 +34,21 @@ pub fn prepare_out_dir(dir: &Path, force: bool, hint: &str) -> anyhow::Result<()
 pub struct Outputs {
     pub dir: PathBuf,
     pub rrd: Option<PathBuf>,
+    /// Also stream the recording to a viewer while it is written (`--viewer`, `--connect`).
+    pub live: Option<Live>,
     pub metrics: Option<PathBuf>,
     /// `summary.json` (`None`: the summary is only returned, e.g. to Python).
     pub summary: Option<PathBuf>,
+}
+
+/// A viewer the recording streams to, beside run.rrd.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Live {
+    /// Spawn the Rerun viewer (`rerun` on PATH) and stream to it.
+    Spawn,
+    /// Stream to a viewer or gRPC server already listening, e.g.
+    /// `rerun+http://127.0.0.1:9876/proxy`.
+    Connect(String),
 }
 
 impl Outputs {
@@ -44,6 +56,7 @@ impl Outputs {
         Outputs {
             dir: dir.to_owned(),
             rrd: rrd.then(|| dir.join("run.rrd")),
+            live: None,
             metrics: metrics.then(|| dir.join("metrics.csv")),
             summary: Some(dir.join("summary.json")),
         }
@@ -55,6 +68,7 @@ impl Outputs {
         Outputs {
             dir: PathBuf::new(),
             rrd: None,
+            live: None,
             metrics: None,
             summary: None,
         }

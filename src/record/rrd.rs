@@ -13,6 +13,7 @@ use rerun::{
     Scalars, TimeColumn, Transform3D,
 };
 
+use super::Live;
 use super::blueprint::{self, robot_color};
 use crate::math::{Iso3, Vec3};
 use crate::model::Shape;
@@ -117,20 +118,45 @@ fn err(path: &str, e: impl std::fmt::Display) -> RecordError {
 
 impl RrdWriter {
     /// `leader` is the leader's 0-based index (its colour and the per-robot views);
-    /// `duration_s` the run's length (the Fig. 7 axis ranges come from the true π_h over it).
+    /// `duration_s` the run's length (the Fig. 7 axis ranges come from the true π_h over it);
+    /// with `live`, the same stream also goes to that viewer.
     pub fn create(
         path: &Path,
         world: &World,
         scalar_names: Vec<String>,
         leader: usize,
         duration_s: f64,
+        live: Option<&Live>,
     ) -> Result<RrdWriter, RecordError> {
         let p = path.display().to_string();
         // NOTE: `enabled(true)`: RERUN=off in the environment must not silently drop the file.
-        let rec = rerun::RecordingStreamBuilder::new("comanip")
-            .enabled(true)
-            .save(path)
-            .map_err(|e| err(&p, e))?;
+        let builder = rerun::RecordingStreamBuilder::new("comanip").enabled(true);
+        let rec = match live {
+            None => builder.save(path).map_err(|e| err(&p, e))?,
+            Some(live) => {
+                let url = match live {
+                    Live::Spawn => {
+                        let spawned = rerun::spawn(&rerun::SpawnOptions::default())
+                            .map_err(|e| err("the Rerun viewer (--viewer)", e))?;
+                        format!("rerun+http://127.0.0.1:{}/proxy", spawned.port)
+                    }
+                    Live::Connect(url) => url.clone(),
+                };
+                let uri: rerun::external::re_uri::ProxyUri = url.parse().map_err(|e| {
+                    err(
+                        &url,
+                        format!(
+                            "not a viewer address ({e}); expected e.g. \
+                             rerun+http://127.0.0.1:9876/proxy"
+                        ),
+                    )
+                })?;
+                let file = rerun::sink::FileSink::new(path).map_err(|e| err(&p, e))?;
+                builder
+                    .set_sinks((file, rerun::sink::GrpcSink::new(uri)))
+                    .map_err(|e| err(&p, e))?
+            }
+        };
         let layout = blueprint::layout(
             &scalar_names,
             world.robots(),
