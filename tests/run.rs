@@ -931,6 +931,21 @@ fn recorded_meshes_sit_on_their_links_at_the_fk_of_the_recorded_joints() {
     assert_eq!(meshes, 3 * 6, "three robots, six link meshes each");
 }
 
+/// Runs a reader of tests/ with the tests' Rerun SDK and returns the JSON it prints.
+fn read_with_rerun(script: &str, args: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let out = Command::new(common::rerun_python())
+        .arg(common::repo().join("tests").join(script))
+        .args(args)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "{script} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
 /// Runs `scene` with its recording and checks every visual of the `.rrd` against the model:
 /// each link's pose is FK at the recorded joints, each visual under its link at its URDF
 /// offset, each mesh an Asset3D with its scale. Returns how many mesh entities it checked.
@@ -944,18 +959,7 @@ fn recorded_visuals_sit_on_their_links(scene: &comanip::scene::Scene, name: &str
     let (team, _) = comanip::setup::team(scene).expect("team");
     let model = &team.model;
     let mut meshes = std::collections::BTreeSet::new();
-    let out = Command::new(common::rerun_python())
-        .arg(common::repo().join("tests/read_rrd_poses.py"))
-        .arg(&dir)
-        .arg("6")
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "reader failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let data: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let data = read_with_rerun("read_rrd_poses.py", &[dir.as_os_str(), "6".as_ref()]);
     let nums = |v: &serde_json::Value| -> Vec<f64> {
         v.as_array()
             .expect("array")
@@ -1135,19 +1139,7 @@ fn a_live_stream_reaches_a_grpc_server_with_the_files_entities() {
         .args(["-INT", &server.0.id().to_string()])
         .status();
     let _ = server.0.wait();
-    let read = |rrd: &std::path::Path| -> serde_json::Value {
-        let out = Command::new(&python)
-            .arg(common::repo().join("tests/read_rrd_entities.py"))
-            .arg(rrd)
-            .output()
-            .expect("python3 runs");
-        assert!(
-            out.status.success(),
-            "reader failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).expect("JSON")
-    };
+    let read = |rrd: &std::path::Path| read_with_rerun("read_rrd_entities.py", &[rrd.as_os_str()]);
     let file = read(&dir.join("run/run.rrd"));
     let live = read(&saved);
     let n = file["entities"].as_object().unwrap().len();
