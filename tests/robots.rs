@@ -555,3 +555,68 @@ fn fixed_planar_and_prismatic_bases_set_up() {
     // x's travel 2 + y's 2 + z's 1.5 (each joint from the first on).
     assert!((reach - 5.5).abs() < 1e-12);
 }
+
+/// Item 6: each gallery scene (third-party arms, fixed-base and mobile) runs the paper's scheme
+/// for 6 s and meets issue 10's final figures (h_int ≤ 2 N, tracking ≤ 5 mm and ≤ 2 mm in z,
+/// velocity ≤ 0.02 m/s, ĥ_h ≤ 1.5 N) with t_c found; its figures are docs/robots.md's
+/// `gallery` block.
+#[test]
+fn the_gallery_scenes_converge() {
+    use common::figures::sig3;
+    let scenes = ["iiwa", "panda", "xarm6_mobile"];
+    let limits: [(&str, f64); 5] = [
+        ("internal_wrench_error_final_N", 2.0),
+        ("tracking_error_pos_final_m", 0.005),
+        ("tracking_error_z_final_m", 0.002),
+        ("tracking_error_vel_final_mps", 0.02),
+        ("human_wrench_est_error_final_N", 1.5),
+    ];
+    let summaries: Vec<serde_json::Value> = std::thread::scope(|scope| {
+        let handles: Vec<_> = scenes
+            .iter()
+            .map(|name| {
+                scope.spawn(move || {
+                    let path = common::repo().join(format!("scenes/{name}.toml"));
+                    let scene = Scene::load(&path, &["duration_s=6".into()]).expect("loads");
+                    let (s, _) = common::run_scene(scene, &format!("gallery_{name}"));
+                    serde_json::to_value(&s).unwrap()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let mut md = String::from(
+        "| scene | robots | h_int final [N] | tracking final [mm] | ĥ_h final [N] | t_c [s] |\n|---|---|---|---|---|---|\n",
+    );
+    let mut failures = vec![];
+    for (name, s) in scenes.iter().zip(&summaries) {
+        assert_eq!(s["status"], "completed", "{name}");
+        for (key, limit) in limits {
+            let v = s[key].as_f64().unwrap_or(f64::INFINITY);
+            if v > limit {
+                failures.push(format!("{name}: {key} = {v} > {limit}"));
+            }
+        }
+        let t_c = s["t_confidence_s"].as_f64();
+        if t_c.is_none() {
+            failures.push(format!("{name}: no t_c"));
+        }
+        let get = |k: &str| s[k].as_f64();
+        md.push_str(&format!(
+            "| `scenes/{name}.toml` | 3 | {} | {} | {} | {} |\n",
+            sig3(get("internal_wrench_error_final_N")),
+            sig3(get("tracking_error_pos_final_m").map(|v| v * 1e3)),
+            sig3(get("human_wrench_est_error_final_N")),
+            sig3(t_c),
+        ));
+    }
+    md.push_str("| limit | | 2 | 5 | 1.5 | |\n");
+    println!("{md}");
+    assert!(failures.is_empty(), "{failures:#?}");
+    common::figures::publish(
+        "docs/robots.md",
+        "gallery",
+        "--test robots the_gallery_scenes_converge",
+        &md,
+    );
+}
