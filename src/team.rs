@@ -132,12 +132,12 @@ pub fn cylinder_inertia(m: f64, r: f64, h: f64) -> Mat3 {
 /// and the object. The world and the analytic engine are both built from it.
 #[derive(Clone, Debug)]
 pub struct TeamModel {
-    /// The robot model (the same URDF for every robot).
-    pub model: Model,
+    /// Each robot's model (its own URDF: a team may mix robots).
+    pub models: Vec<Model>,
     /// Root placement of each robot (world ← root).
     pub placements: Vec<Iso3>,
-    /// Index of the body carrying the grasp.
-    pub ee_body: usize,
+    /// Per robot, the index of its body carrying the grasp.
+    pub ee_bodies: Vec<usize>,
     /// Per grasp: X_EG (end-effector body → grasp) and X_OG (object → grasp).
     pub grasp_frames: Vec<(Iso3, Iso3)>,
     pub object: ObjectSpec,
@@ -151,6 +151,16 @@ impl TeamModel {
     /// Team size N.
     pub fn robots(&self) -> usize {
         self.placements.len()
+    }
+
+    /// Robot `i`'s model.
+    pub fn model(&self, i: usize) -> &Model {
+        &self.models[i]
+    }
+
+    /// Robot `i`'s body carrying its grasp.
+    pub fn ee_body(&self, i: usize) -> usize {
+        self.ee_bodies[i]
     }
 
     /// Σ_h in robot i's end-effector body frame: grasp offset ∘ object-to-Σ_h (Assumption 1).

@@ -343,7 +343,7 @@ fn the_structured_solve_is_the_dense_one() {
     // base's x joint alone), so every J_i has rank 1 and no D_i is invertible.
     let scene = common::run_paper_scene(&[]);
     let (mut team, state) = comanip::setup::team(&scene).expect("team");
-    team.ee_body = 0;
+    team.ee_bodies = vec![0; team.robots()];
     let tau = vec![nalgebra::DVector::zeros(8); 3];
     let a = solve(&team, &state, &tau, &Vec3::zeros(), None);
     let b = solve_dense(&team, &state, &tau, &Vec3::zeros(), None);

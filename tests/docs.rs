@@ -112,6 +112,9 @@ fn value_kind(ty: &str) -> String {
         "FollowerObserver" => words(FollowerObserver::ALL),
         "InertiaPolicy" => words(comanip::model::InertiaPolicy::ALL),
         "Vec<String>" => "array of strings".into(),
+        "Vec<RobotEntry>" => "array of tables `[[team.robots]]`".into(),
+        "Option<String>" => "string (optional)".into(),
+        "Option<Vec<f64>>" => "array of numbers (optional)".into(),
         t if t.starts_with("[f64; ") => format!("array of {} numbers", &t[6..t.len() - 1]),
         t => panic!("no scene kind for the Rust type {t} (add it to value_kind)"),
     }
@@ -143,10 +146,11 @@ fn scene_reference() -> (String, usize) {
         all.extend(structs(&source));
     }
     let defaults = toml::Value::try_from(Scene::default()).unwrap();
-    let tables: [(&str, &str); 11] = [
+    let tables: [(&str, &str); 12] = [
         ("", "Scene"),
         ("team", "Team"),
         ("team.formation", "Formation"),
+        ("team.robots[k]", "RobotEntry"),
         ("object", "Object"),
         ("human", "Human"),
         ("graph", "GraphSpec"),
@@ -176,6 +180,8 @@ fn scene_reference() -> (String, usize) {
             "\n## {}\n\n| key | value | default | meaning |\n|---|---|---|---|\n",
             if path.is_empty() {
                 "top level".to_owned()
+            } else if let Some(array) = path.strip_suffix("[k]") {
+                format!("`[[{array}]]`, one per robot")
             } else {
                 format!("`[{path}]`")
             }

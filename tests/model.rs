@@ -185,7 +185,7 @@ fn rapier_engine(scene: &comanip::scene::Scene) -> (TeamModel, RapierEngine) {
 fn model_agrees_with_rapier_multibody() {
     let scene = common::hold_scene(&[]);
     let (team, mut world) = rapier_engine(&scene);
-    let m = team.model.clone();
+    let m = team.model(0).clone();
     let n = m.ndof();
     for (i, x_wr) in team.placements.iter().enumerate() {
         for seed in SEEDS {
@@ -253,7 +253,7 @@ fn skipping_the_steps_first_forward_kinematics_changes_nothing() {
     // `c` is told its state by `RapierEngine::set_state`, which updates rapier's link poses
     // but not its body Jacobians and marks them stale.
     let (_, mut c) = rapier_engine(&scene);
-    let n = team.model.ndof();
+    let n = team.model(0).ndof();
     let robots = team.robots();
     let step = |w: &mut RapierEngine, k: usize| {
         // Arbitrary torques that move every joint: a state far from rest.

@@ -97,7 +97,7 @@ fn a_minimal_scene_runs_each_public_arm() {
 fn a_given_value_wins_and_a_wrong_length_is_refused() {
     let text = minimal(&IIWA, "ik_seed = [0.0, 0.5, 0.0, 1.5, 0.0, 1.0, 0.0]");
     let scene = scene_file("given_seed", &text, &["gains.hold.kp=[1,2,3,4,5,6,7]"]).unwrap();
-    let robot = comanip::setup::robot::robot(&scene).unwrap();
+    let robot = comanip::setup::robot::robots(&scene).unwrap().remove(0);
     assert_eq!(
         robot.ik_starts,
         vec![vec![0.0, 0.5, 0.0, 1.5, 0.0, 1.0, 0.0]]
@@ -224,7 +224,7 @@ fn the_derivation_holds_the_paper_robot_near_its_tuned_values() {
         urdf.display().to_string()
     );
     let scene = scene_file("derived_smart_six", &text, &[]).unwrap();
-    let robot = comanip::setup::robot::robot(&scene).unwrap();
+    let robot = comanip::setup::robot::robots(&scene).unwrap().remove(0);
     println!("{}", robot.report());
     println!(
         "derived standoff {:.4} m (tuned 1.2 m), reach {:.4} m",
@@ -517,7 +517,7 @@ fn fixed_planar_and_prismatic_bases_set_up() {
          [team.formation]\nstandoff_m = 1.2\n";
     std::fs::write(dir.join("scene.toml"), text).unwrap();
     let scene = Scene::load(&dir.join("scene.toml"), &[]).unwrap();
-    let robot = comanip::setup::robot::robot(&scene).unwrap();
+    let robot = comanip::setup::robot::robots(&scene).unwrap().remove(0);
     assert_eq!(robot.model.ndof(), 9);
     assert_eq!(robot.base_joints, 2, "x and y; the yaw turns with the arm");
     let (s, _) = common::run_scene(scene, "planar_base_run");
@@ -556,14 +556,15 @@ fn fixed_planar_and_prismatic_bases_set_up() {
     assert!((reach - 5.5).abs() < 1e-12);
 }
 
-/// Item 6: each gallery scene (third-party arms, fixed-base and mobile) runs the paper's scheme
+/// Item 6: each gallery scene (third-party arms, fixed-base and mobile, and a mixed team) runs
+/// the paper's scheme
 /// for 6 s and meets issue 10's final figures (h_int ≤ 2 N, tracking ≤ 5 mm and ≤ 2 mm in z,
 /// velocity ≤ 0.02 m/s, ĥ_h ≤ 1.5 N) with t_c found; its figures are docs/robots.md's
 /// `gallery` block.
 #[test]
 fn the_gallery_scenes_converge() {
     use common::figures::sig3;
-    let scenes = ["iiwa", "panda", "xarm6_mobile"];
+    let scenes = ["iiwa", "panda", "xarm6_mobile", "mixed"];
     let limits: [(&str, f64); 5] = [
         ("internal_wrench_error_final_N", 2.0),
         ("tracking_error_pos_final_m", 0.005),
@@ -619,4 +620,98 @@ fn the_gallery_scenes_converge() {
         "--test robots the_gallery_scenes_converge",
         &md,
     );
+}
+
+/// Item 5: a mixed team. `scenes/mixed.toml` gives each robot its own URDF and tool link (an
+/// iiwa, a Panda, an xArm6): each robot's model, tool and derived values are its own, its
+/// agent's belief (model, regressor's size, seeded model errors) is built from its own URDF,
+/// and `[[team.robots]]` is refused when it does not have one entry per robot or names a
+/// link its URDF lacks. Its 10 s run against issue 10's final figures, the force figures
+/// scaled by the object's mass (1 kg against the paper's 5 kg): printed, with the tracking
+/// figures scaled by the circle's radius (0.1 m against 1.5 m) beside them.
+#[test]
+fn a_mixed_team_gives_each_robot_its_own_model() {
+    let path = common::repo().join("scenes/mixed.toml");
+    let scene = Scene::load(&path, &[]).unwrap();
+    let robots = comanip::setup::robot::robots(&scene).unwrap();
+    let names: Vec<&str> = robots.iter().map(|r| r.model.name.as_str()).collect();
+    assert_eq!(names, ["lbr_iiwa", "panda", "xarm6"]);
+    let sizes: Vec<usize> = robots.iter().map(|r| r.model.ndof()).collect();
+    assert_eq!(sizes, [7, 7, 6]);
+    for r in &robots {
+        assert_eq!(r.hold.kp.len(), r.model.ndof());
+        assert_eq!(r.ik_seed.len(), r.model.ndof());
+    }
+    // Each agent's belief is its own robot's, with its own seeded dynamics estimate.
+    for (k, r) in robots.iter().enumerate() {
+        let (_, belief) = comanip::setup::agent_of(&scene, comanip::team::RobotId(k)).unwrap();
+        assert_eq!(belief.model.name, r.model.name);
+        assert_eq!(belief.q_initial.len(), r.model.ndof());
+        let m_true = r.model.total_mass();
+        let m_est = belief.dynamics_estimate.total_mass();
+        println!(
+            "robot {}: {} ({} joints), mass {m_true:.3} kg, believed {m_est:.3} kg",
+            k + 1,
+            r.model.name,
+            r.model.ndof()
+        );
+        assert!(m_est != m_true && (m_est / m_true - 1.0).abs() <= 0.05 + 1e-12);
+    }
+    // Refusals naming the entry.
+    let e = Scene::load(&path, &["team.n=4".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`team.robots`") && e.contains("one [[team.robots]] entry per robot"),
+        "{e}"
+    );
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace(
+            "../assets",
+            &common::repo().join("assets").display().to_string(),
+        )
+        .replace("\"panda_grasptarget\"", "\"hand\"");
+    let e = comanip::setup::check(&scene_file("mixed_bad_tool", &text, &[]).unwrap())
+        .unwrap_err()
+        .to_string();
+    println!("{e}");
+    assert!(
+        e.contains("`team.robots[1].tool_frame`") && e.contains("\"hand\""),
+        "{e}"
+    );
+    // The run: issue 10's figures, forces scaled by the mass.
+    let (s, _) = common::run_scene(scene, "mixed_run");
+    assert_eq!(s.status, "completed");
+    let mass = 1.0 / 5.0;
+    let radius = 0.1 / 1.5;
+    let v = serde_json::to_value(&s).unwrap();
+    let get = |k: &str| v[k].as_f64().unwrap_or(f64::INFINITY);
+    let forces = [
+        ("internal_wrench_error_final_N", 2.0 * mass),
+        ("internal_wrench_error_p50_N", 5.0 * mass),
+        ("human_wrench_est_error_final_N", 1.5 * mass),
+        ("human_wrench_est_error_p90_N", 3.0 * mass),
+        ("human_wrench_est_error_max_N", 100.0 * mass),
+    ];
+    let tracking = [
+        ("tracking_error_pos_final_m", 0.005),
+        ("tracking_error_pos_rms_m", 0.015),
+        ("tracking_error_vel_final_mps", 0.02),
+        ("tracking_error_z_final_m", 0.002),
+    ];
+    for (k, limit) in forces {
+        println!("{k}: {:.4} (limit, scaled by the mass: {limit:.4})", get(k));
+    }
+    for (k, limit) in tracking {
+        println!(
+            "{k}: {:.5} (limit {limit}; scaled by the radius it would be {:.5})",
+            get(k),
+            limit * radius
+        );
+    }
+    for (k, limit) in forces.iter().chain(&tracking) {
+        assert!(get(k) <= *limit, "{k} = {} > {limit}", get(k));
+    }
+    assert!(s.t_confidence_s.is_some());
 }

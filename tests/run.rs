@@ -957,7 +957,6 @@ fn recorded_visuals_sit_on_their_links(scene: &comanip::scene::Scene, name: &str
     let s = run(scene, &outputs, &RunOptions::default()).expect("run");
     assert_eq!(s.status, "completed");
     let (team, _) = comanip::setup::team(scene).expect("team");
-    let model = &team.model;
     let mut meshes = std::collections::BTreeSet::new();
     let data = read_with_rerun("read_rrd_poses.py", &[dir.as_os_str(), "6".as_ref()]);
     let nums = |v: &serde_json::Value| -> Vec<f64> {
@@ -974,6 +973,7 @@ fn recorded_visuals_sit_on_their_links(scene: &comanip::scene::Scene, name: &str
     for f in data["frames"].as_array().expect("frames") {
         let robot = f["robot"].as_str().unwrap();
         let i: usize = robot.trim_start_matches("robot_").parse::<usize>().unwrap() - 1;
+        let model = team.model(i);
         let q = nums(&f["q"]);
         assert_eq!(q.len(), model.ndof());
         times.insert((f["time_s"].as_f64().unwrap() * 1e3).round() as i64);
@@ -1053,7 +1053,19 @@ fn recorded_visuals_sit_on_their_links(scene: &comanip::scene::Scene, name: &str
         times
     );
     assert!(times.len() >= 5, "frames at {times:?}");
-    assert!(n_vis >= 3 * (model.visuals.len() - 1));
+    let rooted: usize = (0..team.robots())
+        .map(|i| {
+            team.model(i)
+                .visuals
+                .iter()
+                .filter(|v| v.body.is_some())
+                .count()
+        })
+        .sum();
+    assert!(
+        n_vis >= rooted,
+        "{n_vis} visual poses, {rooted} visuals on links"
+    );
     assert!(worst_stored <= 1e-9);
     assert!(worst_t <= 2e-6 && worst_r <= 1e-6);
     common::discard(&dir);

@@ -62,12 +62,12 @@ pub fn energy(c: &TeamModel, s: &TeamState) -> (f64, f64) {
     let mut pe = 0.0;
     for i in 0..s.q.len() {
         ke += kinetic_energy(
-            &c.model,
+            c.model(i),
             &c.placements[i],
             s.q[i].as_slice(),
             s.qd[i].as_slice(),
         );
-        pe += potential_energy(&c.model, &c.placements[i], s.q[i].as_slice());
+        pe += potential_energy(c.model(i), &c.placements[i], s.q[i].as_slice());
     }
     let rm = s.x_wo.rotation.to_rotation_matrix().into_inner();
     let i_w = rm * c.object.inertia * rm.transpose();

@@ -56,10 +56,14 @@ pub struct UkSolution {
 
 impl UkSolution {
     /// The "solution" of a chain that has none: NaN accelerations and wrenches.
-    fn non_finite(robots: usize, ndof: usize, rows: usize, max_separation: (f64, f64)) -> Self {
+    fn non_finite(sizes: &[usize], rows: usize, max_separation: (f64, f64)) -> Self {
         let nan3 = Vec3::from_element(f64::NAN);
+        let robots = sizes.len();
         UkSolution {
-            qdd: vec![DVector::from_element(ndof, f64::NAN); robots],
+            qdd: sizes
+                .iter()
+                .map(|&n| DVector::from_element(n, f64::NAN))
+                .collect(),
             a_o: nan3,
             alpha_o: nan3,
             grasp: (0..robots)
@@ -101,11 +105,11 @@ pub fn grasp_separations_into(cm: &TeamModel, state: &TeamState, out: &mut Vec<(
     out.clear();
     out.extend((0..cm.robots()).map(|i| {
         let x_wb = crate::model::kinematics::body_poses(
-            &cm.model,
+            cm.model(i),
             &cm.placements[i],
             state.q[i].as_slice(),
         );
-        let (x_r, x_o) = grasp_poses(cm, &x_wb[cm.ee_body], &state.x_wo, i);
+        let (x_r, x_o) = grasp_poses(cm, &x_wb[cm.ee_body(i)], &state.x_wo, i);
         separation(&x_r, &x_o)
     }));
 }
@@ -190,9 +194,16 @@ impl SolveScratch {
         tau: &[DVector<f64>],
         stab: Option<Baumgarte>,
     ) -> &[RobotBlock] {
-        let (nr, n) = (cm.robots(), cm.model.ndof());
-        self.robots.resize_with(nr, || RobotScratch::new(n));
-        self.blocks.resize_with(nr, || RobotBlock::empty(n));
+        let nr = cm.robots();
+        // Sized per robot once (a team may mix robots of different sizes).
+        if self.robots.len() != nr {
+            self.robots = (0..nr)
+                .map(|i| RobotScratch::new(cm.model(i).ndof()))
+                .collect();
+            self.blocks = (0..nr)
+                .map(|i| RobotBlock::empty(cm.model(i).ndof()))
+                .collect();
+        }
         for (i, (room, block)) in self.robots.iter_mut().zip(&mut self.blocks).enumerate() {
             robot_block_into(cm, state, tau, stab, i, room, block);
         }
@@ -217,23 +228,19 @@ fn robot_block_into(
     let qdi = state.qd[i].as_slice();
     let k = &mut room.k;
     // q̈ = 0 (`None`): the pass gives the bias J̇q̇ terms RNEA needs.
-    k.update(&cm.model, &cm.placements[i], qi, qdi, None);
-    crba_into(&cm.model, k, &mut room.ic, &mut out.m);
-    rnea_into(
-        &cm.model,
-        k,
-        &mut room.force,
-        &mut room.moment,
-        &mut room.bias,
-    );
+    let model = cm.model(i);
+    let ee = cm.ee_body(i);
+    k.update(model, &cm.placements[i], qi, qdi, None);
+    crba_into(model, k, &mut room.ic, &mut out.m);
+    rnea_into(model, k, &mut room.force, &mut room.moment, &mut room.bias);
     // Q_i = τ_i − bias − η q̇_i, entry by entry as `&τ − bias − &q̇ * η` computes it.
     for (r, q) in out.q.iter_mut().enumerate() {
         *q = (tau[i][r] - room.bias[r]) - state.qd[i][r] * cm.joint_friction;
     }
-    let (x_r, x_o) = grasp_poses(cm, &k.x_wb[cm.ee_body], &state.x_wo, i);
+    let (x_r, x_o) = grasp_poses(cm, &k.x_wb[ee], &state.x_wo, i);
     let p = x_r.translation.vector;
-    k.point_jacobian_into(&cm.model, Some(cm.ee_body), &p, &mut out.j);
-    let jdqd = k.point_acceleration(Some(cm.ee_body), &p);
+    k.point_jacobian_into(model, Some(ee), &p, &mut out.j);
+    let jdqd = k.point_acceleration(Some(ee), &p);
     let r = x_o.translation.vector - c;
     // −[a_c + α × r; α] = −[I, −[r]×; 0, I] ν̇_o.
     let mut c_i = Matrix6::zeros();
@@ -311,7 +318,7 @@ pub fn solve_with(
 ) -> UkSolution {
     let blocks = scratch.blocks(cm, state, tau, stab);
     let object = object_block(cm, state, f_h);
-    structured(blocks, &object).unwrap_or_else(|| dense(blocks, &object, cm.model.ndof()))
+    structured(blocks, &object).unwrap_or_else(|| dense(blocks, &object))
 }
 
 /// Ratio of the smallest to the largest squared Cholesky pivot of D_i (≈ its inverse condition
@@ -506,20 +513,30 @@ pub fn solve_dense(
 ) -> UkSolution {
     let mut scratch = SolveScratch::default();
     let blocks = scratch.blocks(cm, state, tau, stab);
-    dense(blocks, &object_block(cm, state, f_h), cm.model.ndof())
+    dense(blocks, &object_block(cm, state, f_h))
 }
 
-fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> UkSolution {
+fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6)) -> UkSolution {
     let nr = blocks.len();
-    let dim = nr * n + 6;
+    // Robot i's columns start at offsets[i] (a team may mix robots of different sizes).
+    let sizes: Vec<usize> = blocks.iter().map(|b| b.m.nrows()).collect();
+    let offsets: Vec<usize> = sizes
+        .iter()
+        .scan(0, |at, &n| {
+            let o = *at;
+            *at += n;
+            Some(o)
+        })
+        .collect();
+    let obj: usize = sizes.iter().sum();
+    let dim = obj + 6;
     let rows = 6 * nr;
-    let obj = nr * n;
     let mut m = DMatrix::zeros(dim, dim);
     let mut q = DVector::zeros(dim);
     let mut a_mat = DMatrix::zeros(rows, dim);
     let mut b = DVector::zeros(rows);
     for (i, bl) in blocks.iter().enumerate() {
-        let off = i * n;
+        let (off, n) = (offsets[i], sizes[i]);
         m.view_mut((off, off), (n, n)).copy_from(&bl.m);
         q.rows_mut(off, n).copy_from(&bl.q);
         a_mat.view_mut((6 * i, off), (6, n)).copy_from(&bl.j);
@@ -533,13 +550,13 @@ fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> 
     // model) has no solution: the result is then non-finite, and the engine's finite check
     // stops the run naming the tick, instead of a panic here.
     let Some(chol) = m.clone().cholesky() else {
-        return UkSolution::non_finite(nr, n, rows, max_sep);
+        return UkSolution::non_finite(&sizes, rows, max_sep);
     };
     let a_free = chol.solve(&q);
     // A L⁻ᵀ = (L⁻¹ Aᵀ)ᵀ.
     let l = chol.l();
     let Some(l_inv_at) = l.solve_lower_triangular(&a_mat.transpose()) else {
-        return UkSolution::non_finite(nr, n, rows, max_sep);
+        return UkSolution::non_finite(&sizes, rows, max_sep);
     };
     let b_mat = l_inv_at.transpose();
     let svd = accurate_svd(&b_mat);
@@ -549,11 +566,11 @@ fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> 
     let smin = svd.singular_values.min();
     let rhs = &b - &a_mat * &a_free;
     let (Ok(y), Ok(pinv)) = (svd.solve(&rhs, tol), svd.pseudo_inverse(tol)) else {
-        return UkSolution::non_finite(nr, n, rows, max_sep);
+        return UkSolution::non_finite(&sizes, rows, max_sep);
     };
     // q̈ = a + L⁻ᵀ y.
     let Some(corr) = l.transpose().solve_upper_triangular(&y) else {
-        return UkSolution::non_finite(nr, n, rows, max_sep);
+        return UkSolution::non_finite(&sizes, rows, max_sep);
     };
     let acc = &a_free + &corr;
     // With y = (A L⁻ᵀ)⁺ rhs, Aᵀλ = L y, so λ = ((A L⁻ᵀ)ᵀ)⁺ y.
@@ -568,7 +585,9 @@ fn dense(blocks: &[RobotBlock], (m_o, q_o): &(Matrix6<f64>, Vec6), n: usize) -> 
         })
         .collect();
     UkSolution {
-        qdd: (0..nr).map(|i| acc.rows(i * n, n).into_owned()).collect(),
+        qdd: (0..nr)
+            .map(|i| acc.rows(offsets[i], sizes[i]).into_owned())
+            .collect(),
         a_o: Vec3::new(acc[obj], acc[obj + 1], acc[obj + 2]),
         alpha_o: Vec3::new(acc[obj + 3], acc[obj + 4], acc[obj + 5]),
         grasp,

@@ -189,8 +189,8 @@ impl RrdWriter {
         let path = self.path.clone();
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
             .map_err(|x| err(&path, x))?;
-        let model = &world.model().team.model;
         for (i, x_wr) in world.model().team.placements.iter().enumerate() {
+            let model = world.model().team.model(i);
             let base = format!("world/robot_{}", i + 1);
             rec.log_static(format!("{base}/root"), &transform(x_wr))
                 .map_err(|x| err(&path, x))?;

@@ -206,9 +206,10 @@ pub struct Team {
     pub n: usize,
     /// The leader robot, 1-based as in the paper.
     pub leader: usize,
-    /// URDF of every robot (relative to the scene file); empty = the built-in mobile Smart SiX.
+    /// URDF of every robot (relative to the scene file), unless its `[[team.robots]]` entry names
+    /// its own; empty = the built-in mobile Smart SiX.
     pub urdf: String,
-    /// Name of the URDF link that is the grasp point.
+    /// Name of the URDF link that is the grasp point (unless a robot's entry names its own).
     pub tool_frame: String,
     pub formation: Formation,
     /// Explicit grasp points in the object frame [m], one per robot; empty = equally spaced on
@@ -226,6 +227,9 @@ pub struct Team {
     /// Joints of the URDF to lock at 0 (clamped into their limits), by name; a gripper's mimic
     /// joints and the joints they mimic are always locked.
     pub locked_joints: Vec<String>,
+    /// Each robot's own keys, in team order: none (every robot is `team.*`) or one entry per
+    /// robot; a key an entry leaves unset is the team's.
+    pub robots: Vec<RobotEntry>,
     /// What the leader publishes as χ_v: `shared_control` (the virtual object of eqs. 8–25)
     /// or `reference` (x_v = x_r,d).
     pub leader_layer: LeaderLayer,
@@ -250,6 +254,7 @@ impl Default for Team {
             ik_seed: vec![],
             inertia: InertiaPolicy::Refuse,
             locked_joints: vec![],
+            robots: vec![],
             object_model_error: 0.03,
             low_level: LowLevelLaw::Hold,
             leader_layer: LeaderLayer::SharedControl,
@@ -300,7 +305,55 @@ impl Team {
             0.5,
             "a relative error",
         )?;
+        if !self.robots.is_empty() && self.robots.len() != self.n {
+            return Err(Refusal::new(
+                "robots",
+                format!(
+                    "expected one [[team.robots]] entry per robot ({}, team.n) or none, found {}",
+                    self.n,
+                    self.robots.len()
+                ),
+            ));
+        }
+        for (k, r) in self.robots.iter().enumerate() {
+            r.check().map_err(|e| e.within(&format!("robots[{k}]")))?;
+        }
         crate::check_fields!(self; finite_entries: [ik_seed])
+    }
+}
+
+/// One robot's own keys (`[[team.robots]]`, one table per robot): a mixed team. Every key it
+/// leaves unset is the team's.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotEntry {
+    /// This robot's URDF (relative to the scene file); unset = `team.urdf`.
+    pub urdf: Option<String>,
+    /// The URDF link that is its grasp point; unset = `team.tool_frame`.
+    pub tool_frame: Option<String>,
+    /// Its horizontal distance from its grasp point to its root [m]; unset =
+    /// `team.formation.standoff_m`, or derived from its URDF.
+    pub standoff_m: Option<f64>,
+    /// Its IK seed, one value per joint of its URDF [m, rad]; unset = `team.ik_seed`, or
+    /// derived from its URDF.
+    pub ik_seed: Option<Vec<f64>>,
+}
+
+impl RobotEntry {
+    /// Its keys' ranges.
+    pub fn check(&self) -> Checked {
+        if let Some(s) = &self.standoff_m {
+            checks::positive("standoff_m", s)?;
+        }
+        if let Some(seed) = &self.ik_seed
+            && let Some(k) = seed.iter().position(|v| !v.is_finite())
+        {
+            return Err(Refusal::new(
+                format!("ik_seed[{k}]"),
+                format!("expected a finite number, found {}", seed[k]),
+            ));
+        }
+        Ok(())
     }
 }
 

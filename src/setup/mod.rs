@@ -35,9 +35,17 @@ pub struct Setup {
 
 /// Sets a scene up; fails naming the key when the URDF, the graph or a grasp does not fit it.
 pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
-    let (team, initial, robot) = team_and_robot(scene)?;
-    for note in &robot.notes {
-        tracing::warn!("{}: {note}", robot.source);
+    let (team, initial, robots) = team_and_robots(scene)?;
+    // Each URDF's notes once.
+    let mut told: Vec<&str> = vec![];
+    for robot in &robots {
+        if told.contains(&robot.source.as_str()) {
+            continue;
+        }
+        told.push(&robot.source);
+        for note in &robot.notes {
+            tracing::warn!("{}: {note}", robot.source);
+        }
     }
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
@@ -52,12 +60,11 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
         initial.clone(),
         engine(scene, &team, &initial),
     );
-    let params = belief::agent_params(scene, &robot);
     let oracle = belief::oracle(scene);
     let agents = (0..team.robots())
         .map(|k| {
             let b = belief::belief(scene, &team, &initial, &graph, leader, k);
-            belief::agent(&params, b, oracle.clone())
+            belief::agent(&belief::agent_params(scene, &robots[k]), b, oracle.clone())
         })
         .collect();
     let bus = Bus::new(
@@ -109,12 +116,12 @@ pub fn agent_of(
             format!("robot {} is not in a team of {}", robot.0 + 1, scene.team.n),
         ));
     }
-    let (team, initial, spec) = team_and_robot(scene)?;
+    let (team, initial, specs) = team_and_robots(scene)?;
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
     let belief = belief::belief(scene, &team, &initial, &graph, leader, robot.0);
     let agent = belief::agent(
-        &belief::agent_params(scene, &spec),
+        &belief::agent_params(scene, &specs[robot.0]),
         belief.clone(),
         belief::oracle(scene),
     );
@@ -125,48 +132,64 @@ pub fn agent_of(
 /// fits the scene, every grasp is reachable, the graph is connected and its observer stable.
 /// Returns what `comanip check` says of the robot ([`RobotSpec::report`]).
 pub fn check(scene: &Scene) -> Result<String, SceneError> {
-    let (_, _, robot) = team_and_robot(scene)?;
+    let (_, _, robots) = team_and_robots(scene)?;
     graph(scene, scene.leader())?;
-    Ok(robot.report())
+    // One report when every robot is the same; each robot's otherwise.
+    let reports: Vec<String> = robots.iter().map(RobotSpec::report).collect();
+    Ok(if reports.iter().all(|r| *r == reports[0]) {
+        reports[0].clone()
+    } else {
+        reports
+            .iter()
+            .enumerate()
+            .map(|(k, r)| format!("robot {}: {r}", k + 1))
+            .collect()
+    })
 }
 
 /// The true team of a scene and its initial state: the URDF, the object, where each robot
 /// stands and its joints from IK.
 pub fn team(scene: &Scene) -> Result<(TeamModel, TeamState), SceneError> {
-    team_and_robot(scene).map(|(team, initial, _)| (team, initial))
+    team_and_robots(scene).map(|(team, initial, _)| (team, initial))
 }
 
-/// [`team`], and the robot it is made of.
-fn team_and_robot(scene: &Scene) -> Result<(TeamModel, TeamState, RobotSpec), SceneError> {
-    let robot = robot::robot(scene)?;
+/// [`team`], and the robots it is made of.
+fn team_and_robots(scene: &Scene) -> Result<(TeamModel, TeamState, Vec<RobotSpec>), SceneError> {
+    let robots = robot::robots(scene)?;
     let o = &scene.object;
     let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
-    let placements = placement::place_robots(scene, &robot, &x_wo)?;
-    let n = robot.model.ndof();
+    let placements = placement::place_robots(scene, &robots, &x_wo)?;
     let initial = TeamState {
         q: placements
             .iter()
             .map(|p| nalgebra::DVector::from_column_slice(&p.q0))
             .collect(),
-        qd: vec![nalgebra::DVector::zeros(n); placements.len()],
+        qd: robots
+            .iter()
+            .map(|r| nalgebra::DVector::zeros(r.model.ndof()))
+            .collect(),
         x_wo,
         v_o: Default::default(),
         w_o: Default::default(),
     };
     let team = TeamModel {
-        gravity: robot.model.gravity,
+        gravity: robots[0].model.gravity,
         placements: placements.iter().map(|p| p.x_wr).collect(),
-        ee_body: robot.ee_body,
-        grasp_frames: placements.iter().map(|p| (robot.x_eg, p.x_og)).collect(),
+        ee_bodies: robots.iter().map(|r| r.ee_body).collect(),
+        grasp_frames: placements
+            .iter()
+            .zip(&robots)
+            .map(|(p, r)| (r.x_eg, p.x_og))
+            .collect(),
         object: ObjectSpec {
             mass_kg: o.mass_kg,
             inertia: cylinder_inertia(o.mass_kg, o.radius_m, o.height_m),
             human_point: scene.human.grasp_point_m.into(),
         },
         joint_friction: scene.physics.joint_friction,
-        model: robot.model.clone(),
+        models: robots.iter().map(|r| r.model.clone()).collect(),
     };
-    Ok((team, initial, robot))
+    Ok((team, initial, robots))
 }
 
 /// The communication graph of a scene (the only place it is built), connected, and, when the

@@ -48,27 +48,59 @@ fn ros_package_path() -> Vec<PathBuf> {
         .unwrap_or_default()
 }
 
-/// The robot a scene names (`team.*`), resolved; fails naming the key.
-pub fn robot(scene: &Scene) -> Result<RobotSpec, SceneError> {
+/// Every robot of a scene, resolved in team order: `team.*`, with each `[[team.robots]]`
+/// entry's own keys over them. A URDF named by several robots is read once.
+pub fn robots(scene: &Scene) -> Result<Vec<RobotSpec>, SceneError> {
+    let mut loaded: Vec<(String, crate::model::Loaded)> = vec![];
+    (0..scene.team.n)
+        .map(|k| robot(scene, k, &mut loaded))
+        .collect()
+}
+
+/// Robot `k` of the scene, resolved; fails naming the key (`team.robots[k].…` for a key of
+/// its own entry). `cache` holds the URDFs read so far, by name.
+fn robot(
+    scene: &Scene,
+    k: usize,
+    cache: &mut Vec<(String, crate::model::Loaded)>,
+) -> Result<RobotSpec, SceneError> {
     let fail = |key: &str, msg: String| SceneError::new(&scene.source, key, msg);
     let team = &scene.team;
+    let entry = team.robots.get(k).cloned().unwrap_or_default();
+    // A key's value and name: the entry's own, else the team's.
+    let own = |field: &str| format!("team.robots[{k}].{field}");
+    let (urdf, urdf_key) = match &entry.urdf {
+        Some(u) => (u.clone(), own("urdf")),
+        None => (team.urdf.clone(), "team.urdf".to_owned()),
+    };
     let options = LoadOptions {
         inertia: team.inertia,
         locked_joints: team.locked_joints.clone(),
         package_path: ros_package_path(),
     };
-    let builtin = team.urdf.is_empty();
-    let loaded = if builtin {
-        Model::load_urdf_str(BUILTIN_URDF, BUILTIN_URDF_NAME, None, &options)
-    } else {
-        Model::load_urdf_file(&scene.base_dir.join(&team.urdf), &options)
-    }
-    .map_err(|e| match e {
-        crate::model::ModelError::Lock { .. } => fail("team.locked_joints", e.to_string()),
-        _ => fail("team.urdf", e.to_string()),
-    })?;
+    let builtin = urdf.is_empty();
+    let loaded = match cache.iter().find(|(name, _)| *name == urdf) {
+        Some((_, l)) => l.clone(),
+        None => {
+            let l = if builtin {
+                Model::load_urdf_str(BUILTIN_URDF, BUILTIN_URDF_NAME, None, &options)
+            } else {
+                Model::load_urdf_file(&scene.base_dir.join(&urdf), &options)
+            }
+            .map_err(|e| match e {
+                crate::model::ModelError::Lock { .. } => fail("team.locked_joints", e.to_string()),
+                _ => fail(&urdf_key, e.to_string()),
+            })?;
+            cache.push((urdf.clone(), l.clone()));
+            l
+        }
+    };
     let model = loaded.model;
-    let (ee_body, x_eg) = tool_frame(scene, &model)?;
+    let (tool, tool_key) = match &entry.tool_frame {
+        Some(t) => (t.clone(), own("tool_frame")),
+        None => (team.tool_frame.clone(), "team.tool_frame".to_owned()),
+    };
+    let (ee_body, x_eg) = tool_frame(scene, &model, &tool, &tool_key)?;
     let mut derived = vec![];
     let n = model.ndof();
     let joints = || {
@@ -92,15 +124,23 @@ pub fn robot(scene: &Scene) -> Result<RobotSpec, SceneError> {
             ))
         }
     };
-    let ik_starts = if !team.ik_seed.is_empty() {
-        sized("team.ik_seed", &team.ik_seed)?;
-        vec![team.ik_seed.clone()]
-    } else {
-        derived.push("team.ik_seed");
-        if builtin {
-            vec![builtin::IK_SEED.to_vec()]
-        } else {
-            derive::ik_seeds(&model)
+    let given_seed = match &entry.ik_seed {
+        Some(seed) => Some((seed.clone(), own("ik_seed"))),
+        None if !team.ik_seed.is_empty() => Some((team.ik_seed.clone(), "team.ik_seed".into())),
+        None => None,
+    };
+    let ik_starts = match given_seed {
+        Some((seed, key)) => {
+            sized(&key, &seed)?;
+            vec![seed]
+        }
+        None => {
+            derived.push("team.ik_seed");
+            if builtin {
+                vec![builtin::IK_SEED.to_vec()]
+            } else {
+                derive::ik_seeds(&model)
+            }
         }
     };
     let ik_seed = ik_starts[0].clone();
@@ -127,7 +167,7 @@ pub fn robot(scene: &Scene) -> Result<RobotSpec, SceneError> {
         shoulder,
         reach_m,
     } = derive::reach(&model, ee_body, &x_eg, &ik_seed);
-    let standoff_m = match team.formation.standoff_m {
+    let standoff_m = match entry.standoff_m.or(team.formation.standoff_m) {
         Some(s) => s,
         None => {
             derived.push("team.formation.standoff_m");
@@ -156,21 +196,26 @@ pub fn robot(scene: &Scene) -> Result<RobotSpec, SceneError> {
         source: if builtin {
             BUILTIN_URDF_NAME.to_owned()
         } else {
-            team.urdf.clone()
+            urdf
         },
     })
 }
 
-/// The robot's tool: the body that carries the grasp frame, and the grasp frame in it.
-fn tool_frame(scene: &Scene, model: &Model) -> Result<(usize, Iso3), SceneError> {
+/// The robot's tool (link `name`, given by `key`): the body that carries the grasp frame, and
+/// the grasp frame in it.
+fn tool_frame(
+    scene: &Scene,
+    model: &Model,
+    name: &str,
+    key: &str,
+) -> Result<(usize, Iso3), SceneError> {
     let file = &scene.source;
-    let tool = model.frame_id(&scene.team.tool_frame).ok_or_else(|| {
+    let tool = model.frame_id(name).ok_or_else(|| {
         SceneError::new(
             file,
-            "team.tool_frame",
+            key,
             format!(
-                "the URDF has no link named {:?}; links: {:?}",
-                scene.team.tool_frame,
+                "the URDF has no link named {name:?}; links: {:?}",
                 model
                     .frames
                     .iter()
@@ -182,7 +227,7 @@ fn tool_frame(scene: &Scene, model: &Model) -> Result<(usize, Iso3), SceneError>
     let Some(ee_body) = model.frames[tool].body else {
         return Err(SceneError::new(
             file,
-            "team.tool_frame",
+            key,
             "the tool frame does not move with any joint",
         ));
     };

@@ -50,9 +50,8 @@ pub fn diverged(world: &World, truth: &Truth) -> Option<String> {
             w.norm()
         ));
     }
-    let joints = &world.model().team.model.joints;
     for (i, speeds) in world.state().chain.qd.iter().enumerate() {
-        for (&v, j) in speeds.iter().zip(joints) {
+        for (&v, j) in speeds.iter().zip(&world.model().team.model(i).joints) {
             if v.abs() > DIVERGED_SPEED_FACTOR * j.velocity {
                 return Some(format!(
                     "{}: joint {} of robot {} moves at {v:.3e} (its URDF limit is {}, the \
@@ -75,7 +74,7 @@ pub fn non_finite_torque(world: &World, torques: &[nalgebra::DVector<f64>]) -> O
         Some(format!(
             "non-finite torque of joint {} of robot {} (its controller's output) at tick {} \
              (t = {:.3} s)",
-            world.model().team.model.joints[k].name,
+            world.model().team.model(i).joints[k].name,
             i + 1,
             world.tick(),
             world.time_s()

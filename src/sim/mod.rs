@@ -174,7 +174,9 @@ impl Simulation {
         Ok(Simulation {
             seen,
             sensors: (0..n).map(|i| world.sense(RobotId(i))).collect(),
-            torques: vec![DVector::zeros(world.model().team.model.ndof()); n],
+            torques: (0..n)
+                .map(|i| DVector::zeros(world.model().team.model(i).ndof()))
+                .collect(),
             saturated: vec![false; n],
             host: host(agents, bus)?,
             world,
@@ -246,7 +248,7 @@ impl Simulation {
     fn actuate(&mut self) {
         let model = self.world.model();
         for (i, tau) in self.torques.iter_mut().enumerate() {
-            self.saturated[i] = model.saturate(tau) > 0;
+            self.saturated[i] = model.saturate(i, tau) > 0;
         }
     }
 

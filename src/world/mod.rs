@@ -49,11 +49,11 @@ pub struct WorldModel {
 }
 
 impl WorldModel {
-    /// Saturates `tau` (n) at the URDF's effort limits in place; returns how many joints
-    /// saturated.
-    pub fn saturate(&self, tau: &mut DVector<f64>) -> usize {
+    /// Saturates robot `i`'s `tau` (n) at its URDF's effort limits in place; returns how many
+    /// joints saturated.
+    pub fn saturate(&self, i: usize, tau: &mut DVector<f64>) -> usize {
         let mut saturated = 0;
-        for (t, j) in tau.iter_mut().zip(&self.team.model.joints) {
+        for (t, j) in tau.iter_mut().zip(&self.team.model(i).joints) {
             if t.abs() > j.effort {
                 *t = t.clamp(-j.effort, j.effort);
                 saturated += 1;
@@ -181,7 +181,8 @@ impl World {
 
     /// Robot `i`'s own sensors at the current tick.
     pub fn sense(&self, robot: impl Into<RobotId>) -> LocalSensors {
-        let n = self.model.team.model.ndof();
+        let robot = robot.into();
+        let n = self.model.team.model(robot.0).ndof();
         let mut s = LocalSensors {
             tick: 0,
             time_s: 0.0,
@@ -315,7 +316,7 @@ impl World {
         }
         let chain = &self.state.chain;
         for (i, (q, qd)) in chain.q.iter().zip(&chain.qd).enumerate() {
-            for (k, j) in self.model.team.model.joints.iter().enumerate() {
+            for (k, j) in self.model.team.model(i).joints.iter().enumerate() {
                 if !q[k].is_finite() {
                     return Err(fail(format!(
                         "position of joint {} of robot {}",
@@ -343,7 +344,7 @@ impl World {
         let i = robot.into().0;
         let team = &self.model.team;
         body_poses(
-            &team.model,
+            team.model(i),
             &team.placements[i],
             self.state.chain.q[i].as_slice(),
         )

@@ -120,7 +120,7 @@ impl RapierEngine {
     /// it is now.
     fn insert_grasped_robot(&mut self, t: &TeamModel, i: usize, q0: &[f64]) {
         let rb = robot::insert_robot(
-            &t.model,
+            t.model(i),
             &t.placements[i],
             q0,
             t.joint_friction,
@@ -138,7 +138,7 @@ impl RapierEngine {
             .local_frame1(pose_from_na(&x_eg))
             .local_frame2(pose_from_na(&x_og))
             .build();
-        let ee = rb.links[t.ee_body];
+        let ee = rb.links[t.ee_body(i)];
         let jh = self.impulse_joints.insert(ee, self.object, joint, true);
         self.grasps.push(jh);
         self.robots.push(rb);
@@ -155,7 +155,7 @@ impl RapierEngine {
     /// Applies robot `i`'s joint torques `tau` (model order, already saturated).
     fn apply_torques(&mut self, team: &TeamModel, robot: impl Into<RobotId>, tau: &DVector<f64>) {
         let i = robot.into().0;
-        self.robots[i].apply_torques(tau, &mut self.bodies, &team.model.joints);
+        self.robots[i].apply_torques(tau, &mut self.bodies, &team.model(i).joints);
     }
 
     /// Joint frames (f1, f2) of every grasp at the current poses (on the robot and on the
