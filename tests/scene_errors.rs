@@ -35,11 +35,17 @@ fn rejected_text(text: &str) -> String {
 
 #[test]
 fn unknown_key() {
+    let e = rejected_text("[team]\nn = 3\nrobot_count = 4\n");
+    assert!(
+        e.contains("`team.robot_count`")
+            && e.contains("unknown field `robot_count`")
+            && e.contains("expected one of"),
+        "{e}"
+    );
+    // `team.robots` is the per-robot tables: a number there is the wrong type, by name.
     let e = rejected_text("[team]\nn = 3\nrobots = 4\n");
     assert!(
-        e.contains("`team.robots`")
-            && e.contains("unknown field `robots`")
-            && e.contains("expected one of"),
+        e.contains("`team.robots`") && e.contains("expected a sequence"),
         "{e}"
     );
     let e = rejected(&["physics.substep=2"]);
