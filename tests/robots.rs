@@ -640,7 +640,7 @@ fn a_mixed_team_gives_each_robot_its_own_model() {
     assert_eq!(sizes, [7, 7, 6]);
     for r in &robots {
         assert_eq!(r.hold.kp.len(), r.model.ndof());
-        assert_eq!(r.ik_seed.len(), r.model.ndof());
+        assert_eq!(r.ik_seed().len(), r.model.ndof());
     }
     // Each agent's belief is its own robot's, with its own seeded dynamics estimate.
     for (k, r) in robots.iter().enumerate() {

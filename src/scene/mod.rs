@@ -345,15 +345,10 @@ impl RobotEntry {
         if let Some(s) = &self.standoff_m {
             checks::positive("standoff_m", s)?;
         }
-        if let Some(seed) = &self.ik_seed
-            && let Some(k) = seed.iter().position(|v| !v.is_finite())
-        {
-            return Err(Refusal::new(
-                format!("ik_seed[{k}]"),
-                format!("expected a finite number, found {}", seed[k]),
-            ));
+        match &self.ik_seed {
+            Some(seed) => checks::finite_entries("ik_seed", seed),
+            None => Ok(()),
         }
-        Ok(())
     }
 }
 

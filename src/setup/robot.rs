@@ -20,10 +20,9 @@ pub struct RobotSpec {
     pub x_eg: Iso3,
     /// How many joints at the head of the tool's chain are the mobile base (IK leaves them).
     pub base_joints: usize,
-    /// One value per joint [m, rad].
-    pub ik_seed: Vec<f64>,
-    /// Where the IK starts: the seed, and when it is derived its perturbations
-    /// ([`derive::ik_seeds`]); placement keeps the most dexterous solution.
+    /// Where the IK starts, one value per joint each [m, rad]: the seed first, and when it is
+    /// derived its perturbations ([`derive::ik_seeds`]); placement keeps the most dexterous
+    /// solution.
     pub ik_starts: Vec<Vec<f64>>,
     pub hold: HoldGains,
     /// Horizontal distance from the grasp point to the root [m].
@@ -143,12 +142,12 @@ fn robot(
             }
         }
     };
-    let ik_seed = ik_starts[0].clone();
+    let ik_seed = &ik_starts[0];
     let hold_given = &scene.gains.hold;
     let (kp, kd) = if builtin {
         (builtin::HOLD_KP.to_vec(), builtin::HOLD_KD.to_vec())
     } else {
-        derive::hold_gains(&model, &ik_seed, scene.physics.dt_s)
+        derive::hold_gains(&model, ik_seed, scene.physics.dt_s)
     };
     let mut hold = HoldGains { kp, kd };
     for (key, given, value) in [
@@ -166,7 +165,7 @@ fn robot(
         shoulder_joint,
         shoulder,
         reach_m,
-    } = derive::reach(&model, ee_body, &x_eg, &ik_seed);
+    } = derive::reach(&model, ee_body, &x_eg, ik_seed);
     let standoff_m = match entry.standoff_m.or(team.formation.standoff_m) {
         Some(s) => s,
         None => {
@@ -184,7 +183,6 @@ fn robot(
         model,
         ee_body,
         x_eg,
-        ik_seed,
         ik_starts,
         hold,
         standoff_m,
@@ -235,6 +233,11 @@ fn tool_frame(
 }
 
 impl RobotSpec {
+    /// The IK seed (the first start) [m, rad].
+    pub fn ik_seed(&self) -> &[f64] {
+        &self.ik_starts[0]
+    }
+
     /// What `comanip check` says of the robot: its joints, what the loader changed, and each
     /// value the robot filled.
     pub fn report(&self) -> String {
@@ -264,7 +267,7 @@ impl RobotSpec {
         };
         for key in &self.derived {
             let value = match *key {
-                "team.ik_seed" => format!("[{}]", fmt(&self.ik_seed)),
+                "team.ik_seed" => format!("[{}]", fmt(self.ik_seed())),
                 "gains.hold.kp" => format!("[{}]", fmt(&self.hold.kp)),
                 "gains.hold.kd" => format!("[{}]", fmt(&self.hold.kd)),
                 "team.formation.standoff_m" => format!("{:.4}", self.standoff_m),
