@@ -56,6 +56,11 @@ pub fn non_negative(field: &str, v: &f64) -> Checked {
     }
 }
 
+/// `v`, where it is set, finite and ≥ 0 (a key whose default is derived).
+pub fn non_negative_if_set(field: &str, v: &Option<f64>) -> Checked {
+    v.as_ref().map_or(Ok(()), |v| non_negative(field, v))
+}
+
 /// Every entry finite (positions, angles).
 pub fn finite_entries<V: AsRef<[f64]> + ?Sized>(field: &str, v: &V) -> Checked {
     match v.as_ref().iter().find(|x| !x.is_finite()) {

@@ -680,38 +680,160 @@ fn a_mixed_team_gives_each_robot_its_own_model() {
         e.contains("`team.robots[1].tool_frame`") && e.contains("\"hand\""),
         "{e}"
     );
-    // The run: issue 10's figures, forces scaled by the mass.
+    // The run: issue 10's figures, forces scaled by the mass and lengths by the circle's
+    // radius (the scene's 0.1 m against the paper's 1.5 m), with κ, k_p and d₀ derived.
     let (s, _) = common::run_scene(scene, "mixed_run");
     assert_eq!(s.status, "completed");
     let mass = 1.0 / 5.0;
     let radius = 0.1 / 1.5;
     let v = serde_json::to_value(&s).unwrap();
     let get = |k: &str| v[k].as_f64().unwrap_or(f64::INFINITY);
-    let forces = [
+    let limits = [
         ("internal_wrench_error_final_N", 2.0 * mass),
         ("internal_wrench_error_p50_N", 5.0 * mass),
         ("human_wrench_est_error_final_N", 1.5 * mass),
         ("human_wrench_est_error_p90_N", 3.0 * mass),
         ("human_wrench_est_error_max_N", 100.0 * mass),
+        ("tracking_error_pos_final_m", 0.005 * radius),
+        ("tracking_error_pos_rms_m", 0.015 * radius),
+        ("tracking_error_vel_final_mps", 0.02 * radius),
+        ("tracking_error_z_final_m", 0.002 * radius),
     ];
-    let tracking = [
-        ("tracking_error_pos_final_m", 0.005),
-        ("tracking_error_pos_rms_m", 0.015),
-        ("tracking_error_vel_final_mps", 0.02),
-        ("tracking_error_z_final_m", 0.002),
-    ];
-    for (k, limit) in forces {
-        println!("{k}: {:.4} (limit, scaled by the mass: {limit:.4})", get(k));
+    for (k, limit) in limits {
+        println!("{k}: {:.3e} (issue 10's, scaled: {limit:.3e})", get(k));
     }
-    for (k, limit) in tracking {
-        println!(
-            "{k}: {:.5} (limit {limit}; scaled by the radius it would be {:.5})",
-            get(k),
-            limit * radius
-        );
-    }
-    for (k, limit) in forces.iter().chain(&tracking) {
-        assert!(get(k) <= *limit, "{k} = {} > {limit}", get(k));
+    for (k, limit) in limits {
+        assert!(get(k) <= limit, "{k} = {} > {limit}", get(k));
     }
     assert!(s.t_confidence_s.is_some());
+}
+
+/// The loop inertias of `derive::loop_inertias` by a second algorithm. The task inertia
+/// Λ + M_o/N is the kinetic energy of the cheapest motion that gives Σ_h a twist v: the robot's
+/// joint velocity from the KKT system [M Jᵀ; J 0] [q̇; −λ] = [0; v] (½ q̇ᵀMq̇ = ½ vᵀΛv), plus the
+/// object share's energy from its mass, centre and inertia. The null-space inertia is the
+/// smallest eigenvalue of ZᵀMZ over an orthonormal basis Z of J's null space (from the SVD).
+#[test]
+fn loop_inertias_match_a_second_algorithm() {
+    use nalgebra::{DMatrix, DVector, Matrix3};
+    let opts = LoadOptions::default();
+    let model = loaded(IIWA.urdf, &opts).model;
+    let tool = model.frame_id(IIWA.tool).unwrap();
+    let ee = model.frames[tool].body.unwrap();
+    let q: Vec<f64> = derive::ik_seed(&model)
+        .iter()
+        .enumerate()
+        .map(|(k, s)| s + 0.3 * ((k as f64) * 1.3).sin())
+        .collect();
+    let x_wr = Iso3::translation(0.4, -0.2, 0.0);
+    let x_eh = Iso3::translation(0.02, 0.05, 0.1);
+    let (m_o, c_h) = (1.5, Vec3::new(0.05, 0.02, -0.03));
+    let i_c = Matrix3::new(0.04, 0.001, 0.0, 0.001, 0.05, 0.002, 0.0, 0.002, 0.03);
+    let n_robots = 3;
+    let share = derive::object_share(m_o, &c_h, &i_c, n_robots);
+    let l = derive::loop_inertias(&model, &x_wr, &q, ee, &x_eh, &share).unwrap();
+    let n = model.ndof();
+    let m = comanip::model::dynamics::crba(&model, &x_wr, &q);
+    let j =
+        comanip::model::kinematics::frame_state(&model, &x_wr, &q, &vec![0.0; n], Some(ee), &x_eh)
+            .jacobian;
+    let mut kkt = DMatrix::zeros(n + 6, n + 6);
+    kkt.view_mut((0, 0), (n, n)).copy_from(&m);
+    kkt.view_mut((0, n), (n, 6)).copy_from(&j.transpose());
+    kkt.view_mut((n, 0), (6, n)).copy_from(&j);
+    let lu = kkt.lu();
+    let mut worst: f64 = 0.0;
+    for k in 0..6 {
+        let v = comanip::math::Vec6::from_fn(|r, _| ((r * 7 + k * 3) as f64 * 0.9).cos());
+        let mut rhs = DVector::zeros(n + 6);
+        rhs.rows_mut(n, 6).copy_from(&v);
+        let qd = lu.solve(&rhs).unwrap().rows(0, n).into_owned();
+        let robot = 0.5 * (qd.transpose() * &m * &qd)[(0, 0)];
+        let (lin, ang) = (v.fixed_rows::<3>(0), v.fixed_rows::<3>(3));
+        let v_com = lin + ang.cross(&c_h);
+        let object = 0.5 * (m_o * v_com.norm_squared() + (ang.transpose() * i_c * ang)[(0, 0)]);
+        let want = robot + object / n_robots as f64;
+        let got = 0.5 * (v.transpose() * l.task * v)[(0, 0)];
+        println!("twist {k}: ½vᵀ(Λ + M_o/N)v = {got:.9}, KKT + object = {want:.9}");
+        worst = worst.max((got - want).abs() / want);
+    }
+    assert!(
+        worst < 1e-9,
+        "relative difference {worst:.2e} (tolerance 1e-9)"
+    );
+    // J's null space: the eigenvectors of JᵀJ past its rank (6), the smallest eigenvalues.
+    let eig = (j.transpose() * &j).symmetric_eigen();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let z = DMatrix::from_columns(
+        &order[..n - 6]
+            .iter()
+            .map(|&c| eig.eigenvectors.column(c).into_owned())
+            .collect::<Vec<_>>(),
+    );
+    let null = (z.transpose() * &m * &z).symmetric_eigenvalues().min();
+    println!(
+        "null-space inertia: {:.9} (λ_min(ZᵀMZ) = {null:.9})",
+        l.null
+    );
+    assert!((l.null - null).abs() < 1e-9 * null);
+}
+
+/// The κ bound is the discrete-time stability of the team's velocity feedback on its closed
+/// chain: on three mobile xArm6 the paper's κ = 800 gives a per-tick gain a = dt·N·(K_s + κ)/m
+/// past 2 (`comanip check` warns), and the law's velocity error s then grows |1 − a| times a
+/// tick, as v⁺ = (1 − a)v does, until the torques saturate. The derived κ (a = 0.5) keeps it
+/// small, and its run converges (`the_gallery_scenes_converge`).
+#[test]
+fn the_papers_kappa_diverges_on_light_arms_as_the_discrete_loop_predicts() {
+    let path = common::repo().join("scenes/xarm6_mobile.toml");
+    let paper = ["gains.kappa=800".to_owned(), "duration_s=0.1".to_owned()];
+    let scene = Scene::load(&path, &paper).unwrap();
+    let report = comanip::setup::check(&scene).unwrap();
+    let note = report
+        .lines()
+        .find(|l| l.starts_with("gains: gains.kappa"))
+        .unwrap();
+    println!("{note}");
+    let a: f64 = note
+        .split("velocity by ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap();
+    assert!(a > 2.0, "a = {a}");
+    // The three robots' s at a tick (18 values).
+    let s_at = |metrics: &common::Metrics, tick: usize| -> nalgebra::DVector<f64> {
+        nalgebra::DVector::from_iterator(
+            18,
+            (1..=3).flat_map(|r| {
+                ["fx", "fy", "fz", "mx", "my", "mz"]
+                    .map(|c| metrics.column(&format!("plots/robot_{r}/law/s/{c}"))[tick])
+            }),
+        )
+    };
+    let s_norm = |metrics: &common::Metrics, tick: usize| s_at(metrics, tick).norm();
+    // How much s changes in a tick against its size, at worst over ticks 10–99: a loop that
+    // rings flips s every tick (about 2), a smooth one changes it by a little.
+    let roughness = |metrics: &common::Metrics| {
+        (10..99)
+            .map(|t| (s_at(metrics, t + 1) - s_at(metrics, t)).norm() / s_norm(metrics, t))
+            .fold(0.0, f64::max)
+    };
+    let (_, letter) = common::run_scene(scene, "xarm6_kappa_800");
+    // Ticks 3 to 7: past the first ticks' start-up, before the torques saturate.
+    let growth = (s_norm(&letter, 7) / s_norm(&letter, 3)).powf(0.25);
+    println!(
+        "‖s‖ grows {growth:.3} times a tick (|1 − a| = {:.3})",
+        a - 1.0
+    );
+    assert!((growth / (a - 1.0) - 1.0).abs() < 0.15);
+    let derived = Scene::load(&path, &["duration_s=0.1".to_owned()]).unwrap();
+    let (_, ok) = common::run_scene(derived, "xarm6_kappa_derived");
+    let (rough_letter, rough_derived) = (roughness(&letter), roughness(&ok));
+    println!(
+        "largest change of s in a tick, against ‖s‖ (ticks 10–99): κ = 800 {rough_letter:.3}, \
+         derived {rough_derived:.3}"
+    );
+    assert!(rough_letter > 1.0 && rough_derived < 0.2);
 }

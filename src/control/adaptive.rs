@@ -46,8 +46,10 @@ pub struct AdaptiveGains {
     pub k_f: f64,
     /// Synchronisation gain k_c (eq. 42).
     pub k_c: f64,
-    /// Tracking gain k_p (eq. 43).
-    pub k_p: f64,
+    /// Tracking gain k_p (eq. 43) [1/s]. Unset: the paper's position stiffness κ·k_p = 800 N/m
+    /// per robot kept at the derived κ, within the velocity loop's bandwidth (docs/robots.md,
+    /// "Derived gains").
+    pub k_p: Option<f64>,
     /// Velocity-error gain K_s (eq. 45), scalar times I₆.
     pub k_s: f64,
     /// The adaptive law's parameter update (47) on or off.
@@ -55,9 +57,10 @@ pub struct AdaptiveGains {
     /// K_π⁻¹ of (47): `k_pi_inv` times each parameter's squared scale (see
     /// `control::adaptive::adaptation_gains`).
     pub k_pi_inv: f64,
-    /// The robust gain κ of (46) [N·s/m], held constant at its bound (not in Table 2; the
-    /// study's 800 against 300: docs/study.md).
-    pub kappa: f64,
+    /// The robust gain κ of (46) [N·s/m], held constant at its bound (not in Table 2). Unset:
+    /// derived from the team's closed-chain inertia and dt, at most the study's 800
+    /// (docs/robots.md, "Derived gains"; the study's 800 against 300: docs/study.md).
+    pub kappa: Option<f64>,
     /// Weight of Δ̂u_f in the velocity reference ρ of (43) [m/(N·s)] (0: only in Δu).
     pub k_f_velocity: f64,
     /// Time constant of the low-pass on term c of (46), the measured external share [s]:
@@ -75,9 +78,10 @@ pub struct AdaptiveGains {
     /// q̇_r = J⁺ρ + (I − J⁺J) q̇₀ [1/s]: it keeps each 8-DOF robot near its initial
     /// configuration.
     pub null_posture_gain: f64,
-    /// The null-space damping of τ, −d (I − J⁺J) q̇ [N·m·s/rad, N·s/m]: it damps the
-    /// self-motion the task-space terms do not see.
-    pub null_damping: f64,
+    /// The null-space damping d₀ of τ, d₀ N_dynᵀ s_q [N·m·s/rad, N·s/m]: it damps the
+    /// self-motion the task-space terms do not see. Unset: derived from each robot's
+    /// null-space inertia and dt, at most 50 (docs/robots.md, "Derived gains").
+    pub null_damping: Option<f64>,
     /// λ of the damped pseudo-inverse J⁺ = Jᵀ (J Jᵀ + λ I)⁻¹ [m², rad²]: it bounds q̇_r near a
     /// singular configuration and is negligible elsewhere.
     pub pinv_damping: f64,
@@ -88,17 +92,17 @@ impl Default for AdaptiveGains {
         AdaptiveGains {
             k_f: 0.5,
             k_c: 1.0,
-            k_p: 1.0,
+            k_p: None,
             k_s: 1.0,
             adaptation: true,
             k_pi_inv: 1e-3,
-            kappa: 300.0,
+            kappa: None,
             k_f_velocity: 0.0,
             external_share_filter_s: 0.02,
             external_share: ExternalShare::Measured,
             human_share_filter_s: 0.0,
             null_posture_gain: 2.0,
-            null_damping: 50.0,
+            null_damping: None,
             pinv_damping: 1e-4,
         }
     }
@@ -113,15 +117,13 @@ impl AdaptiveGains {
             k_f,
             human_share_filter_s,
             k_c,
-            k_p,
             k_s,
             k_pi_inv,
-            kappa,
             k_f_velocity,
             null_posture_gain,
-            null_damping,
             external_share_filter_s,
-        ])
+        ];
+        non_negative_if_set: [kappa, null_damping, k_p])
     }
 }
 
@@ -442,14 +444,18 @@ impl AdaptiveLaw {
             pi_hat,
             adapt: g.adaptation,
             gain,
-            kappa: g.kappa,
+            // Setup resolves both for the robot (`setup::robot`); unset only in a law built
+            // by hand, which then gets the derivation's caps.
+            kappa: g.kappa.unwrap_or(crate::model::derive::KAPPA_CAP),
             k_s: g.k_s,
             k_c: g.k_c,
-            k_p: g.k_p,
+            k_p: g.k_p.unwrap_or(crate::model::derive::K_P_TABLE2),
             k_f: g.k_f,
             k_fv: g.k_f_velocity,
             k_null: g.null_posture_gain,
-            d_null: g.null_damping,
+            d_null: g
+                .null_damping
+                .unwrap_or(crate::model::derive::NULL_DAMPING_CAP),
             pinv_damping: g.pinv_damping,
             q_home: DVector::from_column_slice(&belief.q_initial),
             sync_integral: Vec6::zeros(),

@@ -2,7 +2,7 @@
 //! seed, the hold law's joint gains, which joints are the mobile base, and the arm's reach.
 
 use super::{JointKind, Model, dynamics};
-use crate::math::{Iso3, Vec3};
+use crate::math::{Iso3, Mat6, Vec3};
 
 /// The joint error at which a derived hold gain reaches the joint's effort limit [rad or m]:
 /// K_p = effort / 0.1, so a joint 0.1 rad (or m) off pushes back with its full effort.
@@ -181,4 +181,131 @@ pub fn standoff(shoulder: &Vec3, reach: f64, grasp_z: f64) -> f64 {
     let horizontal =
         (target * target - dz * dz - shoulder.y * shoulder.y).max((0.2 * reach).powi(2));
     shoulder.x + horizontal.sqrt()
+}
+
+/// The per-tick gain dt·K/m of the derived task-space feedback (K_s + κ)·s on the closed
+/// chain's smallest inertia m. An explicit velocity feedback v⁺ = (1 − dt K/m) v rings past 1
+/// (v flips sign every tick) and diverges past 2; 0.5 leaves room for what that linear model
+/// leaves out (rapier's iterative grasp solve, the law's other terms). Measured: the Panda trio
+/// runs at 0.84 (κ = 800), three xArm6 diverge at 2.75 with v growing 1.75 times a tick.
+pub const TASK_GAIN_PER_TICK: f64 = 0.5;
+
+/// The per-tick gain dt·d₀/m of the derived null-space damping on the robot's smallest
+/// null-space inertia m. It is smaller than the task's: three iiwa saturate their torques at
+/// 0.57 (d₀ = 50), while 0.06 (d₀ = 5) runs.
+pub const NULL_GAIN_PER_TICK: f64 = 0.05;
+
+/// The largest derived κ [N·s/m]: the study's value (docs/study.md, 800 against 300), which
+/// the Smart SiX, the Panda and the paper's team run at.
+pub const KAPPA_CAP: f64 = 800.0;
+
+/// The largest derived null-space damping d₀ [N·m·s/rad]: the value studied on the Smart SiX.
+pub const NULL_DAMPING_CAP: f64 = 50.0;
+
+/// The inertias the adaptive law's two velocity feedbacks drive, for one robot at a
+/// configuration ([`loop_inertias`]); they bound κ and d₀ (docs/robots.md, "Derived gains").
+#[derive(Clone, Copy, Debug)]
+pub struct LoopInertias {
+    /// Λ + M_o/N: the robot's operational-space inertia at Σ_h, Λ = (J M⁻¹ Jᵀ)⁻¹, and its share
+    /// of the object's (6 × 6, world axes, `[v; ω]`, kg and kg·m² mixed as κ·I₆ is). Summed over
+    /// the team it is the closed chain's inertia at Σ_h, which the team's feedbacks drive
+    /// together through the rigid grasps.
+    pub task: Mat6,
+    /// 1/λ_max(M⁻¹ N_dynᵀ) with N_dynᵀ = I − JᵀΛJM⁻¹: the smallest inertia the null-space
+    /// damping d₀ N_dynᵀ s_q meets [kg·m² or kg]; infinite for a robot without redundancy.
+    pub null: f64,
+}
+
+/// The smallest and the largest eigenvalue of the closed chain's inertia at Σ_h,
+/// Σ_i (Λ_i + M_o/N) [kg or kg·m²]: what the team's task-space feedbacks drive.
+pub fn team_task_inertia(robots: &[LoopInertias]) -> (f64, f64) {
+    let e = robots
+        .iter()
+        .map(|l| l.task)
+        .sum::<Mat6>()
+        .symmetric_eigenvalues();
+    (e.min(), e.max())
+}
+
+/// The per-tick gain dt·N·(K_s + κ)/m of the team's task-space feedback on the closed chain's
+/// smallest inertia m (N robots each feeding (K_s + κ)·s back at Σ_h).
+pub fn task_gain_per_tick(kappa: f64, k_s: f64, n_robots: usize, m: f64, dt_s: f64) -> f64 {
+    dt_s * n_robots as f64 * (k_s + kappa) / m
+}
+
+/// The derived κ: the largest with [`task_gain_per_tick`] ≤ [`TASK_GAIN_PER_TICK`] on the team's
+/// inertia `m`, within [0, [`KAPPA_CAP`]] [N·s/m].
+pub fn kappa(k_s: f64, n_robots: usize, m: f64, dt_s: f64) -> f64 {
+    (TASK_GAIN_PER_TICK * m / (n_robots as f64 * dt_s) - k_s).clamp(0.0, KAPPA_CAP)
+}
+
+/// The derived null-space damping: the largest with dt·d₀/m_null ≤ [`NULL_GAIN_PER_TICK`],
+/// at most [`NULL_DAMPING_CAP`] [N·m·s/rad].
+pub fn null_damping(null_inertia: f64, dt_s: f64) -> f64 {
+    (NULL_GAIN_PER_TICK * null_inertia / dt_s).min(NULL_DAMPING_CAP)
+}
+
+/// The tracking gain k_p of (43) that [`KAPPA_CAP`] has in Table 2 [1/s]: a robot's position
+/// stiffness κ·k_p at Σ_h is then 800 N/m, the paper's.
+pub const K_P_TABLE2: f64 = 1.0;
+
+/// How much slower the derived position loop k_p is than the velocity loop inside it, at the
+/// closed chain's largest inertia (a cascade: the outer loop must not outrun the inner).
+pub const K_P_CASCADE: f64 = 5.0;
+
+/// The derived k_p of (43) [1/s]: the paper's position stiffness per robot,
+/// [`KAPPA_CAP`]·[`K_P_TABLE2`], kept when κ is below the cap (k_p = 800/κ), and at most
+/// 1/[`K_P_CASCADE`] of the velocity loop's slowest rate N·(K_s + κ)/m_max.
+pub fn k_p(kappa: f64, k_s: f64, n_robots: usize, m_max: f64) -> f64 {
+    let inner = n_robots as f64 * (k_s + kappa) / m_max;
+    let stiffness = KAPPA_CAP * K_P_TABLE2;
+    (stiffness / kappa.max(f64::MIN_POSITIVE)).min(inner / K_P_CASCADE)
+}
+
+/// The object's share `1/n_robots` of its inertia at Σ_h, world axes, `[v; ω]`: mass `m`, its
+/// centre of mass `c_h` from Σ_h and inertia `i_c` about it, both world [m, kg·m²].
+pub fn object_share(m: f64, c_h: &Vec3, i_c: &crate::math::Mat3, n_robots: usize) -> Mat6 {
+    // spatial_inertia is Plücker [ω; v] about the origin: put Σ_h there and swap the blocks.
+    let s = crate::math::spatial_inertia(m, c_h, i_c);
+    let mut out = Mat6::zeros();
+    for (r, c) in [(0, 0), (0, 3), (3, 0), (3, 3)] {
+        out.fixed_view_mut::<3, 3>((r + 3) % 6, (c + 3) % 6)
+            .copy_from(&s.fixed_view::<3, 3>(r, c));
+    }
+    out / n_robots as f64
+}
+
+/// The inertias of [`LoopInertias`] for a robot rooted at `x_wr` at configuration `q`, its
+/// operational frame at `x_eh` on body `ee_body`, carrying `object_share` of the object (6 × 6,
+/// world axes at Σ_h). None where M or J M⁻¹ Jᵀ is singular.
+pub fn loop_inertias(
+    model: &Model,
+    x_wr: &Iso3,
+    q: &[f64],
+    ee_body: usize,
+    x_eh: &Iso3,
+    object_share: &Mat6,
+) -> Option<LoopInertias> {
+    let n = model.ndof();
+    let zero = vec![0.0; n];
+    let frame = super::kinematics::frame_state(model, x_wr, q, &zero, Some(ee_body), x_eh);
+    let m_inv = dynamics::crba(model, x_wr, q).cholesky()?.inverse();
+    let j = &frame.jacobian;
+    let j_minv = j * &m_inv;
+    let lambda_inv = &j_minv * j.transpose();
+    let lambda = Mat6::from_fn(|r, c| lambda_inv[(r, c)]).try_inverse()?;
+    // M⁻¹ N_dynᵀ = M⁻¹ − M⁻¹JᵀΛJM⁻¹, symmetric.
+    let lambda_d = nalgebra::DMatrix::from_fn(6, 6, |r, c| lambda[(r, c)]);
+    let p = &m_inv - j_minv.transpose() * lambda_d * &j_minv;
+    let top = ((&p + p.transpose()) * 0.5).symmetric_eigenvalues().max();
+    // Below round-off of M⁻¹ there is no null space.
+    let null = if top > 1e-9 * m_inv.norm() {
+        1.0 / top
+    } else {
+        f64::INFINITY
+    };
+    Some(LoopInertias {
+        task: lambda + object_share,
+        null,
+    })
 }

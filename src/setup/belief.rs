@@ -119,7 +119,12 @@ pub fn agent_params(scene: &Scene, robot: &super::robot::RobotSpec) -> AgentPara
         hold: robot.hold.clone(),
         wrench: g.wrench.clone(),
         follower: g.follower.clone(),
-        adaptive: g.adaptive.clone(),
+        adaptive: crate::control::adaptive::AdaptiveGains {
+            kappa: Some(robot.kappa),
+            null_damping: Some(robot.null_damping),
+            k_p: Some(robot.k_p),
+            ..g.adaptive.clone()
+        },
         leader: g.leader.clone(),
     }
 }

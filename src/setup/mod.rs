@@ -35,7 +35,10 @@ pub struct Setup {
 
 /// Sets a scene up; fails naming the key when the URDF, the graph or a grasp does not fit it.
 pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
-    let (team, initial, robots) = team_and_robots(scene)?;
+    let (team, initial, robots, gain_notes) = team_and_robots(scene)?;
+    for note in &gain_notes {
+        tracing::warn!("{}: {note}", scene.source);
+    }
     // Each URDF's notes once.
     let mut told: Vec<&str> = vec![];
     for robot in &robots {
@@ -116,7 +119,7 @@ pub fn agent_of(
             format!("robot {} is not in a team of {}", robot.0 + 1, scene.team.n),
         ));
     }
-    let (team, initial, specs) = team_and_robots(scene)?;
+    let (team, initial, specs, _) = team_and_robots(scene)?;
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
     let belief = belief::belief(scene, &team, &initial, &graph, leader, robot.0);
@@ -132,30 +135,35 @@ pub fn agent_of(
 /// fits the scene, every grasp is reachable, the graph is connected and its observer stable.
 /// Returns what `comanip check` says of the robot ([`RobotSpec::report`]).
 pub fn check(scene: &Scene) -> Result<String, SceneError> {
-    let (_, _, robots) = team_and_robots(scene)?;
+    let (_, _, robots, notes) = team_and_robots(scene)?;
     graph(scene, scene.leader())?;
     // One report when every robot is the same; each robot's otherwise.
     let reports: Vec<String> = robots.iter().map(RobotSpec::report).collect();
-    Ok(if reports.iter().all(|r| *r == reports[0]) {
-        reports[0].clone()
-    } else {
-        reports
-            .iter()
-            .enumerate()
-            .map(|(k, r)| format!("robot {}: {r}", k + 1))
-            .collect()
-    })
+    let notes: String = notes.iter().map(|n| format!("gains: {n}\n")).collect();
+    Ok(notes
+        + &if reports.iter().all(|r| *r == reports[0]) {
+            reports[0].clone()
+        } else {
+            reports
+                .iter()
+                .enumerate()
+                .map(|(k, r)| format!("robot {}: {r}", k + 1))
+                .collect()
+        })
 }
 
 /// The true team of a scene and its initial state: the URDF, the object, where each robot
 /// stands and its joints from IK.
 pub fn team(scene: &Scene) -> Result<(TeamModel, TeamState), SceneError> {
-    team_and_robots(scene).map(|(team, initial, _)| (team, initial))
+    team_and_robots(scene).map(|(team, initial, _, _)| (team, initial))
 }
 
-/// [`team`], and the robots it is made of.
-fn team_and_robots(scene: &Scene) -> Result<(TeamModel, TeamState, Vec<RobotSpec>), SceneError> {
-    let robots = robot::robots(scene)?;
+/// [`team`], the robots it is made of, and what [`loop_gains`] noted.
+#[allow(clippy::type_complexity)]
+fn team_and_robots(
+    scene: &Scene,
+) -> Result<(TeamModel, TeamState, Vec<RobotSpec>, Vec<String>), SceneError> {
+    let mut robots = robot::robots(scene)?;
     let o = &scene.object;
     let x_wo = pose_xyz_rpy(o.position_m, o.rpy_rad);
     let placements = placement::place_robots(scene, &robots, &x_wo)?;
@@ -189,7 +197,98 @@ fn team_and_robots(scene: &Scene) -> Result<(TeamModel, TeamState, Vec<RobotSpec
         joint_friction: scene.physics.joint_friction,
         models: robots.iter().map(|r| r.model.clone()).collect(),
     };
-    Ok((team, initial, robots))
+    let notes = loop_gains(scene, &team, &initial, &mut robots);
+    Ok((team, initial, robots, notes))
+}
+
+/// The adaptive law's κ, tracking gain k_p and null-space damping d₀ of each robot
+/// (docs/robots.md, "Derived gains"): the inertias its feedbacks drive at the initial grasp,
+/// and from them each gain the scene leaves unset. Returns a note for each gain the scene sets past its bound.
+fn loop_gains(
+    scene: &Scene,
+    team: &TeamModel,
+    initial: &TeamState,
+    robots: &mut [RobotSpec],
+) -> Vec<String> {
+    use crate::model::derive;
+    let (g, dt, n) = (&scene.gains.adaptive, scene.physics.dt_s, robots.len());
+    // The object at Σ_h, world axes, and each robot's share of it.
+    let r_wo = initial.x_wo.rotation.to_rotation_matrix();
+    let share = derive::object_share(
+        team.object.mass_kg,
+        &(r_wo * -team.object.human_point),
+        &(r_wo * team.object.inertia * r_wo.transpose()),
+        n,
+    );
+    for (k, robot) in robots.iter_mut().enumerate() {
+        robot.loop_inertias = derive::loop_inertias(
+            &robot.model,
+            &team.placements[k],
+            initial.q[k].as_slice(),
+            robot.ee_body,
+            &team.x_eh(k),
+            &share,
+        );
+    }
+    let mut notes = vec![];
+    // A singular grasp has no operational-space inertia: the caps, as without a derivation.
+    let inertias: Option<Vec<_>> = robots.iter().map(|r| r.loop_inertias).collect();
+    let m_task = inertias.as_deref().map(derive::team_task_inertia);
+    let kappa = match (g.kappa, m_task.map(|m| m.0)) {
+        (Some(kappa), Some(m)) => {
+            let a = derive::task_gain_per_tick(kappa, g.k_s, n, m, dt);
+            if a > 1.0 {
+                notes.push(format!(
+                    "gains.kappa = {kappa}: the team's task-space feedback changes the closed \
+                     chain's velocity by {a:.2} of itself a tick (dt·N·(K_s + κ)/{m:.4}); past 1 \
+                     it rings and past 2 it diverges. Unset, κ is derived: {:.1}",
+                    derive::kappa(g.k_s, n, m, dt)
+                ));
+            }
+            kappa
+        }
+        (Some(kappa), None) => kappa,
+        (None, Some(m)) => derive::kappa(g.k_s, n, m, dt),
+        (None, None) => derive::KAPPA_CAP,
+    };
+    let k_p = match (g.k_p, m_task) {
+        (Some(k_p), _) => k_p,
+        (None, Some((_, m_max))) => derive::k_p(kappa, g.k_s, n, m_max),
+        (None, None) => derive::K_P_TABLE2,
+    };
+    for (k, robot) in robots.iter_mut().enumerate() {
+        robot.kappa = kappa;
+        robot.k_p = k_p;
+        if g.kappa.is_none() {
+            robot.derived.push("gains.kappa");
+        }
+        if g.k_p.is_none() {
+            robot.derived.push("gains.k_p");
+        }
+        let null = robot.loop_inertias.map(|l| l.null);
+        robot.null_damping = match (g.null_damping, null) {
+            (Some(d), Some(m)) => {
+                let a = dt * d / m;
+                if a > 10.0 * derive::NULL_GAIN_PER_TICK {
+                    notes.push(format!(
+                        "gains.null_damping = {d}: robot {}'s null-space damping changes its \
+                         self-motion by {a:.2} of itself a tick (dt·d₀/{m:.4}); three iiwa \
+                         saturate at 0.57. Unset, it is derived: {:.2}",
+                        k + 1,
+                        derive::null_damping(m, dt)
+                    ));
+                }
+                d
+            }
+            (Some(d), None) => d,
+            (None, Some(m)) => derive::null_damping(m, dt),
+            (None, None) => derive::NULL_DAMPING_CAP,
+        };
+        if g.null_damping.is_none() {
+            robot.derived.push("gains.null_damping");
+        }
+    }
+    notes
 }
 
 /// The communication graph of a scene (the only place it is built), connected, and, when the

@@ -36,6 +36,15 @@ pub struct RobotSpec {
     /// (`comanip check` and the run print them).
     pub derived: Vec<&'static str>,
     pub notes: Vec<String>,
+    /// The inertias the adaptive law's feedbacks drive at the initial grasp
+    /// ([`derive::loop_inertias`]; set by placement, None before it or at a singular grasp).
+    pub loop_inertias: Option<derive::LoopInertias>,
+    /// The adaptive law's κ and null-space damping d₀ for this robot: the scene's, or derived
+    /// from the team's and the robot's loop inertias (set with them).
+    pub kappa: f64,
+    pub null_damping: f64,
+    /// The adaptive law's tracking gain k_p: the scene's, or derived from κ and the team.
+    pub k_p: f64,
     /// The URDF's name in messages (its path, or the built-in's name).
     pub source: String,
 }
@@ -190,6 +199,10 @@ fn robot(
         shoulder_joint,
         shoulder,
         derived,
+        loop_inertias: None,
+        kappa: derive::KAPPA_CAP,
+        null_damping: derive::NULL_DAMPING_CAP,
+        k_p: derive::K_P_TABLE2,
         notes: loaded.notes,
         source: if builtin {
             BUILTIN_URDF_NAME.to_owned()
@@ -271,6 +284,9 @@ impl RobotSpec {
                 "gains.hold.kp" => format!("[{}]", fmt(&self.hold.kp)),
                 "gains.hold.kd" => format!("[{}]", fmt(&self.hold.kd)),
                 "team.formation.standoff_m" => format!("{:.4}", self.standoff_m),
+                "gains.kappa" => format!("{:.1}", self.kappa),
+                "gains.null_damping" => format!("{:.2}", self.null_damping),
+                "gains.k_p" => format!("{:.3}", self.k_p),
                 _ => String::new(),
             };
             out.push_str(&format!("  from the robot: {key} = {value}\n"));
