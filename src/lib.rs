@@ -9,10 +9,16 @@
 //! [`control`] (agents and the bus), [`sim`] (the tick, [`sim::Simulation::tick`], and the
 //! summary), [`record`] (Rerun `.rrd`, metrics), [`run`] (the run loop).
 
+// `comanip::…` paths resolve inside the crate too: the baseline of `examples/impedance` is
+// compiled here from the example's own file.
+extern crate self as comanip;
+
 pub mod analytic;
+pub mod baselines;
 pub mod bench;
 pub mod checks;
 pub mod choice;
+pub mod cli;
 pub mod control;
 pub mod deploy;
 pub mod math;

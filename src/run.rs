@@ -68,6 +68,14 @@ pub enum AgentsAt {
 fn simulation(scene: &Scene, opts: &RunOptions) -> Result<Simulation, RunError> {
     match &opts.agents {
         AgentsAt::InProcess => Ok(Simulation::new(scene, opts.compare)?),
+        AgentsAt::Processes(_) if scene.team.law == crate::control::laws::CENTRALIZED => {
+            Err(RunError::Scene(crate::scene::SceneError::new(
+                &scene.source,
+                "team.law",
+                "the centralized law is one controller for the whole team, in the plant's \
+                 process: it cannot run with --agents processes or external",
+            )))
+        }
         AgentsAt::Processes(plant) => Simulation::with_host(scene, opts.compare, |agents, _bus| {
             let telemetry = agents.iter().map(|a| a.telemetry()).collect();
             let host = crate::deploy::plant::ProcessHost::start(scene, plant, telemetry)?;

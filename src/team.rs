@@ -69,6 +69,9 @@ pub struct Message {
     /// With `gains.human_wrench_sum = "tree"`: the sender's partial sum of ξ over its subtree
     /// and the freshest total, each with its tick (module `control::wrench_tree`).
     pub wrench_sums: TreeSums,
+    /// A law's own data (a law of `control::laws`; the paper's send none): at most
+    /// [`crate::control::laws::MESSAGE_PAYLOAD_MAX`] numbers, or the host stops the run.
+    pub payload: Vec<f64>,
 }
 
 /// What a robot sends for the tree sum: its partial sum S_i and the freshest total, each

@@ -115,6 +115,7 @@ fn value_kind(ty: &str) -> String {
         "Vec<RobotEntry>" => "array of tables `[[team.robots]]`".into(),
         "Option<String>" => "string (optional)".into(),
         "Option<Vec<f64>>" => "array of numbers (optional)".into(),
+        "std::collections::BTreeMap<String, toml::Table>" => "tables `[laws.<name>]`".into(),
         t if t.starts_with("[f64; ") => format!("array of {} numbers", &t[6..t.len() - 1]),
         t => panic!("no scene kind for the Rust type {t} (add it to value_kind)"),
     }

@@ -160,6 +160,7 @@ impl Belief {
             chi_v: None,
             chi_valid_tick: tick,
             wrench_sums: Default::default(),
+            payload: vec![],
         }
     }
 }

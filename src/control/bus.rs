@@ -100,6 +100,7 @@ mod tests {
             chi_v: None,
             chi_valid_tick: 0,
             wrench_sums: Default::default(),
+            payload: vec![],
         }
     }
 

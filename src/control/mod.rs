@@ -8,6 +8,7 @@ pub mod care;
 pub mod graph;
 pub mod hold;
 pub mod human_rls;
+pub mod laws;
 pub mod lqt;
 pub mod network;
 pub mod reference;

@@ -123,9 +123,18 @@ pub struct RobotAgent {
     pairs: Vec<([Vec6; 2], [Vec6; 2])>,
     neighbour_states: Vec<NeighbourState>,
     followers: Vec<Chi>,
+    /// The χ its low level tracked at its last step.
+    target: Chi,
 }
 
 impl RobotAgent {
+    /// The χ = [x, ẋ, ẍ] of Σ_h its low level tracked at its last step: the team's common
+    /// reference (the relay's), this robot's χ_v or ^iχ̂_v, or x_r,d. A law that replaces the
+    /// paper's low level and keeps its upper layer tracks this (examples/impedance).
+    pub fn target(&self) -> Chi {
+        self.target
+    }
+
     /// Robot `belief.id`'s controller, from its parameters and its belief only; `oracle`
     /// carries what a diagnostic lets it read of the truth.
     pub fn new(params: &AgentParams, belief: Belief, oracle: Oracle) -> Self {
@@ -191,6 +200,7 @@ impl RobotAgent {
         let n = belief.model.ndof();
         RobotAgent {
             kinematics: Kinematics::empty(n),
+            target: start,
             frame: FrameState::empty(n),
             pairs: Vec::with_capacity(k),
             neighbour_states: Vec::with_capacity(k),
@@ -333,6 +343,7 @@ impl RobotAgent {
             Some(r) => r.chi(s.time_s),
             None => chi_tracked,
         };
+        self.target = target;
         let frame = &self.frame;
         match &mut self.low_level {
             LowLevel::Hold(h) => torques.copy_from(&h.torques(&self.belief, s, frame)),

@@ -107,7 +107,13 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
             continue; // a neighbour's message of this tick is still on its way
         };
         let t0 = std::time::Instant::now();
-        let message = agent.step(s, &messages, &mut torques);
+        let joints = torques.len();
+        let message = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            agent.step(s, &messages, &mut torques)
+        }))
+        .map_err(|p| fail(crate::sim::host::panicked(robot, s.tick, p).0))?;
+        crate::sim::host::check_output(robot, s.tick, joints, &torques, &message)
+            .map_err(|e| fail(e.0))?;
         let reply = Reply {
             tick: s.tick,
             torques: torques.as_slice().to_vec(),
@@ -374,6 +380,7 @@ mod tests {
             chi_v: None,
             chi_valid_tick: tick,
             wrench_sums: Default::default(),
+            payload: vec![],
         }
     }
 

@@ -437,6 +437,15 @@ impl AgentHost for ProcessHost {
                 self.held[i] += 1; // real time: the last torques again (zero at the start)
             }
             match self.torques[i].as_ref() {
+                Some((t, tau)) if tau.len() != out.len() => {
+                    return Err(HostError(format!(
+                        "robot {} at tick {t}: its agent returned {} torques, expected {} (one \
+                         per joint of its URDF)",
+                        i + 1,
+                        tau.len(),
+                        out.len()
+                    )));
+                }
                 Some((_, tau)) => out.copy_from(tau),
                 None => out.fill(0.0),
             }

@@ -150,6 +150,8 @@ pub struct Scene {
     pub physics: Physics,
     pub record: RecordSpec,
     pub trajectory: TrajectorySpec,
+    /// Each law's own parameters, `[laws.<name>]` (the law reads and checks its keys).
+    pub laws: std::collections::BTreeMap<String, toml::Table>,
     /// Directory of the scene file, for relative paths (not a TOML key).
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -190,6 +192,7 @@ impl Default for Scene {
             physics: Physics::default(),
             record: RecordSpec::default(),
             trajectory: TrajectorySpec::default(),
+            laws: Default::default(),
             base_dir: PathBuf::from("."),
             source: "<defaults>".into(),
             overrides: vec![],
@@ -240,6 +243,12 @@ pub struct Team {
     /// Relative error of each robot's object model (mass and inertia, uniform ±, seeded;
     /// Section 5: 3 %). The world keeps the true model.
     pub object_model_error: f64,
+    /// The law every robot runs, unless its `[[team.robots]]` entry names its own: `paper`
+    /// (the paper's scheme, as `leader_layer` and `low_level` say), `impedance` (the
+    /// decentralized Cartesian impedance baseline), `centralized` (the centralized upper bound,
+    /// which knows the whole team and the object; whole team only) or a law a program
+    /// registered (docs/controllers.md). Its parameters: `[laws.<name>]`.
+    pub law: String,
 }
 
 impl Default for Team {
@@ -258,6 +267,7 @@ impl Default for Team {
             object_model_error: 0.03,
             low_level: LowLevelLaw::Hold,
             leader_layer: LeaderLayer::SharedControl,
+            law: crate::control::laws::PAPER.into(),
         }
     }
 }
@@ -337,6 +347,8 @@ pub struct RobotEntry {
     /// Its IK seed, one value per joint of its URDF [m, rad]; unset = `team.ik_seed`, or
     /// derived from its URDF.
     pub ik_seed: Option<Vec<f64>>,
+    /// The law it runs; unset = `team.law` (`centralized` is for the whole team only).
+    pub law: Option<String>,
 }
 
 impl RobotEntry {

@@ -52,6 +52,44 @@ pub(super) fn validate(s: &Scene) -> Check {
     check_grasps(s)?;
     check_rates(s)?;
     check_modes(s)?;
+    check_laws(s)?;
+    Ok(())
+}
+
+/// Every law a scene names is one the process knows, the centralized one is the whole
+/// team's, and every `[laws.<name>]` table is a known law's.
+fn check_laws(s: &Scene) -> Check {
+    use crate::control::laws::{CENTRALIZED, names};
+    let known = names();
+    let unknown = |key: &str, name: &str| {
+        err(
+            s,
+            key,
+            format!("no law named {name:?}; the laws: {known:?} (docs/controllers.md)"),
+        )
+    };
+    if !known.contains(&s.team.law) {
+        return unknown("team.law", &s.team.law);
+    }
+    for (k, r) in s.team.robots.iter().enumerate() {
+        let Some(law) = &r.law else { continue };
+        let key = format!("team.robots[{k}].law");
+        if !known.contains(law) {
+            return unknown(&key, law);
+        }
+        if (law == CENTRALIZED) != (s.team.law == CENTRALIZED) {
+            return err(
+                s,
+                &key,
+                "the centralized law runs the whole team or no robot: set `team.law = \
+                 \"centralized\"` and no robot's own law"
+                    .into(),
+            );
+        }
+    }
+    if let Some(name) = s.laws.keys().find(|n| !known.contains(n)) {
+        return unknown(&format!("laws.{name}"), name);
+    }
     Ok(())
 }
 

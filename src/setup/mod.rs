@@ -67,9 +67,9 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
     let agents = (0..team.robots())
         .map(|k| {
             let b = belief::belief(scene, &team, &initial, &graph, leader, k);
-            belief::agent(&belief::agent_params(scene, &robots[k]), b, oracle.clone())
+            robot_law(scene, &robots[k], k, b, &oracle)
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     let bus = Bus::new(
         graph,
         scene.graph.delay_ticks,
@@ -82,6 +82,53 @@ pub fn build(scene: &Scene) -> Result<Setup, SceneError> {
         bus,
         leader,
     })
+}
+
+/// Robot `k`'s law (`team.law`, or its `[[team.robots]]` entry's): the paper's agent, or a
+/// registered law built from its belief, the scene's `[laws.<name>]` table and the robot's
+/// resolved gains; a law's refusal of its parameters is named under `laws.<name>`. (Under the
+/// centralized law the paper's agents are built and not stepped: its host replaces them.)
+fn robot_law(
+    scene: &Scene,
+    robot: &RobotSpec,
+    k: usize,
+    belief: crate::control::agent::Belief,
+    oracle: &crate::control::agent::Oracle,
+) -> Result<Box<dyn Agent>, SceneError> {
+    use crate::control::laws;
+    let (law, key) = match scene.team.robots.get(k).and_then(|r| r.law.clone()) {
+        Some(law) => (law, format!("team.robots[{k}].law")),
+        None => (scene.team.law.clone(), "team.law".to_owned()),
+    };
+    let paper = belief::agent_params(scene, robot);
+    if law == laws::PAPER || law == laws::CENTRALIZED {
+        return Ok(belief::agent(&paper, belief, oracle.clone()));
+    }
+    let fail = |key: &str, msg: String| SceneError::new(&scene.source, key, msg);
+    let build = laws::builder(&law).ok_or_else(|| {
+        fail(
+            &key,
+            format!("no law named {law:?}; the laws: {:?}", laws::names()),
+        )
+    })?;
+    let gains = laws::RobotGains {
+        kappa: robot.kappa,
+        k_s: scene.gains.adaptive.k_s,
+        k_p: robot.k_p,
+        null_damping: robot.null_damping,
+        hold_kp: robot.hold.kp.clone(),
+        hold_kd: robot.hold.kd.clone(),
+    };
+    let empty = toml::Table::new();
+    let input = laws::LawInput {
+        belief: &belief,
+        params: scene.laws.get(&law).unwrap_or(&empty),
+        trajectory: &scene.trajectory,
+        gains: &gains,
+        paper: &paper,
+        oracle,
+    };
+    build(&input).map_err(|e| fail(&format!("laws.{law}"), e))
 }
 
 /// The scene's engine (`physics.*`), built at the team's initial state.
@@ -123,20 +170,37 @@ pub fn agent_of(
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
     let belief = belief::belief(scene, &team, &initial, &graph, leader, robot.0);
-    let agent = belief::agent(
-        &belief::agent_params(scene, &specs[robot.0]),
+    let agent = robot_law(
+        scene,
+        &specs[robot.0],
+        robot.0,
         belief.clone(),
-        belief::oracle(scene),
-    );
+        &belief::oracle(scene),
+    )?;
     Ok((agent, belief))
 }
 
-/// Every refusal [`build`] can give, without building the world and the agents: the URDF
-/// fits the scene, every grasp is reachable, the graph is connected and its observer stable.
+/// Every refusal [`build`] can give, without building the world: the URDF fits the scene,
+/// every grasp is reachable, the graph is connected and its observer stable, and each law
+/// accepts its `[laws.<name>]` table (its agents are built and dropped).
 /// Returns what `comanip check` says of the robot ([`RobotSpec::report`]).
 pub fn check(scene: &Scene) -> Result<String, SceneError> {
-    let (_, _, robots, notes) = team_and_robots(scene)?;
-    graph(scene, scene.leader())?;
+    let (team, initial, robots, notes) = team_and_robots(scene)?;
+    let leader = scene.leader();
+    let graph = graph(scene, leader)?;
+    // Each law reads its `[laws.<name>]` table when it is built: build them.
+    let oracle = belief::oracle(scene);
+    for (k, robot) in robots.iter().enumerate() {
+        let b = belief::belief(scene, &team, &initial, &graph, leader, k);
+        robot_law(scene, robot, k, b, &oracle)?;
+    }
+    if scene.team.law == crate::control::laws::CENTRALIZED {
+        let human = HumanModel {
+            spec: scene.human.clone(),
+        };
+        crate::sim::centralized::Centralized::new(scene, &team, &initial.q, &human, leader.0)
+            .map_err(|e| SceneError::new(&scene.source, "laws.centralized", e))?;
+    }
     // One report when every robot is the same; each robot's otherwise.
     let reports: Vec<String> = robots.iter().map(RobotSpec::report).collect();
     let notes: String = notes.iter().map(|n| format!("gains: {n}\n")).collect();

@@ -7,12 +7,55 @@ use nalgebra::DVector;
 
 use crate::control::agent::{Agent, Telemetry};
 use crate::control::bus::Bus;
+use crate::control::laws::MESSAGE_PAYLOAD_MAX;
 use crate::team::{LocalSensors, Message, RobotId};
 
 /// A tick the agents could not complete (an agent process died or did not answer).
 #[derive(Clone, Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct HostError(pub String);
+
+/// What a robot's law returned at a tick, checked: one torque per joint of its robot and a
+/// message within [`MESSAGE_PAYLOAD_MAX`]. (Non-finite torques are the tick's own check,
+/// `health::non_finite_torque`, wherever the agents run.)
+pub fn check_output(
+    robot: RobotId,
+    tick: u64,
+    joints: usize,
+    torques: &DVector<f64>,
+    message: &Message,
+) -> Result<(), HostError> {
+    let at = || format!("robot {} at tick {tick}", robot.0 + 1);
+    if torques.len() != joints {
+        return Err(HostError(format!(
+            "{}: its law returned {} torques, expected {joints} (one per joint of its URDF)",
+            at(),
+            torques.len()
+        )));
+    }
+    if message.payload.len() > MESSAGE_PAYLOAD_MAX {
+        return Err(HostError(format!(
+            "{}: its law's message carries {} numbers, more than the limit of \
+             {MESSAGE_PAYLOAD_MAX} (control::laws::MESSAGE_PAYLOAD_MAX)",
+            at(),
+            message.payload.len()
+        )));
+    }
+    Ok(())
+}
+
+/// A law's step that panicked, as the run's error: the robot, the tick and the panic's text.
+pub fn panicked(robot: RobotId, tick: u64, panic: Box<dyn std::any::Any + Send>) -> HostError {
+    let text = panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".into());
+    HostError(format!(
+        "robot {} at tick {tick}: its law panicked: {text}",
+        robot.0 + 1
+    ))
+}
 
 /// The agents of a run, wherever they are.
 pub trait AgentHost: Send {
@@ -113,7 +156,14 @@ impl AgentHost for InProcess {
     ) -> Result<(), HostError> {
         self.outgoing.clear();
         for (i, agent) in self.agents.iter_mut().enumerate() {
-            let message = agent.step(&sensors[i], self.bus.inbox(RobotId(i)), &mut torques[i]);
+            let (robot, joints, tick) = (RobotId(i), torques[i].len(), sensors[i].tick);
+            let inbox = self.bus.inbox(robot);
+            // A law's panic stops the run as failed, with its recording and summary written.
+            let message = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                agent.step(&sensors[i], inbox, &mut torques[i])
+            }))
+            .map_err(|p| panicked(robot, tick, p))?;
+            check_output(robot, tick, joints, &torques[i], &message)?;
             self.outgoing.push(message);
             self.telemetry[i] = agent.telemetry();
         }

@@ -18,6 +18,7 @@
 //! sensors saw, the step's truth), records them, feeds the summary and checks the state for
 //! divergence ([`health`]); the tests step the same function.
 
+pub mod centralized;
 pub mod compare;
 pub mod health;
 pub mod host;
@@ -171,6 +172,21 @@ impl Simulation {
             grasp_wrenches: vec![Vec6::zeros(); n],
             human_wrench: Vec6::zeros(),
         };
+        // The centralized baseline replaces the agents: one controller for the whole team.
+        let host = if scene.team.law == crate::control::laws::CENTRALIZED {
+            Box::new(
+                centralized::Centralized::new(
+                    scene,
+                    &world.model().team,
+                    &world.state().chain.q,
+                    &world.model().human,
+                    leader.0,
+                )
+                .map_err(|e| SceneError::new(&scene.source, "laws.centralized", e))?,
+            )
+        } else {
+            host(agents, bus)?
+        };
         Ok(Simulation {
             seen,
             sensors: (0..n).map(|i| world.sense(RobotId(i))).collect(),
@@ -178,7 +194,7 @@ impl Simulation {
                 .map(|i| DVector::zeros(world.model().team.model(i).ndof()))
                 .collect(),
             saturated: vec![false; n],
-            host: host(agents, bus)?,
+            host,
             world,
             leader: leader.0,
             comparison,

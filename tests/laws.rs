@@ -1,0 +1,276 @@
+//! Your own controller (issue 31): laws registered from outside comanip's built-ins and
+//! selected by the scene, against a second implementation (the hold law rewritten on the public
+//! API reproduces the built-in's run), the interface's refusals and safety (a law that returns
+//! the wrong number of torques, NaN, an oversized message or panics stops the run as failed,
+//! naming the robot and the tick, with the summary and the recording written), and the
+//! centralized baseline against its closed form (exact models: no internal wrench).
+
+use std::sync::Once;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use comanip::control::agent::{Agent, Belief, LocalSensors, Message};
+use comanip::control::hold::HoldLaw;
+use comanip::control::laws::{self, LawInput, MESSAGE_PAYLOAD_MAX};
+use comanip::model::dynamics;
+use nalgebra::DVector;
+
+mod common;
+
+/// The hold law (joint PD at the initial joints, gravity and the object's weight share
+/// compensated) written on the public API only, as a user's crate would.
+struct PublicHold {
+    belief: Belief,
+    kp: DVector<f64>,
+    kd: DVector<f64>,
+    /// Misbehave this way at this tick (robot 2 only).
+    fault: Fault,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Fault {
+    None,
+    Length,
+    NaN,
+    Payload,
+    Panic,
+}
+
+/// The tick at which a faulty law misbehaves.
+const FAULT_TICK: u64 = 50;
+
+impl Agent for PublicHold {
+    fn step(
+        &mut self,
+        s: &LocalSensors,
+        _inbox: &[Message],
+        torques: &mut DVector<f64>,
+    ) -> Message {
+        let b = &self.belief;
+        let frame = b.operational_frame(s.q.as_slice(), s.qd.as_slice());
+        let q_hold = DVector::from_column_slice(&b.q_initial);
+        let g = dynamics::gravity(&b.model, &b.x_wr, s.q.as_slice());
+        let share = HoldLaw::weight_share(b, &frame.pose);
+        let pd = self.kp.component_mul(&(&q_hold - &s.q)) - self.kd.component_mul(&s.qd);
+        torques
+            .copy_from(&(pd + g + &s.qd * b.joint_friction + frame.jacobian.transpose() * share));
+        let mut message = b.pose_message(s.tick, &frame);
+        if s.tick == FAULT_TICK && b.id.0 == 1 {
+            match self.fault {
+                Fault::None => {}
+                Fault::Length => *torques = DVector::zeros(torques.len() - 1),
+                Fault::NaN => torques[3] = f64::NAN,
+                Fault::Payload => message.payload = vec![1.0; MESSAGE_PAYLOAD_MAX + 1],
+                Fault::Panic => panic!("the law's own bug"),
+            }
+        }
+        message
+    }
+}
+
+/// Robots a `probe` law was built for, a bit each.
+static PROBED: AtomicU64 = AtomicU64::new(0);
+
+fn register_test_laws() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let hold = |fault: Fault| {
+            move |input: &LawInput| -> Result<Box<dyn Agent>, String> {
+                Ok(Box::new(PublicHold {
+                    belief: input.belief.clone(),
+                    kp: DVector::from_column_slice(&input.gains.hold_kp),
+                    kd: DVector::from_column_slice(&input.gains.hold_kd),
+                    fault,
+                }))
+            }
+        };
+        for (name, fault) in [
+            ("public_hold", Fault::None),
+            ("bad_length", Fault::Length),
+            ("bad_nan", Fault::NaN),
+            ("bad_payload", Fault::Payload),
+            ("bad_panic", Fault::Panic),
+        ] {
+            laws::register(name, hold(fault)).unwrap();
+        }
+        laws::register("probe", move |input: &LawInput| {
+            PROBED.fetch_or(1 << input.belief.id.0, Ordering::SeqCst);
+            hold(Fault::None)(input)
+        })
+        .unwrap();
+    });
+}
+
+/// A registered law runs where the scene selects it: the hold law on the public API gives the
+/// built-in hold law's run, the object's pose, the grasp wrenches and the torques to 1e-12.
+#[test]
+fn the_hold_law_on_the_public_api_reproduces_the_built_in() {
+    register_test_laws();
+    let (a, built_in) = common::run_hold("laws_builtin_hold", &["duration_s=1.0"]);
+    let (b, public) = common::run_hold(
+        "laws_public_hold",
+        &["duration_s=1.0", "team.law=\"public_hold\""],
+    );
+    assert_eq!(
+        (a.status.to_string(), b.status.to_string()),
+        ("completed".into(), "completed".into())
+    );
+    let columns: Vec<&String> = built_in
+        .header
+        .iter()
+        .filter(|h| {
+            h.starts_with("plots/object/")
+                || h.contains("/grasp_wrench/")
+                || h.ends_with("/torque_norm")
+        })
+        .collect();
+    assert!(columns.len() > 20, "{} columns", columns.len());
+    let mut worst: f64 = 0.0;
+    for c in &columns {
+        let (x, y) = (built_in.column(c), public.column(c));
+        assert_eq!(x.len(), y.len());
+        for (u, v) in x.iter().zip(&y) {
+            worst = worst.max((u - v).abs() / (1.0 + u.abs()));
+        }
+    }
+    println!(
+        "{} columns over 1000 ticks: largest difference {worst:.2e} (tolerance 1e-12)",
+        columns.len()
+    );
+    assert!(worst <= 1e-12);
+}
+
+/// `team.robots[k].law` selects a law for one robot, and only that robot's is built.
+#[test]
+fn a_robot_runs_its_own_law() {
+    register_test_laws();
+    PROBED.store(0, Ordering::SeqCst);
+    let (s, _) = common::run_hold(
+        "laws_probe",
+        &["duration_s=0.2", "team.robots=[{}, {law = \"probe\"}, {}]"],
+    );
+    assert_eq!(s.status.to_string(), "completed");
+    assert_eq!(PROBED.load(Ordering::SeqCst), 0b010);
+}
+
+/// A law that misbehaves stops the run as failed, with an error naming the robot and the tick;
+/// the summary and the recording are written.
+#[test]
+fn a_misbehaving_law_stops_the_run_naming_the_robot_and_the_tick() {
+    register_test_laws();
+    for (law, expect) in [
+        ("bad_length", "returned 7 torques, expected 8"),
+        ("bad_nan", "non-finite torque of joint"),
+        ("bad_payload", "more than the limit"),
+        ("bad_panic", "panicked: the law's own bug"),
+    ] {
+        let scene = common::hold_scene(&["duration_s=0.2", &format!("team.law=\"{law}\"")]);
+        let dir = common::out_dir(&format!("laws_{law}"));
+        let outputs = comanip::record::Outputs::new(&dir, true, true);
+        let s = comanip::run::run(&scene, &outputs, &comanip::run::RunOptions::default()).unwrap();
+        let error = s.error.clone().unwrap_or_default();
+        println!("{law}: {} — {error}", s.status);
+        assert_eq!(s.status.to_string(), "failed");
+        assert!(
+            error.contains("robot 2") && error.contains(&format!("tick {FAULT_TICK}")),
+            "{error}"
+        );
+        assert!(error.contains(expect), "{error}");
+        let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+        assert!(summary.contains("\"failed\""));
+        let rrd = std::fs::metadata(dir.join("run.rrd")).unwrap().len();
+        assert!(rrd > 1000, "run.rrd has {rrd} bytes");
+        assert_eq!(
+            common::Metrics::read(&dir.join("metrics.csv")).rows.len() as u64,
+            s.ticks
+        );
+        common::discard(&dir);
+    }
+}
+
+/// Names a scene cannot use, and names a program cannot register.
+#[test]
+fn unknown_and_misplaced_laws_are_refused_naming_the_key() {
+    register_test_laws();
+    let path = common::repo().join("scenes/hold.toml");
+    let refused = |o: &[&str]| {
+        let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+        let e = comanip::scene::Scene::load(&path, &o)
+            .and_then(|s| comanip::setup::check(&s))
+            .unwrap_err()
+            .to_string();
+        println!("{e}");
+        e
+    };
+    let e = refused(&["team.law=\"nope\""]);
+    assert!(
+        e.contains("`team.law`") && e.contains("\"public_hold\"") && e.contains("\"impedance\"")
+    );
+    let e = refused(&["team.robots=[{}, {law = \"nope\"}, {}]"]);
+    assert!(e.contains("`team.robots[1].law`"));
+    let e = refused(&["team.robots=[{}, {law = \"centralized\"}, {}]"]);
+    assert!(e.contains("`team.robots[1].law`") && e.contains("whole team"));
+    let e = refused(&["laws.nope.k=1"]);
+    assert!(e.contains("`laws.nope`"));
+    let e = refused(&["team.law=\"impedance\"", "laws.impedance.stiffness=3"]);
+    assert!(e.contains("`laws.impedance`") && e.contains("stiffness"));
+    let e = refused(&["team.law=\"centralized\"", "laws.centralized.omega=3"]);
+    assert!(e.contains("`laws.centralized`") && e.contains("omega_rad_s"));
+    let ok = |_: &LawInput| -> Result<Box<dyn Agent>, String> { Err("never built".into()) };
+    for name in [
+        "paper",
+        "centralized",
+        "impedance",
+        "public_hold",
+        "",
+        "a b",
+    ] {
+        let e = laws::register(name, ok).unwrap_err();
+        println!("register({name:?}): {e}");
+    }
+}
+
+/// The centralized law knows the truth: with the exact models its computed torque and its
+/// internal-force projection hold the object at rest with no internal wrench, up to the
+/// physics' own error (rapier's grasp solve), and with the human pushing the internal wrench
+/// stays at the millinewton level.
+#[test]
+fn the_centralized_law_leaves_no_internal_wrench_with_exact_models() {
+    let still = [
+        "duration_s=2.0",
+        "team.law=\"centralized\"",
+        "human.enabled=false",
+        "team.leader_layer=\"reference\"",
+        "trajectory.kind=\"hold\"",
+    ];
+    let (s, _) = common::run_paper("laws_centralized_still", &still);
+    let v = serde_json::to_value(&s).unwrap();
+    let get = |k: &str| v[k].as_f64().unwrap_or(f64::INFINITY);
+    println!(
+        "at rest: h_int p50 {:.2e} N, final {:.2e} N; tracking RMS {:.2e} m",
+        get("internal_wrench_error_p50_N"),
+        get("internal_wrench_error_final_N"),
+        get("tracking_error_pos_rms_m")
+    );
+    assert_eq!(s.status.to_string(), "completed");
+    assert!(get("internal_wrench_error_final_N") < 1e-6);
+    assert!(get("tracking_error_pos_rms_m") < 1e-7);
+    let (s, _) = common::run_paper(
+        "laws_centralized_human",
+        &[
+            "duration_s=2.0",
+            "team.law=\"centralized\"",
+            "trajectory.kind=\"hold\"",
+        ],
+    );
+    let v = serde_json::to_value(&s).unwrap();
+    let get = |k: &str| v[k].as_f64().unwrap_or(f64::INFINITY);
+    println!(
+        "with the human: h_int p50 {:.2e} N, final {:.2e} N; tracking RMS {:.2e} m; human force {:.1} N",
+        get("internal_wrench_error_p50_N"),
+        get("internal_wrench_error_final_N"),
+        get("tracking_error_pos_rms_m"),
+        get("human_force_mean_N")
+    );
+    assert_eq!(s.status.to_string(), "completed");
+    assert!(get("internal_wrench_error_p50_N") < 0.01);
+}
