@@ -9,13 +9,13 @@ mod common;
 
 /// The layers, lowest first: a module may use only modules of lower layers (and its own
 /// folder). Siblings in one layer do not use each other.
-const LAYERS: [&[&str]; 13] = [
+const LAYERS: [&[&str]; 14] = [
     &["math", "choice", "checks", "seeds"],
     &["model"],
     &["team"],
     &["analytic"],
     &["world", "control"],
-    &["scene"],
+    &["scene", "baselines"],
     &["setup"],
     &["sim"],
     &["deploy"],
@@ -23,6 +23,7 @@ const LAYERS: [&[&str]; 13] = [
     &["run"],
     &["bench", "sweep"],
     &["matrix"],
+    &["cli"],
 ];
 
 fn layer_of(top: &str) -> Option<usize> {

@@ -30,10 +30,9 @@
 use comanip::control::agent::{Agent, Belief, LocalSensors, Message, Telemetry};
 use comanip::control::hold::HoldLaw;
 use comanip::control::laws::LawInput;
-use comanip::control::robot_agent::{AgentParams, RobotAgent};
+use comanip::control::robot_agent::{AgentParams, LowLevelLaw, RobotAgent};
 use comanip::math::{Quat, Vec6, orientation_error, stack};
 use comanip::model::dynamics;
-use comanip::scene::LowLevelLaw;
 use nalgebra::{DMatrix, DVector};
 
 pub struct Impedance {

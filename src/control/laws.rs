@@ -8,7 +8,7 @@
 //! `--agents processes` spawns runs the same executable, so a law registered before
 //! [`crate::cli::main`] is known there too.
 
-use std::sync::{Arc, LazyLock, RwLock};
+use std::sync::{Arc, RwLock};
 
 use super::agent::{Agent, Belief, Oracle};
 use super::reference::TrajectorySpec;
@@ -19,7 +19,8 @@ pub const PAPER: &str = "paper";
 /// The centralized computed-torque baseline: one controller that knows every robot and the
 /// object exactly (`sim::centralized`), the upper bound. Only for the whole team.
 pub const CENTRALIZED: &str = "centralized";
-/// The decentralized Cartesian impedance baseline (examples/impedance/law.rs).
+/// The decentralized Cartesian impedance baseline (examples/impedance/law.rs, compiled as
+/// `crate::baselines::impedance`).
 pub const IMPEDANCE: &str = "impedance";
 
 /// The largest message a law may send: its [`crate::team::Message::payload`] length [numbers].
@@ -65,12 +66,7 @@ pub type Builder = dyn Fn(&LawInput) -> Result<Box<dyn Agent>, String> + Send + 
 /// The registered laws, by name, in registration order.
 type Registry = Vec<(String, Arc<Builder>)>;
 
-static LAWS: LazyLock<RwLock<Registry>> = LazyLock::new(|| {
-    let impedance: Arc<Builder> = Arc::new(|input: &LawInput| {
-        crate::baselines::impedance::Impedance::new(input).map(|a| Box::new(a) as Box<dyn Agent>)
-    });
-    RwLock::new(vec![(IMPEDANCE.to_owned(), impedance)])
-});
+static LAWS: RwLock<Registry> = RwLock::new(Vec::new());
 
 /// Registers a law under `name`, for scenes to select. Refuses the built-in names and a name
 /// already registered.
@@ -78,7 +74,7 @@ pub fn register(
     name: &str,
     build: impl Fn(&LawInput) -> Result<Box<dyn Agent>, String> + Send + Sync + 'static,
 ) -> Result<(), String> {
-    if name == PAPER || name == CENTRALIZED || names().iter().any(|n| n == name) {
+    if names().iter().any(|n| n == name) {
         return Err(format!("a law named {name:?} exists already"));
     }
     if name.is_empty()
@@ -95,18 +91,56 @@ pub fn register(
     Ok(())
 }
 
-/// Every law a scene can name: the paper's, the centralized baseline, and the registered ones.
+/// Every law a scene can name: the paper's, the two baselines, and the registered ones.
 pub fn names() -> Vec<String> {
     let laws = LAWS.read().unwrap_or_else(|e| e.into_inner());
-    [PAPER.to_owned(), CENTRALIZED.to_owned()]
-        .into_iter()
-        .chain(laws.iter().map(|(n, _)| n.clone()))
-        .collect()
+    [
+        PAPER.to_owned(),
+        CENTRALIZED.to_owned(),
+        IMPEDANCE.to_owned(),
+    ]
+    .into_iter()
+    .chain(laws.iter().map(|(n, _)| n.clone()))
+    .collect()
 }
 
-/// The registered law `name`'s builder (not the paper's or the centralized one, which setup
-/// builds itself).
+/// The registered law `name`'s builder (not a built-in's: setup builds those itself).
 pub fn builder(name: &str) -> Option<Arc<Builder>> {
     let laws = LAWS.read().unwrap_or_else(|e| e.into_inner());
     laws.iter().find(|(n, _)| n == name).map(|(_, b)| b.clone())
+}
+
+/// The centralized baseline's gains (`[laws.centralized]`; `sim::centralized`).
+#[derive(Clone, Copy, Debug)]
+pub struct CentralizedGains {
+    /// Natural frequency of the critically damped error of Σ_h: K_p = ω², K_d = 2ω [rad/s].
+    pub omega_rad_s: f64,
+    /// Damping of the arms' self-motion [1/s].
+    pub null_damping: f64,
+}
+
+impl CentralizedGains {
+    /// From the `[laws.centralized]` table (defaults 10 rad/s and 20 1/s); fails naming a
+    /// wrong key.
+    pub fn from_table(params: &toml::Table) -> Result<CentralizedGains, String> {
+        if let Some(key) = params
+            .keys()
+            .find(|k| *k != "omega_rad_s" && *k != "null_damping")
+        {
+            return Err(format!(
+                "unknown key `{key}`, expected `omega_rad_s` or `null_damping`"
+            ));
+        }
+        let positive = |key: &str, default: f64| match params.get(key) {
+            None => Ok(default),
+            Some(v) => match v.as_float().or_else(|| v.as_integer().map(|i| i as f64)) {
+                Some(x) if x.is_finite() && x > 0.0 => Ok(x),
+                _ => Err(format!("`{key}`: expected a finite number > 0, found {v}")),
+            },
+        };
+        Ok(CentralizedGains {
+            omega_rad_s: positive("omega_rad_s", 10.0)?,
+            null_damping: positive("null_damping", 20.0)?,
+        })
+    }
 }

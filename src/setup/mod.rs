@@ -105,12 +105,13 @@ fn robot_law(
         return Ok(belief::agent(&paper, belief, oracle.clone()));
     }
     let fail = |key: &str, msg: String| SceneError::new(&scene.source, key, msg);
-    let build = laws::builder(&law).ok_or_else(|| {
-        fail(
+    let registered = laws::builder(&law);
+    if law != laws::IMPEDANCE && registered.is_none() {
+        return Err(fail(
             &key,
             format!("no law named {law:?}; the laws: {:?}", laws::names()),
-        )
-    })?;
+        ));
+    }
     let gains = laws::RobotGains {
         kappa: robot.kappa,
         k_s: scene.gains.adaptive.k_s,
@@ -128,7 +129,12 @@ fn robot_law(
         paper: &paper,
         oracle,
     };
-    build(&input).map_err(|e| fail(&format!("laws.{law}"), e))
+    match registered {
+        Some(build) => build(&input),
+        None => crate::baselines::impedance::Impedance::new(&input)
+            .map(|a| Box::new(a) as Box<dyn Agent>),
+    }
+    .map_err(|e| fail(&format!("laws.{law}"), e))
 }
 
 /// The scene's engine (`physics.*`), built at the team's initial state.
@@ -195,10 +201,9 @@ pub fn check(scene: &Scene) -> Result<String, SceneError> {
         robot_law(scene, robot, k, b, &oracle)?;
     }
     if scene.team.law == crate::control::laws::CENTRALIZED {
-        let human = HumanModel {
-            spec: scene.human.clone(),
-        };
-        crate::sim::centralized::Centralized::new(scene, &team, &initial.q, &human, leader.0)
+        let empty = toml::Table::new();
+        let params = scene.laws.get(&scene.team.law).unwrap_or(&empty);
+        crate::control::laws::CentralizedGains::from_table(params)
             .map_err(|e| SceneError::new(&scene.source, "laws.centralized", e))?;
     }
     // One report when every robot is the same; each robot's otherwise.

@@ -50,17 +50,6 @@ pub struct Centralized {
     telemetry: Vec<Telemetry>,
 }
 
-/// A number of `params[key]`, finite and > 0, or `default`.
-fn positive(params: &toml::Table, key: &str, default: f64) -> Result<f64, String> {
-    match params.get(key) {
-        None => Ok(default),
-        Some(v) => match v.as_float().or_else(|| v.as_integer().map(|i| i as f64)) {
-            Some(x) if x.is_finite() && x > 0.0 => Ok(x),
-            _ => Err(format!("`{key}`: expected a finite number > 0, found {v}")),
-        },
-    }
-}
-
 impl Centralized {
     /// The controller of `team` (the truth) at its initial joints, with the scene's human,
     /// upper layer and `[laws.centralized]` table; fails naming a wrong key of that table.
@@ -76,15 +65,8 @@ impl Centralized {
             .laws
             .get(crate::control::laws::CENTRALIZED)
             .unwrap_or(&empty);
-        if let Some(key) = params
-            .keys()
-            .find(|k| *k != "omega_rad_s" && *k != "null_damping")
-        {
-            return Err(format!(
-                "unknown key `{key}`, expected `omega_rad_s` or `null_damping`"
-            ));
-        }
-        let omega = positive(params, "omega_rad_s", 10.0)?;
+        let gains = crate::control::laws::CentralizedGains::from_table(params)?;
+        let omega = gains.omega_rad_s;
         let n = team.robots();
         let q0 = &q_initial[0];
         let initial = frame_state(
@@ -114,7 +96,7 @@ impl Centralized {
             dt_s: scene.physics.dt_s,
             k_p: omega * omega,
             k_d: 2.0 * omega,
-            null_damping: positive(params, "null_damping", 20.0)?,
+            null_damping: gains.null_damping,
             leader,
             telemetry: vec![Telemetry::default(); n],
         })
