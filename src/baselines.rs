@@ -1,4 +1,4 @@
-//! The baselines `comanip baselines` runs beside the paper's law (docs/controllers.md): the
+//! The baselines a scene selects beside the paper's law (`team.law`, docs/controllers.md): the
 //! decentralized impedance law, and the centralized upper bound ([`crate::sim::centralized`]).
 
 /// The decentralized Cartesian impedance law: the file of `examples/impedance`, which uses

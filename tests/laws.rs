@@ -242,9 +242,13 @@ fn the_centralized_law_leaves_no_internal_wrench_with_exact_models() {
         "team.leader_layer=\"reference\"",
         "trajectory.kind=\"hold\"",
     ];
+    // A figure of a run's summary (∞ where the summary has none).
+    let figures = |s: &comanip::run::Summary| {
+        let v = serde_json::to_value(s).unwrap();
+        move |k: &str| v[k].as_f64().unwrap_or(f64::INFINITY)
+    };
     let (s, _) = common::run_paper("laws_centralized_still", &still);
-    let v = serde_json::to_value(&s).unwrap();
-    let get = |k: &str| v[k].as_f64().unwrap_or(f64::INFINITY);
+    let get = figures(&s);
     println!(
         "at rest: h_int p50 {:.2e} N, final {:.2e} N; tracking RMS {:.2e} m",
         get("internal_wrench_error_p50_N"),
@@ -262,8 +266,7 @@ fn the_centralized_law_leaves_no_internal_wrench_with_exact_models() {
             "trajectory.kind=\"hold\"",
         ],
     );
-    let v = serde_json::to_value(&s).unwrap();
-    let get = |k: &str| v[k].as_f64().unwrap_or(f64::INFINITY);
+    let get = figures(&s);
     println!(
         "with the human: h_int p50 {:.2e} N, final {:.2e} N; tracking RMS {:.2e} m; human force {:.1} N",
         get("internal_wrench_error_p50_N"),

@@ -27,13 +27,14 @@
 //! scene's derived κ and k_p, the paper's law's own velocity gain and position stiffness
 //! (docs/robots.md, "Derived gains"), so that the two laws differ in their structure only.
 
+use comanip::control::adaptive::dynamically_consistent_null_torque;
 use comanip::control::agent::{Agent, Belief, LocalSensors, Message, Telemetry};
 use comanip::control::hold::HoldLaw;
-use comanip::control::laws::LawInput;
+use comanip::control::laws::{self, LawInput};
 use comanip::control::robot_agent::{AgentParams, LowLevelLaw, RobotAgent};
 use comanip::math::{Quat, Vec6, orientation_error, stack};
 use comanip::model::dynamics;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 pub struct Impedance {
     belief: Belief,
@@ -52,11 +53,9 @@ fn six(params: &toml::Table, key: &str, default: f64) -> Result<Vec6, String> {
     let Some(value) = params.get(key) else {
         return Ok(Vec6::repeat(default));
     };
-    let numbers: Option<Vec<f64>> = value.as_array().map(|a| {
-        a.iter()
-            .filter_map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-            .collect()
-    });
+    let numbers: Option<Vec<f64>> = value
+        .as_array()
+        .map(|a| a.iter().filter_map(laws::number).collect());
     match numbers {
         Some(v) if v.len() == 6 && v.iter().all(|x| x.is_finite() && *x >= 0.0) => {
             Ok(Vec6::from_column_slice(&v))
@@ -122,18 +121,13 @@ impl Agent for Impedance {
         torques.copy_from(&dynamics::gravity(&b.model, &b.x_wr, q));
         *torques += &sensors.qd * b.joint_friction;
         torques.gemv_tr(1.0, j, &wrench, 1.0);
-        // −d₀ N_dynᵀ (q̇ + k₀(q − q₀)) with N_dynᵀ = I − Jᵀ Λ J M̂⁻¹, Λ = (J M̂⁻¹ Jᵀ)⁻¹ (none
-        // where singular).
+        // −d₀ N_dynᵀ (q̇ + k₀(q − q₀)), N_dynᵀ = I − Jᵀ Λ J M̂⁻¹ from its own estimate M̂, as the
+        // adaptive law's (none where M̂ or Λ is singular).
         let m = dynamics::crba(&b.dynamics_estimate, &b.x_wr, q);
-        if let Some(m_inv) = m.cholesky().map(|c| c.inverse()) {
-            let j_minv: DMatrix<f64> = j * &m_inv;
-            if let Some(lambda) = (&j_minv * j.transpose()).try_inverse() {
-                let posture =
-                    (&sensors.q - DVector::from_column_slice(&b.q_initial)) * self.posture_gain;
-                let damping = (&sensors.qd + posture) * -self.null_damping;
-                let task = j.transpose() * (lambda * (&j_minv * &damping));
-                *torques += damping - task;
-            }
+        let posture = (&sensors.q - DVector::from_column_slice(&b.q_initial)) * self.posture_gain;
+        let damping = (&sensors.qd + posture) * -self.null_damping;
+        if let Some(null) = dynamically_consistent_null_torque(&m, j, &damping) {
+            *torques += null;
         }
         message
     }

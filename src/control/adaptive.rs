@@ -444,8 +444,8 @@ impl AdaptiveLaw {
             pi_hat,
             adapt: g.adaptation,
             gain,
-            // Setup resolves both for the robot (`setup::robot`); unset only in a law built
-            // by hand, which then gets the derivation's caps.
+            // Setup resolves κ, k_p and d₀ for the robot (`setup::loop_gains`); unset only in a
+            // law built by hand, which then gets the derivation's caps.
             kappa: g.kappa.unwrap_or(crate::model::derive::KAPPA_CAP),
             k_s: g.k_s,
             k_c: g.k_c,

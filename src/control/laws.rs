@@ -110,6 +110,14 @@ pub fn builder(name: &str) -> Option<Arc<Builder>> {
     laws.iter().find(|(n, _)| n == name).map(|(_, b)| b.clone())
 }
 
+/// A TOML number (a float, or an integer read as one); None for anything else. For a law that
+/// reads its `[laws.<name>]` keys.
+pub fn number(value: &toml::Value) -> Option<f64> {
+    value
+        .as_float()
+        .or_else(|| value.as_integer().map(|i| i as f64))
+}
+
 /// The centralized baseline's gains (`[laws.centralized]`; `sim::centralized`).
 #[derive(Clone, Copy, Debug)]
 pub struct CentralizedGains {
@@ -133,7 +141,7 @@ impl CentralizedGains {
         }
         let positive = |key: &str, default: f64| match params.get(key) {
             None => Ok(default),
-            Some(v) => match v.as_float().or_else(|| v.as_integer().map(|i| i as f64)) {
+            Some(v) => match number(v) {
                 Some(x) if x.is_finite() && x > 0.0 => Ok(x),
                 _ => Err(format!("`{key}`: expected a finite number > 0, found {v}")),
             },

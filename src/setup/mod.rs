@@ -96,22 +96,12 @@ fn robot_law(
     oracle: &crate::control::agent::Oracle,
 ) -> Result<Box<dyn Agent>, SceneError> {
     use crate::control::laws;
-    let (law, key) = match scene.team.robots.get(k).and_then(|r| r.law.clone()) {
-        Some(law) => (law, format!("team.robots[{k}].law")),
-        None => (scene.team.law.clone(), "team.law".to_owned()),
-    };
+    let (law, key) = law_of(scene, k);
     let paper = belief::agent_params(scene, robot);
-    if law == laws::PAPER || law == laws::CENTRALIZED {
+    if paper_agent(&law) {
         return Ok(belief::agent(&paper, belief, oracle.clone()));
     }
     let fail = |key: &str, msg: String| SceneError::new(&scene.source, key, msg);
-    let registered = laws::builder(&law);
-    if law != laws::IMPEDANCE && registered.is_none() {
-        return Err(fail(
-            &key,
-            format!("no law named {law:?}; the laws: {:?}", laws::names()),
-        ));
-    }
     let gains = laws::RobotGains {
         kappa: robot.kappa,
         k_s: scene.gains.adaptive.k_s,
@@ -129,12 +119,33 @@ fn robot_law(
         paper: &paper,
         oracle,
     };
-    match registered {
-        Some(build) => build(&input),
-        None => crate::baselines::impedance::Impedance::new(&input)
-            .map(|a| Box::new(a) as Box<dyn Agent>),
+    let built = if law == laws::IMPEDANCE {
+        crate::baselines::impedance::Impedance::new(&input).map(|a| Box::new(a) as Box<dyn Agent>)
+    } else {
+        // (scene::validate refused a name the process does not know)
+        let build = laws::builder(&law).ok_or_else(|| {
+            fail(
+                &key,
+                format!("no law named {law:?}; the laws: {:?}", laws::names()),
+            )
+        })?;
+        build(&input)
+    };
+    built.map_err(|e| fail(&format!("laws.{law}"), e))
+}
+
+/// Robot `k`'s law and the key that names it: its `[[team.robots]]` entry's, else `team.law`.
+fn law_of(scene: &Scene, k: usize) -> (String, String) {
+    match scene.team.robots.get(k).and_then(|r| r.law.clone()) {
+        Some(law) => (law, format!("team.robots[{k}].law")),
+        None => (scene.team.law.clone(), "team.law".to_owned()),
     }
-    .map_err(|e| fail(&format!("laws.{law}"), e))
+}
+
+/// The law runs the paper's agent: the paper's own, or the agents the centralized host
+/// replaces (built, not stepped).
+fn paper_agent(law: &str) -> bool {
+    law == crate::control::laws::PAPER || law == crate::control::laws::CENTRALIZED
 }
 
 /// The scene's engine (`physics.*`), built at the team's initial state.
@@ -188,17 +199,19 @@ pub fn agent_of(
 
 /// Every refusal [`build`] can give, without building the world: the URDF fits the scene,
 /// every grasp is reachable, the graph is connected and its observer stable, and each law
-/// accepts its `[laws.<name>]` table (its agents are built and dropped).
+/// accepts its `[laws.<name>]` table (a registered or baseline law is built and dropped).
 /// Returns what `comanip check` says of the robot ([`RobotSpec::report`]).
 pub fn check(scene: &Scene) -> Result<String, SceneError> {
     let (team, initial, robots, notes) = team_and_robots(scene)?;
     let leader = scene.leader();
     let graph = graph(scene, leader)?;
-    // Each law reads its `[laws.<name>]` table when it is built: build them.
+    // A law reads its `[laws.<name>]` table when it is built: build the ones that do.
     let oracle = belief::oracle(scene);
     for (k, robot) in robots.iter().enumerate() {
-        let b = belief::belief(scene, &team, &initial, &graph, leader, k);
-        robot_law(scene, robot, k, b, &oracle)?;
+        if !paper_agent(&law_of(scene, k).0) {
+            let b = belief::belief(scene, &team, &initial, &graph, leader, k);
+            robot_law(scene, robot, k, b, &oracle)?;
+        }
     }
     if scene.team.law == crate::control::laws::CENTRALIZED {
         let empty = toml::Table::new();
@@ -289,20 +302,24 @@ fn loop_gains(
         &(r_wo * team.object.inertia * r_wo.transpose()),
         n,
     );
-    for (k, robot) in robots.iter_mut().enumerate() {
-        robot.loop_inertias = derive::loop_inertias(
-            &robot.model,
-            &team.placements[k],
-            initial.q[k].as_slice(),
-            robot.ee_body,
-            &team.x_eh(k),
-            &share,
-        );
-    }
+    let inertias: Vec<_> = robots
+        .iter()
+        .enumerate()
+        .map(|(k, robot)| {
+            derive::loop_inertias(
+                &robot.model,
+                &team.placements[k],
+                initial.q[k].as_slice(),
+                robot.ee_body,
+                &team.x_eh(k),
+                &share,
+            )
+        })
+        .collect();
     let mut notes = vec![];
     // A singular grasp has no operational-space inertia: the caps, as without a derivation.
-    let inertias: Option<Vec<_>> = robots.iter().map(|r| r.loop_inertias).collect();
-    let m_task = inertias.as_deref().map(derive::team_task_inertia);
+    let every: Option<Vec<_>> = inertias.iter().copied().collect();
+    let m_task = every.as_deref().map(derive::team_task_inertia);
     let kappa = match (g.kappa, m_task.map(|m| m.0)) {
         (Some(kappa), Some(m)) => {
             let a = derive::task_gain_per_tick(kappa, g.k_s, n, m, dt);
@@ -334,7 +351,7 @@ fn loop_gains(
         if g.k_p.is_none() {
             robot.derived.push("gains.k_p");
         }
-        let null = robot.loop_inertias.map(|l| l.null);
+        let null = inertias[k].map(|l| l.null);
         robot.null_damping = match (g.null_damping, null) {
             (Some(d), Some(m)) => {
                 let a = dt * d / m;

@@ -36,11 +36,9 @@ pub struct RobotSpec {
     /// (`comanip check` and the run print them).
     pub derived: Vec<&'static str>,
     pub notes: Vec<String>,
-    /// The inertias the adaptive law's feedbacks drive at the initial grasp
-    /// ([`derive::loop_inertias`]; set by placement, None before it or at a singular grasp).
-    pub loop_inertias: Option<derive::LoopInertias>,
     /// The adaptive law's κ and null-space damping d₀ for this robot: the scene's, or derived
-    /// from the team's and the robot's loop inertias (set with them).
+    /// at the initial grasp from the team's and the robot's loop inertias
+    /// ([`derive::loop_inertias`]; set after placement, `setup::loop_gains`).
     pub kappa: f64,
     pub null_damping: f64,
     /// The adaptive law's tracking gain k_p: the scene's, or derived from κ and the team.
@@ -199,7 +197,6 @@ fn robot(
         shoulder_joint,
         shoulder,
         derived,
-        loop_inertias: None,
         kappa: derive::KAPPA_CAP,
         null_damping: derive::NULL_DAMPING_CAP,
         k_p: derive::K_P_TABLE2,
