@@ -688,8 +688,9 @@ fn a_write_error_fails_the_run_once_and_leaves_a_summary() {
 }
 
 /// Regression (issue 11): after SIGKILL (nothing can be handled) every metrics.csv row on disk
-/// is whole (rows reach the buffered writer one whole row at a time), and Rerun's own reader
-/// reads the `.rrd` back up to its last flush (the file has no footer: `rrd verify` refuses it).
+/// is whole (each write ends at a row boundary and no row straddles a 4 KiB page, where the
+/// kernel can cut a write: docs/limits.md), and Rerun's own reader reads the `.rrd` back up to
+/// its last flush (the file has no footer: `rrd verify` refuses it).
 #[test]
 fn after_sigkill_every_metrics_row_on_disk_is_whole() {
     let dir = common::out_dir("sigkill");
@@ -714,6 +715,19 @@ fn after_sigkill_every_metrics_row_on_disk_is_whole() {
         text.ends_with('\n')
     );
     assert!(text.ends_with('\n') && widths.iter().all(|&w| w == widths[0]));
+    // Whether this kill landed inside a write is chance; that no row past the first straddles
+    // a page, which makes every landing safe, is not.
+    let mut start = 0;
+    let straddling = text
+        .split_inclusive('\n')
+        .enumerate()
+        .filter(|(n, line)| {
+            let (first, last) = (start / 4096, (start + line.len() - 1) / 4096);
+            start += line.len();
+            *n >= 2 && line.len() <= 4096 && first != last
+        })
+        .count();
+    assert_eq!(straddling, 0, "rows straddling a page");
     let read = Command::new(common::rerun_python())
         .args([
             "-W",
