@@ -101,6 +101,27 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// The paper's law against the baselines on one scene and the same seeds
+    /// (docs/controllers.md): baselines.csv, baselines.md (internal wrench, tracking, human
+    /// and control effort per law) and baselines.png, one folder per run.
+    Baselines {
+        scene: PathBuf,
+        /// The laws (`team.law` values), the paper's first.
+        #[arg(long, default_value = comanip::comparison::DEFAULT_LAWS)]
+        laws: String,
+        /// Seeds: every law runs at each.
+        #[arg(long, default_value = "1,2,3")]
+        seeds: String,
+        /// Overrides common to every run (e.g. duration_s=5).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output directory (default: runs/<scene name>-baselines).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace the files of a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+    },
     /// PNG figures like the paper's Figs. 7–16 from a run or a sweep directory.
     Report {
         dir: PathBuf,
@@ -342,6 +363,31 @@ fn real_main() -> anyhow::Result<()> {
             };
             all.extend(set);
             matrix_command(&scene, &sizes, &families, &seeds, &all, out, force)
+        }
+        Command::Baselines {
+            scene,
+            laws,
+            seeds,
+            set,
+            out,
+            force,
+        } => {
+            let laws: Vec<String> = comanip::matrix::parse_list("--laws", &laws)?;
+            let seeds: Vec<u64> = comanip::matrix::parse_list("--seeds", &seeds)?;
+            let name = Scene::load(&scene, &set)?.name;
+            let dir =
+                out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-baselines")));
+            prepare_out_dir(&dir, force)?;
+            comanip::comparison::run_baselines(&scene, &laws, &seeds, &set, &dir)?;
+            comanip::out!(
+                "{}",
+                std::fs::read_to_string(dir.join("baselines.md")).unwrap_or_default()
+            );
+            comanip::outln!(
+                "wrote {} (and baselines.md, baselines.png)",
+                dir.join("baselines.csv").display()
+            );
+            Ok(())
         }
         Command::Report { dir, out } => {
             for f in comanip::record::report::report(&dir, out.as_deref())? {

@@ -19,6 +19,7 @@ pub mod bench;
 pub mod checks;
 pub mod choice;
 pub mod cli;
+pub mod comparison;
 pub mod control;
 pub mod deploy;
 pub mod math;

@@ -276,4 +276,167 @@ fn the_centralized_law_leaves_no_internal_wrench_with_exact_models() {
     );
     assert_eq!(s.status.to_string(), "completed");
     assert!(get("internal_wrench_error_p50_N") < 0.01);
+    // The paper's circle (5 s, seed 1) within the Smart SiX's efforts: with the dynamically
+    // consistent inverse in place of the kinematic one the arms took the motion and the run
+    // saturated for 1664 ticks, h_int p50 0.17 N and tracking RMS 63 mm.
+    let (s, _) = common::run_paper(
+        "laws_centralized_circle",
+        &["duration_s=5.0", "team.law=\"centralized\""],
+    );
+    let get = figures(&s);
+    let saturated: u64 = s.saturation_ticks.iter().sum();
+    println!(
+        "on the circle: h_int p50 {:.2e} N; tracking RMS {:.2e} m; {saturated} saturated ticks",
+        get("internal_wrench_error_p50_N"),
+        get("tracking_error_pos_rms_m"),
+    );
+    assert_eq!(s.status.to_string(), "completed");
+    assert_eq!(saturated, 0);
+    assert!(get("internal_wrench_error_p50_N") < 0.05);
+    assert!(get("tracking_error_pos_rms_m") < 1e-4);
+}
+
+/// `comanip baselines` runs every law at every seed and tabulates the runs' own summaries: each
+/// row of baselines.csv is its folder's summary.json, the table's mean is the seeds' mean, the
+/// ratio is the paper's law against the other, and the figure is written. An unknown law is
+/// refused before anything runs.
+#[test]
+fn baselines_tabulates_every_law_and_seed_from_their_summaries() {
+    let dir = common::out_dir("baselines");
+    let run = |laws: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_comanip"))
+            .args([
+                "baselines",
+                "scenes/paper.toml",
+                "--laws",
+                laws,
+                "--seeds",
+                "1,2",
+            ])
+            .args(["--set", "duration_s=1.5", "--force", "--out"])
+            .arg(&dir)
+            .current_dir(common::repo())
+            .output()
+            .expect("comanip runs")
+    };
+    let out = run("paper,nope");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("{stderr}");
+    assert!(!out.status.success() && stderr.contains("nope") && stderr.contains("impedance"));
+    assert!(!dir.join("paper-seed1").exists(), "nothing ran");
+    let out = run("paper,centralized");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("baselines.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    let column = |name: &str| rows[0].iter().position(|c| *c == name).unwrap();
+    let p50 = column("internal_wrench_error_p50_N");
+    assert_eq!(rows.len(), 5, "{csv}");
+    let mut by_law = std::collections::BTreeMap::<&str, Vec<f64>>::new();
+    for row in &rows[1..] {
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(
+                dir.join(format!("{}-seed{}", row[0], row[1]))
+                    .join("summary.json"),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["seed"].to_string(), row[1]);
+        assert_eq!(summary["status"], row[2]);
+        let value: f64 = row[p50].parse().unwrap();
+        assert_eq!(
+            value,
+            summary["internal_wrench_error_p50_N"].as_f64().unwrap()
+        );
+        by_law.entry(row[0]).or_default().push(value);
+    }
+    let md = std::fs::read_to_string(dir.join("baselines.md")).unwrap();
+    println!("{md}");
+    let mean = |law: &str| by_law[law].iter().sum::<f64>() / 2.0;
+    let paper_row = md.lines().find(|l| l.starts_with("| paper |")).unwrap();
+    let cell: Vec<&str> = paper_row.split('|').map(str::trim).collect();
+    let shown: f64 = cell[3].split(' ').next().unwrap().parse().unwrap();
+    assert!(
+        (shown - mean("paper")).abs() <= 5e-3 * mean("paper"),
+        "{shown} vs {}",
+        mean("paper")
+    );
+    let ratios: Vec<f64> = (0..2)
+        .map(|k| by_law["centralized"][k] / by_law["paper"][k])
+        .collect();
+    let lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
+    println!("centralized over paper: {ratios:?}");
+    let line = md.lines().find(|l| l.contains("centralized's is")).unwrap();
+    assert!(line.ends_with("the paper law's, on 2 seed(s) (both completed)."));
+    let given: f64 = line
+        .split(" is ")
+        .nth(1)
+        .unwrap()
+        .split('×')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((given - lo).abs() <= 5e-3 * lo, "{given} vs {lo}");
+    assert!(std::fs::metadata(dir.join("baselines.png")).unwrap().len() > 10_000);
+}
+
+/// Item 4's comparison, docs/controllers.md's `baselines-*` blocks: `comanip baselines` on
+/// scenes/paper.toml (20 s, seeds 1–3), as the scene is and with the human wrench summed over
+/// the leader's tree. The centralized law, which knows the truth, has the lowest internal
+/// wrench; the paper's law's is lower than the impedance law's by more than 100× on every
+/// seed (the impedance law's over its run up to where it stopped; a run that stopped within
+/// its first second has no p50 and counts as infinite).
+#[test]
+fn the_papers_law_against_the_baselines_on_the_papers_scene() {
+    for (block, set) in [
+        ("baselines-consensus", None),
+        ("baselines-tree", Some("gains.human_wrench_sum=tree")),
+    ] {
+        let dir = common::out_dir(block);
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_comanip"));
+        cmd.args(["baselines", "scenes/paper.toml", "--force", "--out"])
+            .arg(&dir)
+            .current_dir(common::repo());
+        if let Some(set) = set {
+            cmd.args(["--set", set]);
+        }
+        let out = cmd.output().expect("comanip runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let summary = |law: &str, seed: u64| -> serde_json::Value {
+            let path = dir.join(format!("{law}-seed{seed}/summary.json"));
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+        };
+        for seed in 1..=3 {
+            let p50 = |law: &str| {
+                summary(law, seed)["internal_wrench_error_p50_N"]
+                    .as_f64()
+                    .unwrap_or(f64::INFINITY)
+            };
+            let (paper, impedance, centralized) =
+                (p50("paper"), p50("impedance"), p50("centralized"));
+            println!(
+                "{block}, seed {seed}: h_int p50 paper {paper:.3} N, impedance {impedance:.1} N, \
+                 centralized {centralized:.2e} N"
+            );
+            assert_eq!(summary("paper", seed)["status"], "completed");
+            assert_eq!(summary("centralized", seed)["status"], "completed");
+            assert!(centralized < paper && impedance > 100.0 * paper);
+        }
+        let md = std::fs::read_to_string(dir.join("baselines.md")).unwrap();
+        common::figures::publish(
+            "docs/controllers.md",
+            block,
+            "--test laws the_papers_law_against_the_baselines_on_the_papers_scene",
+            &md,
+        );
+    }
 }

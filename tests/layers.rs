@@ -22,7 +22,7 @@ const LAYERS: [&[&str]; 14] = [
     &["record"],
     &["run"],
     &["bench", "sweep"],
-    &["matrix"],
+    &["matrix", "comparison"],
     &["cli"],
 ];
 

@@ -125,18 +125,21 @@ pub struct CentralizedGains {
     pub omega_rad_s: f64,
     /// Damping of the arms' self-motion [1/s].
     pub null_damping: f64,
+    /// k₀ of the posture term in the arms' null space [1/s].
+    pub null_posture_gain: f64,
 }
 
 impl CentralizedGains {
-    /// From the `[laws.centralized]` table (defaults 10 rad/s and 20 1/s); fails naming a
+    /// From the `[laws.centralized]` table (defaults 10 rad/s, 20 1/s and 2 1/s); fails naming a
     /// wrong key.
     pub fn from_table(params: &toml::Table) -> Result<CentralizedGains, String> {
         if let Some(key) = params
             .keys()
-            .find(|k| *k != "omega_rad_s" && *k != "null_damping")
+            .find(|k| !["omega_rad_s", "null_damping", "null_posture_gain"].contains(&k.as_str()))
         {
             return Err(format!(
-                "unknown key `{key}`, expected `omega_rad_s` or `null_damping`"
+                "unknown key `{key}`, expected `omega_rad_s`, `null_damping` or \
+                 `null_posture_gain`"
             ));
         }
         let positive = |key: &str, default: f64| match params.get(key) {
@@ -149,6 +152,7 @@ impl CentralizedGains {
         Ok(CentralizedGains {
             omega_rad_s: positive("omega_rad_s", 10.0)?,
             null_damping: positive("null_damping", 20.0)?,
+            null_posture_gain: positive("null_posture_gain", 2.0)?,
         })
     }
 }

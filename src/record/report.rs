@@ -591,18 +591,7 @@ pub fn report_sweep(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
             "‖u‖ = ‖[τ_1; …; τ_N]‖ (Figs. 13, 16)",
             "[N·m, N]",
             None,
-            Box::new(|t: &Table| {
-                let n = robots(t);
-                let len = t.get("time_s")?.len();
-                let cols: Vec<&[f64]> = (1..=n)
-                    .filter_map(|r| t.get(&names::robot(r, per_robot::TORQUE_NORM)))
-                    .collect();
-                Some(
-                    (0..len)
-                        .map(|k| cols.iter().map(|c| c[k] * c[k]).sum::<f64>().sqrt())
-                        .collect(),
-                )
-            }),
+            Box::new(|t: &Table| stacked_norm(t, per_robot::TORQUE_NORM)),
         ),
     ] {
         let path = out.join(name);
@@ -697,6 +686,102 @@ fn sweep_trends(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         root.present()?;
     }
     Ok(vec![path])
+}
+
+/// ‖[v_1; …; v_N]‖ of a per-robot norm `plots/robot_i/<what>`, per tick.
+fn stacked_norm(t: &Table, what: &str) -> Option<Vec<f64>> {
+    let len = t.get("time_s")?.len();
+    let cols: Vec<&[f64]> = (1..=robots(t))
+        .filter_map(|r| t.get(&names::robot(r, what)))
+        .collect();
+    Some(
+        (0..len)
+            .map(|k| cols.iter().map(|c| c[k] * c[k]).sum::<f64>().sqrt())
+            .collect(),
+    )
+}
+
+/// `comanip baselines`' `baselines.png`: one line per law (its run at `seed`) in four panels,
+/// the figures of its table over time: log₁₀ ‖h_int‖ and log₁₀ of the tracking error
+/// ‖p_v − p_o‖ of Σ_h (the laws differ by orders of magnitude), the human force and the
+/// robots' effort.
+pub fn baselines_figure(path: &Path, runs: &[(String, Table)], seed: u64) -> anyhow::Result<()> {
+    plotters::style::register_font("dejavu", FontStyle::Normal, FONT)
+        .map_err(|_| anyhow::anyhow!("the embedded font does not load"))?;
+    type Signal = fn(&Table) -> Option<Vec<f64>>;
+    let panels: [(&str, &str, Signal); 4] = [
+        ("log₁₀ ‖h_int − h_int^d‖", "[log₁₀ N]", |t| {
+            let h = stacked_norm(t, per_robot::INTERNAL_WRENCH)?;
+            Some(h.iter().map(|v| v.max(1e-6).log10()).collect())
+        }),
+        (
+            "log₁₀ tracking ‖p_v − p_o‖ of Σ_h",
+            "[log₁₀ mm]",
+            |t| {
+                let [v, o] = [names::LEADER_X_V, names::HUMAN_POSITION]
+                    .map(|b| ["x", "y", "z"].map(|a| t.get(&names::axis(b, a))));
+                let (v, o) = (
+                    v.map(|c| c.unwrap_or_default()),
+                    o.map(|c| c.unwrap_or_default()),
+                );
+                (!v[0].is_empty() && !o[0].is_empty()).then(|| {
+                    (0..v[0].len().min(o[0].len()))
+                        .map(|k| {
+                            (0..3)
+                                .map(|a| (v[a][k] - o[a][k]).powi(2))
+                                .sum::<f64>()
+                                .sqrt()
+                                .max(1e-9)
+                                .log10()
+                                + 3.0
+                        })
+                        .collect()
+                })
+            },
+        ),
+        ("human force ‖f_h‖", "[N]", |t| {
+            norm3(t, names::HUMAN_FORCE)
+        }),
+        (
+            "robots' effort ‖u‖ = ‖[τ_1; …; τ_N]‖",
+            "[N·m, N]",
+            |t| stacked_norm(t, per_robot::TORQUE_NORM),
+        ),
+    ];
+    let root = BitMapBackend::new(path, (1100, 760)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((2, 2));
+    let span = runs
+        .iter()
+        .filter_map(|(_, t)| Some((*t.get("time_s")?.first()?, *t.get("time_s")?.last()?)))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (lo, hi)| {
+            (a.min(lo), b.max(hi))
+        });
+    for ((title, unit, signal), area) in panels.iter().zip(&areas) {
+        let lines: Vec<Line> = runs
+            .iter()
+            .enumerate()
+            .filter_map(|(k, (law, t))| {
+                Some(Line {
+                    label: law.clone(),
+                    t: t.get("time_s")?,
+                    v: signal(t)?,
+                    color: PALETTE[k % 6],
+                    dashed: false,
+                })
+            })
+            .collect();
+        panel(
+            area,
+            &format!("{title}, seed {seed}"),
+            unit,
+            &lines,
+            span,
+            None,
+        )?;
+    }
+    root.present()?;
+    Ok(())
 }
 
 /// `comanip report`: a run directory (metrics.csv) or a sweep directory (sweep.csv).

@@ -11,17 +11,21 @@
 //!   a = ẍ_d + K_d (ẋ_d − ẋ) + K_p (x_d − x)          the desired acceleration of Σ_h,
 //!   w = M_o a + b_o − h_h                            what the robots must apply together,
 //!   h_i = G⁺ w = w / N                               each robot's share, no internal wrench,
-//!   τ_i = RNEA_i(q_i, q̇_i, q̈_i) + F q̇_i + J_iᵀ h_i,  q̈_i = J_i^#(a − J̇_i q̇_i) − N_i d q̇_i,
+//!   τ_i = RNEA_i(q_i, q̇_i, q̈_i) + F q̇_i + J_iᵀ h_i,
+//!   q̈_i = J_i⁺(a − J̇_i q̇_i) + (I − J_i⁺J_i) q̈₀,  q̈₀ = −d (q̇_i + k₀ (q_i − q_i,home)),
 //!
 //! with M_o a + b_o the object's Newton–Euler wrench at Σ_h for acceleration a (gravity
 //! included), G = [I₆ … I₆] the grasp matrix of wrenches all expressed at Σ_h (so its
-//! minimum-norm inverse splits w equally), J^# = M⁻¹Jᵀ(JM⁻¹Jᵀ)⁻¹ and N = I − J^#J. With exact
-//! models the closed chain then moves as a and every grasp applies h_i: the internal wrench is
-//! zero up to the physics' own error.
+//! minimum-norm inverse splits w equally), J⁺ = Jᵀ(JJᵀ)⁻¹ and q_i,home the initial joints.
+//! With exact models the closed chain then moves as a and every grasp applies h_i: the
+//! internal wrench is zero up to the physics' own error. The redundancy is resolved as the
+//! adaptive law resolves it (kinematic pseudo-inverse, posture in the null space): the
+//! dynamically consistent inverse M⁻¹Jᵀ(JM⁻¹Jᵀ)⁻¹ leaves the heavy base still and swings the
+//! arms, which on the paper's circle drove them past their efforts within 0.5 s.
 //!
 //! Gains (`[laws.centralized]`): `omega_rad_s`, the natural frequency of the critically damped
-//! Σ_h error (K_p = ω², K_d = 2ω; default 10 rad/s), and `null_damping` d [1/s] of the arms'
-//! self-motion (default 20).
+//! Σ_h error (K_p = ω², K_d = 2ω; default 10 rad/s), `null_damping` d [1/s] of the arms'
+//! self-motion (default 20) and `null_posture_gain` k₀ [1/s] (default 2, the adaptive law's).
 
 use nalgebra::DVector;
 
@@ -46,6 +50,9 @@ pub struct Centralized {
     k_p: f64,
     k_d: f64,
     null_damping: f64,
+    /// k₀ of the posture term and each robot's q_home (its initial joints).
+    k_null: f64,
+    q_home: Vec<DVector<f64>>,
     leader: usize,
     telemetry: Vec<Telemetry>,
 }
@@ -97,6 +104,8 @@ impl Centralized {
             k_p: omega * omega,
             k_d: 2.0 * omega,
             null_damping: gains.null_damping,
+            k_null: gains.null_posture_gain,
+            q_home: q_initial.to_vec(),
             leader,
             telemetry: vec![Telemetry::default(); n],
         })
@@ -158,7 +167,6 @@ impl AgentHost for Centralized {
             let model = team.model(i);
             let (q, qd) = (sensors[i].q.as_slice(), &sensors[i].qd);
             let j = &frame.jacobian;
-            let m = dynamics::crba(model, &team.placements[i], q);
             let fail = |what: &str| {
                 HostError(format!(
                     "robot {} at tick {}: the centralized law's {what} is singular",
@@ -166,22 +174,27 @@ impl AgentHost for Centralized {
                     sensors[i].tick
                 ))
             };
-            let m_inv = m.cholesky().ok_or_else(|| fail("mass matrix"))?.inverse();
-            let j_minv = j * &m_inv;
-            let lambda = (&j_minv * j.transpose())
-                .try_inverse()
-                .ok_or_else(|| fail("operational-space inertia"))?;
-            // q̈ = J^#(a − J̇q̇) + N(−d q̇), J^# = M⁻¹JᵀΛ, N = I − J^#J.
-            let j_sharp = j_minv.transpose() * lambda;
-            let task = &j_sharp * (a - frame.jdot_qd);
-            let damp = qd * -self.null_damping;
-            let qdd = task + &damp - &j_sharp * (j * &damp);
+            // q̈ = J⁺(a − J̇q̇) + (I − J⁺J) q̈₀ with J⁺ = Jᵀ(JJᵀ)⁻¹, the adaptive law's
+            // redundancy resolution: the base takes its share of the motion and the arm is
+            // drawn to its initial posture, q̈₀ = −d (q̇ + k₀ (q − q_home)).
+            let jjt = (j * j.transpose())
+                .cholesky()
+                .ok_or_else(|| fail("Jacobian (J Jᵀ)"))?;
+            let posture = (qd + (DVector::from_column_slice(q) - &self.q_home[i]) * self.k_null)
+                * -self.null_damping;
+            let task = a - frame.jdot_qd - j * &posture;
+            let qdd = j.transpose() * jjt.solve(&task) + posture;
             let tau = dynamics::rnea(model, &team.placements[i], q, qd.as_slice(), qdd.as_slice())
                 + qd * team.joint_friction
                 + j.transpose() * share;
             torques[i].copy_from(&tau);
         }
-        self.telemetry[self.leader].chi_v = Some(chi);
+        let leader = &mut self.telemetry[self.leader];
+        leader.chi_v = Some(chi);
+        if let Some(sc) = &self.shared {
+            leader.leader = Some(sc.telemetry.clone());
+            leader.t_confidence = sc.t_confidence;
+        }
         Ok(())
     }
 
