@@ -26,9 +26,20 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
 import numpy as np
 
 from . import _comanip
-from ._comanip import SceneError
+from ._comanip import Message, RobotModel, SceneError, Sensors
 
-__all__ = ["SceneError", "Run", "check", "run", "sweep", "overrides", "__version__"]
+__all__ = [
+    "SceneError",
+    "Run",
+    "Sensors",
+    "Message",
+    "RobotModel",
+    "check",
+    "run",
+    "sweep",
+    "overrides",
+    "__version__",
+]
 __version__ = _comanip.__version__
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -104,6 +115,7 @@ def run(
     duration: Optional[float] = None,
     record: bool = True,
     force: bool = False,
+    agents: Union[None, Mapping[int, Any], Sequence[Any]] = None,
 ) -> Run:
     """Runs a scene, like ``comanip run``.
 
@@ -115,19 +127,52 @@ def run(
         duration: overrides ``duration_s`` [s].
         record: with ``out``, write the recording and the CSV as the scene asks.
         force: replace the files of a non-empty ``out`` (else ``OSError``).
+        agents: Python laws for some robots (docs/controllers.md, "Writing one in Python"):
+            ``{robot: law}`` with robots numbered from 1, or a list with one entry per robot
+            from robot 1 (None leaves that robot to the scene's ``team.law``). A law is an
+            object with ``step(sensors, inbox)`` returning the robot's joint torques, or
+            ``(torques, payload)``; its ``setup(info)``, if it has one, is called first.
 
-    Raises :class:`SceneError` for a bad scene; a run that goes numerically wrong returns with
-    ``summary["status"] == "failed"``.
+    Raises :class:`SceneError` for a bad scene; a run that goes numerically wrong, or whose
+    Python law raises or returns the wrong number of torques, returns with
+    ``summary["status"] == "failed"`` and ``summary["error"]`` naming the robot and the tick.
     """
     o = overrides(set)
     if duration is not None:
         o.append(f"duration_s={_toml_value('duration', float(duration))}")
     out_dir = Path(out) if out is not None else None
     summary, names, columns = _comanip.run(
-        os.fspath(scene), o, None if out_dir is None else os.fspath(out_dir), record, force
+        os.fspath(scene),
+        o,
+        None if out_dir is None else os.fspath(out_dir),
+        record,
+        force,
+        _agents(agents),
     )
     metrics = {n: np.frombuffer(c, dtype="<f8") for n, c in zip(names, columns)}
     return Run(json.loads(summary), metrics, out_dir)
+
+
+def _agents(agents: Union[None, Mapping[int, Any], Sequence[Any]]) -> Optional[Dict[int, Any]]:
+    """``run``'s ``agents`` as {robot (1-based): law}, every law checked for a ``step``."""
+    if agents is None:
+        return None
+    if isinstance(agents, Mapping):
+        laws = dict(agents)
+    elif isinstance(agents, Sequence) and not isinstance(agents, (str, bytes)):
+        laws = {k + 1: law for k, law in enumerate(agents) if law is not None}
+    else:
+        raise TypeError(
+            f"agents: expected a dict {{robot: law}} or a list of laws, found {type(agents).__name__}"
+        )
+    for robot, law in laws.items():
+        if isinstance(robot, bool) or not isinstance(robot, (int, np.integer)):
+            raise TypeError(f"agents: robot {robot!r} is not a robot number (1, 2, …)")
+        if not callable(getattr(law, "step", None)):
+            raise TypeError(
+                f"agents[{robot}]: a {type(law).__name__} has no step(sensors, inbox) method"
+            )
+    return {int(r): law for r, law in laws.items()}
 
 
 def _cell(v: str) -> Any:

@@ -5,7 +5,10 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
 import numpy as np
 import numpy.typing as npt
 
+from ._comanip import Message as Message
+from ._comanip import RobotModel as RobotModel
 from ._comanip import SceneError as SceneError
+from ._comanip import Sensors as Sensors
 
 __version__: str
 _PathLike = Union[str, PathLike[str]]
@@ -24,6 +27,7 @@ def run(
     duration: Optional[float] = None,
     record: bool = True,
     force: bool = False,
+    agents: Union[None, Mapping[int, Any], Sequence[Any]] = None,
 ) -> Run: ...
 def sweep(
     scene: _PathLike,

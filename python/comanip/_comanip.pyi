@@ -1,7 +1,12 @@
 """Type stubs of the Rust core (`python/src/lib.rs`); the API is in `comanip/__init__.py`."""
 
 from os import PathLike
-from typing import List, Optional, Tuple, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+_Array = npt.NDArray[np.float64]
 
 _Path = Union[str, PathLike[str]]
 
@@ -20,6 +25,7 @@ def run(
     out: Optional[_Path] = None,
     record: bool = True,
     force: bool = False,
+    agents: Optional[Dict[int, Any]] = None,
 ) -> Tuple[str, List[str], List[bytes]]:
     """(summary JSON, metrics column names, each column as little-endian f64 bytes)."""
 
@@ -43,3 +49,33 @@ def run_point(
 
 def sweep_table(keys: List[str], results: List[Tuple[List[str], str]]) -> List[List[str]]:
     """sweep.csv's rows, header first, from (point overrides, summary JSON)."""
+
+class Sensors:
+    """A robot's own sensors at a tick (a Python law's `step` gets one)."""
+
+    robot: int
+    tick: int
+    time_s: float
+    q: _Array
+    qd: _Array
+    grasp_wrench: _Array
+
+class Message:
+    """One message from a graph neighbour, as it was sent."""
+
+    sender: int
+    sent_tick: int
+    position: _Array
+    orientation: _Array
+    twist: _Array
+    human_wrench: Optional[_Array]
+    consensus_first_stage: Optional[_Array]
+    chi_v: Optional[_Array]
+    chi_valid_tick: int
+    payload: _Array
+
+class RobotModel:
+    """A robot's own URDF where it stands: gravity and the frame Σ_h through its chain."""
+
+    def gravity(self, q: _Array) -> _Array: ...
+    def frame(self, q: _Array, qd: _Array) -> Dict[str, _Array]: ...

@@ -6,6 +6,9 @@
 //! release the GIL, so Python threads simulate in parallel; a run polls for Ctrl-C every
 //! 50 ms and stops at the next tick, its files closed, before `KeyboardInterrupt` is raised.
 
+mod law;
+
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -91,8 +94,11 @@ fn prepare_out_dir(dir: PathBuf, force: bool) -> PyResult<()> {
 /// Runs a scene. Returns (summary JSON, the metrics' column names, each column as little-endian
 /// f64 bytes). With `out`, writes `summary.json`, and `metrics.csv`/`run.rrd` as the scene's
 /// `record` asks (with `record` false: neither); `force` replaces a non-empty `out`.
+///
+/// `agents` maps robots (1-based) to Python laws (objects with `step`): they run those robots,
+/// under a law name registered for this run alone; the other robots run the scene's `team.law`.
 #[pyfunction]
-#[pyo3(signature = (scene, overrides, out=None, record=true, force=false))]
+#[pyo3(signature = (scene, overrides, out=None, record=true, force=false, agents=None))]
 fn run(
     py: Python<'_>,
     scene: PathBuf,
@@ -100,8 +106,15 @@ fn run(
     out: Option<PathBuf>,
     record: bool,
     force: bool,
+    agents: Option<BTreeMap<usize, Py<PyAny>>>,
 ) -> PyResult<(String, Vec<String>, Vec<Py<PyBytes>>)> {
-    let s = Scene::load(&scene, &overrides).map_err(scene_error)?;
+    let mut s = Scene::load(&scene, &overrides).map_err(scene_error)?;
+    let _registered = match agents {
+        Some(agents) if !agents.is_empty() => {
+            Some(python_laws(&mut s, &scene, &overrides, agents)?)
+        }
+        _ => None,
+    };
     let outputs = match &out {
         Some(dir) => {
             prepare_out_dir(dir.clone(), force)?;
@@ -136,6 +149,38 @@ fn run(
         py.check_signals()?;
     }
     Ok((json, table.names, columns))
+}
+
+/// Registers `agents` for this run and selects them: the scene again with `team.law` set to
+/// their name (so it is validated with it), the scene's own law kept for the other robots.
+/// Refuses a robot outside the team and one whose `[[team.robots]]` entry names its own law.
+fn python_laws(
+    s: &mut Scene,
+    path: &Path,
+    overrides: &[String],
+    agents: BTreeMap<usize, Py<PyAny>>,
+) -> PyResult<law::Registered> {
+    let n = s.team.n;
+    for &robot in agents.keys() {
+        if robot == 0 || robot > n {
+            return Err(scene_error(format!(
+                "agents: robot {robot} is not in the team of {n} (robots are numbered 1 to {n})"
+            )));
+        }
+        if let Some(own) = s.team.robots.get(robot - 1).and_then(|r| r.law.as_deref()) {
+            return Err(scene_error(format!(
+                "agents: robot {robot} has its own law ({}: team.robots[{}].law = {own:?}); \
+                 remove it to give the robot a Python law",
+                s.source,
+                robot - 1
+            )));
+        }
+    }
+    let registered = law::register(agents, s.team.law.clone()).map_err(scene_error)?;
+    let mut all = overrides.to_vec();
+    all.push(format!("team.law={:?}", registered.name));
+    *s = Scene::load(path, &all).map_err(scene_error)?;
+    Ok(registered)
 }
 
 /// The points of a sweep, every one checked before any runs (as `comanip sweep` does):
@@ -235,6 +280,9 @@ fn sweep_table(
 #[pymodule]
 fn _comanip(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SceneError", m.py().get_type::<SceneError>())?;
+    m.add_class::<law::Sensors>()?;
+    m.add_class::<law::Message>()?;
+    m.add_class::<law::RobotModel>()?;
     m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_points, m)?)?;

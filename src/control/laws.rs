@@ -104,6 +104,19 @@ pub fn names() -> Vec<String> {
     .collect()
 }
 
+/// Removes a registered law (a binding that registers a law for one run removes it after;
+/// nothing happens for a name never registered or a built-in).
+pub fn unregister(name: &str) {
+    let mut laws = LAWS.write().unwrap_or_else(|e| e.into_inner());
+    laws.retain(|(n, _)| n != name);
+}
+
+/// What a law that cannot go on raises (`std::panic::resume_unwind(Box::new(LawFailure(…)))`):
+/// the host stops the run as `failed` with this text after the robot and the tick, as for a
+/// panic, and without the panic hook's report (the Python binding's exceptions use it).
+#[derive(Clone, Debug)]
+pub struct LawFailure(pub String);
+
 /// The registered law `name`'s builder (not a built-in's: setup builds those itself).
 pub fn builder(name: &str) -> Option<Arc<Builder>> {
     let laws = LAWS.read().unwrap_or_else(|e| e.into_inner());

@@ -119,19 +119,37 @@ fn robot_law(
         paper: &paper,
         oracle,
     };
-    let built = if law == laws::IMPEDANCE {
-        crate::baselines::impedance::Impedance::new(&input).map(|a| Box::new(a) as Box<dyn Agent>)
-    } else {
-        // (scene::validate refused a name the process does not know)
-        let build = laws::builder(&law).ok_or_else(|| {
-            fail(
-                &key,
-                format!("no law named {law:?}; the laws: {:?}", laws::names()),
-            )
-        })?;
-        build(&input)
-    };
-    built.map_err(|e| fail(&format!("laws.{law}"), e))
+    // (scene::validate refused a name the process does not know)
+    if laws::builder(&law).is_none() && law != laws::IMPEDANCE {
+        return Err(fail(
+            &key,
+            format!("no law named {law:?}; the laws: {:?}", laws::names()),
+        ));
+    }
+    build_law(&law, &input).map_err(|e| fail(&format!("laws.{law}"), e))
+}
+
+/// The law `name` (a built-in or a registered one) of the robot `input` describes: what a
+/// law that hands some robots to another law builds them with (the Python binding's).
+pub fn build_law(
+    name: &str,
+    input: &crate::control::laws::LawInput,
+) -> Result<Box<dyn Agent>, String> {
+    use crate::control::laws;
+    if paper_agent(name) {
+        return Ok(belief::agent(
+            input.paper,
+            input.belief.clone(),
+            input.oracle.clone(),
+        ));
+    }
+    if name == laws::IMPEDANCE {
+        return crate::baselines::impedance::Impedance::new(input)
+            .map(|a| Box::new(a) as Box<dyn Agent>);
+    }
+    let build = laws::builder(name)
+        .ok_or_else(|| format!("no law named {name:?}; the laws: {:?}", laws::names()))?;
+    build(input)
 }
 
 /// Robot `k`'s law and the key that names it: its `[[team.robots]]` entry's, else `team.law`.

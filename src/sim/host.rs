@@ -44,8 +44,12 @@ pub fn check_output(
     Ok(())
 }
 
-/// A law's step that panicked, as the run's error: the robot, the tick and the panic's text.
+/// A law's step that panicked, as the run's error: the robot, the tick and the panic's text
+/// (a [`LawFailure`](crate::control::laws::LawFailure)'s own text as it is).
 pub fn panicked(robot: RobotId, tick: u64, panic: Box<dyn std::any::Any + Send>) -> HostError {
+    if let Some(crate::control::laws::LawFailure(text)) = panic.downcast_ref() {
+        return HostError(format!("robot {} at tick {tick}: {text}", robot.0 + 1));
+    }
     let text = panic
         .downcast_ref::<&str>()
         .map(|s| s.to_string())
