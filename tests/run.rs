@@ -173,7 +173,10 @@ fn newton_euler_on_the_object_closes_while_the_human_pushes() {
 /// where the columns hold per-robot norms the summary stacks, ‖·‖² against the squared norm).
 #[test]
 fn the_summary_reduces_the_recorded_signals() {
-    let (s, m) = common::run_paper("summary_from_columns", &["duration_s=3.0"]);
+    let (s, m, dir) = common::run_scene_kept(
+        common::run_paper_scene(&["duration_s=3.0"]),
+        "summary_from_columns",
+    );
     let n = s.robots;
     let col = |r: usize, what: &str| m.column(&format!("plots/robot_{r}/{what}"));
     let per_robot = |what: &str| (1..=n).map(|r| col(r, what)).collect::<Vec<_>>();
@@ -190,6 +193,11 @@ fn the_summary_reduces_the_recorded_signals() {
         |cols: &[Vec<f64>], k: usize| cols.iter().map(|c| c[k] * c[k]).sum::<f64>().sqrt();
     let torque = per_robot("torque_norm");
     let h_int = per_robot("internal_wrench_N");
+    // The tracking error the figures draw (Fig. 10, baselines.png), from metrics.csv.
+    let table = comanip::record::report::Table::read(&dir.join("metrics.csv")).unwrap();
+    let tracking = comanip::record::report::tracking_error(&table).unwrap();
+    let tracking_final = tracking[last..].iter().sum::<f64>() / 1000.0;
+    let tracking_rms = (tracking.iter().map(|e| e * e).sum::<f64>() / rows as f64).sqrt();
     let h_int_final = (last..rows).map(|k| stacked(&h_int, k)).sum::<f64>() / 1000.0;
     let control_mean = (0..rows).map(|k| stacked(&torque, k)).sum::<f64>() / rows as f64;
     let checks = [
@@ -242,6 +250,19 @@ fn the_summary_reduces_the_recorded_signals() {
             h_int_final,
             1e-12,
         ),
+        (
+            "tracking_error_pos_final_m",
+            s.tracking_error_pos_final_m.unwrap(),
+            tracking_final,
+            1e-12,
+        ),
+        // (the summary sums the squares in its own order: 1.3e-11 apart here)
+        (
+            "tracking_error_pos_rms_m",
+            s.tracking_error_pos_rms_m.unwrap(),
+            tracking_rms,
+            1e-10,
+        ),
     ];
     for (key, summary, columns, rel) in checks {
         println!(
@@ -253,7 +274,7 @@ fn the_summary_reduces_the_recorded_signals() {
         );
         assert!((summary - columns).abs() <= rel * summary.abs(), "{key}");
     }
-    common::discard(&common::out_dir("summary_from_columns"));
+    common::discard(&dir);
 }
 
 #[test]

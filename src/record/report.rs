@@ -400,26 +400,10 @@ fn fig09(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
 /// Fig. 10: the tracking error and the followers' estimate error (with the leader's layer).
 fn fig10(c: &RunData, sheet: &mut Sheet) -> anyhow::Result<()> {
     let (table, t, span, t_c) = (c.table, c.t, c.span, c.t_c);
-    let axes = ["x", "y", "z"];
     // Fig. 10: tracking error ‖p_v − p_o‖ and followers' estimate error.
     if norm3(table, names::LEADER_X_V).is_some() && norm3(table, names::HUMAN_POSITION).is_some() {
         sheet.figure("fig10_tracking.png", 2, &|a| {
-            let e: Vec<f64> = (0..t.len())
-                .map(|k| {
-                    axes.iter()
-                        .map(|ax| {
-                            let d = table
-                                .get(&names::axis(names::LEADER_X_V, ax))
-                                .map_or(0.0, |c| c[k])
-                                - table
-                                    .get(&names::axis(names::HUMAN_POSITION, ax))
-                                    .map_or(0.0, |c| c[k]);
-                            d * d
-                        })
-                        .sum::<f64>()
-                        .sqrt()
-                })
-                .collect();
+            let e = tracking_error(table).unwrap_or_default();
             panel(
                 &a[0],
                 "‖p_v − p_o‖",
@@ -688,6 +672,33 @@ fn sweep_trends(dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     Ok(vec![path])
 }
 
+/// ‖p_v − p_o‖ of Σ_h per tick [m], as the summary's `tracking_error_pos_*` measure it: the
+/// leader's x_v of tick k against the object its sensors saw, which is the object recorded at
+/// tick k − 1 (a row records the object after its tick's physics step; pairing x_v with its own
+/// row adds one tick of motion, up to 2.7 mm on the paper's circle). The first tick is paired
+/// with itself.
+pub fn tracking_error(t: &Table) -> Option<Vec<f64>> {
+    let axes = |base: &str| -> Option<[&[f64]; 3]> {
+        Some([
+            t.get(&names::axis(base, "x"))?,
+            t.get(&names::axis(base, "y"))?,
+            t.get(&names::axis(base, "z"))?,
+        ])
+    };
+    let (v, o) = (axes(names::LEADER_X_V)?, axes(names::HUMAN_POSITION)?);
+    Some(
+        (0..v[0].len())
+            .map(|k| {
+                let seen = k.saturating_sub(1);
+                (0..3)
+                    .map(|a| (v[a][k] - o[a][seen]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect(),
+    )
+}
+
 /// ‖[v_1; …; v_N]‖ of a per-robot norm `plots/robot_i/<what>`, per tick.
 fn stacked_norm(t: &Table, what: &str) -> Option<Vec<f64>> {
     let len = t.get("time_s")?.len();
@@ -718,25 +729,8 @@ pub fn baselines_figure(path: &Path, runs: &[(String, Table)], seed: u64) -> any
             "log₁₀ tracking ‖p_v − p_o‖ of Σ_h",
             "[log₁₀ mm]",
             |t| {
-                let [v, o] = [names::LEADER_X_V, names::HUMAN_POSITION]
-                    .map(|b| ["x", "y", "z"].map(|a| t.get(&names::axis(b, a))));
-                let (v, o) = (
-                    v.map(|c| c.unwrap_or_default()),
-                    o.map(|c| c.unwrap_or_default()),
-                );
-                (!v[0].is_empty() && !o[0].is_empty()).then(|| {
-                    (0..v[0].len().min(o[0].len()))
-                        .map(|k| {
-                            (0..3)
-                                .map(|a| (v[a][k] - o[a][k]).powi(2))
-                                .sum::<f64>()
-                                .sqrt()
-                                .max(1e-9)
-                                .log10()
-                                + 3.0
-                        })
-                        .collect()
-                })
+                let e = tracking_error(t)?;
+                Some(e.iter().map(|v| v.max(1e-9).log10() + 3.0).collect())
             },
         ),
         ("human force ‖f_h‖", "[N]", |t| {
