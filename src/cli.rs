@@ -169,6 +169,10 @@ struct AgentArgs {
     /// Set by `run --agents processes`: the plant's process id (exit when it is gone).
     #[arg(long, hide = true)]
     parent_pid: Option<u32>,
+    /// How it encodes its messages and replies: `postcard` or `json` (docs/deployment.md); it
+    /// reads either.
+    #[arg(long, value_enum, default_value_t = comanip::deploy::Wire::Postcard)]
+    wire: comanip::deploy::Wire,
 }
 
 /// `comanip bench`'s arguments.
@@ -221,6 +225,11 @@ struct DeployArgs {
     /// `external`: how long to wait for every agent to join [s].
     #[arg(long, default_value_t = 120.0)]
     wait_agents_s: f64,
+    /// How the plant encodes the sensors (and `processes` their agents everything):
+    /// `postcard`, or `json` for agents in other languages (docs/deployment.md). Every
+    /// process reads either.
+    #[arg(long, value_enum, default_value_t = comanip::deploy::Wire::Postcard)]
+    wire: comanip::deploy::Wire,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -251,6 +260,7 @@ impl DeployArgs {
             connect: self.connect.clone(),
             realtime,
             timeout: std::time::Duration::from_millis(self.agent_timeout_ms),
+            wire: self.wire,
             launch,
         })
     }
@@ -430,6 +440,7 @@ fn agent_command(a: AgentArgs) -> anyhow::Result<()> {
         wait_plant: secs(a.wait_plant_s),
         plant_timeout: secs(a.plant_timeout_s),
         parent: a.parent_pid,
+        wire: a.wire,
     };
     comanip::deploy::agent::run_agent(&scene, comanip::team::RobotId(a.robot - 1), &opts)?;
     Ok(())

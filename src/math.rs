@@ -115,6 +115,21 @@ pub fn pose_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Iso3 {
     )
 }
 
+/// serde of a `DVector<f64>` as a plain sequence `[x1, …, xn]` (nalgebra's own form is
+/// `[[x1, …, xn], n, 1]`): what the wire's JSON shows an agent in another language.
+pub mod plain_sequence {
+    use nalgebra::DVector;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &DVector<f64>, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(v.iter())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<DVector<f64>, D::Error> {
+        Vec::<f64>::deserialize(d).map(DVector::from_vec)
+    }
+}
+
 /// Conversions between nalgebra (the model, the controllers) and rapier's glam types.
 pub mod glam {
     use super::*;

@@ -298,6 +298,8 @@ pub fn run_with_sinks(
     extra: Vec<Box<dyn Sink>>,
 ) -> Result<Summary, RunError> {
     let mut sim = simulation(scene, opts)?;
+    crate::sim::signals::check_declared(sim.host.telemetry())
+        .map_err(|e| RunError::Agents(crate::sim::host::HostError(e)))?;
     // Each tick's signals, computed once for the recording and the summary.
     let mut signals = TickSignals::for_run(scene, &sim);
     let mut recorder = Recorder::new(scene, &sim, &signals, outputs, extra)?;

@@ -34,8 +34,10 @@ pub struct LocalSensors {
     /// Time of the tick [s].
     pub time_s: f64,
     /// Joint positions (base_x, base_y, j1 … j6) [m, rad], n.
+    #[serde(with = "crate::math::plain_sequence")]
     pub q: DVector<f64>,
     /// Joint velocities [m/s, rad/s], n.
+    #[serde(with = "crate::math::plain_sequence")]
     pub qd: DVector<f64>,
     /// h_i: the wrench this robot applies on the object, at Σ_h, world [N; N·m] (from the joint
     /// impulses of the last physics step, docs/architecture.md, "The physics with rapier").
@@ -44,7 +46,8 @@ pub struct LocalSensors {
 
 /// One broadcast: what the paper exchanges, plus what a scene's choices add (the relay's tick,
 /// a second consensus stage, the tree sums; docs/architecture.md, "What a robot knows").
-/// Fields a controller does not produce stay `None` (or empty).
+/// Fields a controller does not produce stay `None` (or empty); on the wire they may be left
+/// out (docs/deployment.md).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Message {
     /// The sender: the bus stamps it (`control::Bus::exchange`), so
@@ -57,20 +60,26 @@ pub struct Message {
     /// ẋ_j: its twist `[v; ω]`, world [m/s; rad/s].
     pub twist: Vec6,
     /// ^jĥ_h: its estimate of the human wrench at Σ_h [N; N·m] (eq. 35).
+    #[serde(default)]
     pub human_wrench: Option<Vec6>,
     /// The first consensus stage's output x₁ when the robot runs two
     /// (`gains.consensus_order = 2`; `human_wrench` is then the second's).
+    #[serde(default)]
     pub consensus_first_stage: Option<Vec6>,
     /// ^jχ̂_v = [x_v, ẋ_v, ẍ_v] (eq. 39), position part as `[p; rotation vector]`.
+    #[serde(default)]
     pub chi_v: Option<Chi>,
     /// The tick at which `chi_v` is valid: the sending tick, except for a relaying follower,
     /// which passes on the leader's χ_v of an earlier leader tick.
+    #[serde(default)]
     pub chi_valid_tick: u64,
     /// With `gains.human_wrench_sum = "tree"`: the sender's partial sum of ξ over its subtree
     /// and the freshest total, each with its tick (module `control::wrench_tree`).
+    #[serde(default)]
     pub wrench_sums: TreeSums,
     /// A law's own data (a law of `control::laws`; the paper's send none): at most
     /// [`crate::control::laws::MESSAGE_PAYLOAD_MAX`] numbers, or the host stops the run.
+    #[serde(default)]
     pub payload: Vec<f64>,
 }
 

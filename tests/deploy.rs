@@ -146,7 +146,8 @@ fn summary(dir: &Path) -> serde_json::Value {
 }
 
 /// Item 3: lock-step with one process per robot is the in-process run byte for byte (the
-/// paper's scene over 2 s; and a delayed, lossy channel over 1 s (one tick of delay: with two
+/// paper's scene over 2 s; over 1 s with every payload in JSON; and a delayed, lossy channel
+/// over 1 s (one tick of delay: with two
 /// the paper's scene diverges at 0.9 s in process as well, docs/study.md), where every agent
 /// must wait for the messages the bus would deliver and draw the same losses). The timeout is
 /// raised so that a loaded machine cannot fail the comparison; the timeout itself is tested
@@ -156,6 +157,8 @@ fn processes_in_lock_step_are_the_in_process_run_exactly() {
     let _serial = serial();
     for (name, seconds, set) in [
         ("plain", 2.0, vec![]),
+        // Every payload in JSON (docs/deployment.md): f64 text that reads back bit for bit.
+        ("json", 1.0, vec!["--wire", "json"]),
         (
             "lossy",
             1.0,
@@ -396,4 +399,126 @@ fn real_time_holds_late_torques_and_reports_each_link() {
     assert_eq!(s["ticks"], 1000);
     assert!(s["realtime"]["tick_time_p50_us"].as_f64().unwrap() > 0.0);
     no_agents_left(&run_id, Duration::from_secs(5));
+}
+
+/// JSON as docs/deployment.md shows it: objects one key per line, arrays of numbers inline.
+fn shown(v: &serde_json::Value, indent: usize) -> String {
+    use serde_json::Value;
+    let pad = "  ".repeat(indent + 1);
+    match v {
+        Value::Object(m) if !m.is_empty() => {
+            let fields: Vec<String> = m
+                .iter()
+                .map(|(k, v)| format!("{pad}{}: {}", Value::from(k.as_str()), shown(v, indent + 1)))
+                .collect();
+            format!("{{\n{}\n{}}}", fields.join(",\n"), "  ".repeat(indent))
+        }
+        Value::Array(a) if a.iter().any(|x| x.is_array() || x.is_object()) => {
+            let items: Vec<String> = a
+                .iter()
+                .map(|x| format!("{pad}{}", shown(x, indent + 1)))
+                .collect();
+            format!("[\n{}\n{}]", items.join(",\n"), "  ".repeat(indent))
+        }
+        Value::Array(a) => {
+            let items: Vec<String> = a.iter().map(|x| x.to_string()).collect();
+            format!("[{}]", items.join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// Issue 31, item 3: the JSON wire of docs/deployment.md is what comanip writes (robot 2 of
+/// scenes/hold.toml at its initial joints, its message as its own chain gives it), each
+/// example reads back to the same bytes, a message with only its required fields parses with
+/// the defaults, and a NaN is refused by name.
+#[test]
+fn the_wire_examples_are_the_encoding_itself() {
+    use comanip::deploy::{Reply, ToAgent, Wire, decode, encode};
+    use comanip::team::{LocalSensors, Message, RobotId};
+    use zenoh::bytes::Encoding;
+    let json = Encoding::APPLICATION_JSON;
+    let scene = common::hold_scene(&[]);
+    let (_, belief) = comanip::setup::agent_of(&scene, RobotId(1)).unwrap();
+    let q = nalgebra::DVector::from_vec(belief.q_initial.clone());
+    let qd = nalgebra::DVector::zeros(q.len());
+    let sensors = LocalSensors {
+        tick: 0,
+        time_s: 0.0,
+        q: q.clone(),
+        qd: qd.clone(),
+        grasp_wrench: comanip::math::Vec6::new(0.0, 0.0, -16.35, 0.0, 0.0, 0.0),
+    };
+    let frame = belief.operational_frame(q.as_slice(), qd.as_slice());
+    let message = belief.pose_message(0, &frame);
+    let reply = Reply {
+        tick: 0,
+        torques: vec![0.0; q.len()],
+        telemetry: Default::default(),
+        counts: Default::default(),
+        fingerprint: comanip::deploy::fingerprint(&scene),
+        step_us: 12.5,
+    };
+    let mut body = String::new();
+    for (what, key, bytes) in [
+        (
+            "sensors",
+            "sensors",
+            encode(&ToAgent::Sensors(sensors), Wire::Json),
+        ),
+        ("end", "sensors", encode(&ToAgent::End, Wire::Json)),
+        ("message", "message", encode(&message, Wire::Json)),
+        ("reply", "torques", encode(&reply, Wire::Json)),
+    ] {
+        let value: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        // Read back through the plant's and the agents' own decoder, written again: the same.
+        let again = match what {
+            "sensors" | "end" => {
+                encode(&decode::<ToAgent>(&bytes, &json, what).unwrap(), Wire::Json)
+            }
+            "message" => encode(&decode::<Message>(&bytes, &json, what).unwrap(), Wire::Json),
+            _ => encode(&decode::<Reply>(&bytes, &json, what).unwrap(), Wire::Json),
+        };
+        assert_eq!(again, bytes, "{what} reads back to other bytes");
+        body.push_str(&format!(
+            "{what}, on `comanip/<run>/robot/2/{key}`:\n\n```json\n{}\n```\n\n",
+            shown(&value, 0)
+        ));
+    }
+    common::figures::publish(
+        "docs/deployment.md",
+        "wire-json",
+        "--test deploy the_wire_examples_are_the_encoding_itself",
+        &body,
+    );
+    // The least a foreign agent may send.
+    let minimal = br#"{"from": 1, "sent_tick": 7, "pose": {"rotation": [0, 0, 0, 1], "translation": [1, 2, 3]}, "twist": [0, 0, 0, 0, 0, 0]}"#;
+    let m: Message = decode(minimal, &json, "message").unwrap();
+    assert_eq!((m.from, m.sent_tick, m.chi_valid_tick), (RobotId(1), 7, 0));
+    assert!(m.human_wrench.is_none() && m.chi_v.is_none() && m.payload.is_empty());
+    let r: Reply = decode(
+        br#"{"tick": 3, "torques": [1.5, -2], "fingerprint": 18446744073709551615}"#,
+        &json,
+        "reply",
+    )
+    .unwrap();
+    assert_eq!(
+        (r.tick, r.torques, r.fingerprint, r.step_us),
+        (3, vec![1.5, -2.0], u64::MAX, 0.0)
+    );
+    let e = decode::<Reply>(
+        br#"{"tick": 3, "torques": [NaN], "fingerprint": 1}"#,
+        &json,
+        "reply",
+    )
+    .unwrap_err();
+    println!("a NaN torque: {e}");
+    assert!(
+        e.contains("does not parse") && e.contains("not finite"),
+        "{e}"
+    );
+    // A postcard sample is still read as postcard.
+    let bytes = encode(&message, Wire::Postcard);
+    let m: Message = decode(&bytes, &Encoding::ZENOH_BYTES, "message").unwrap();
+    assert_eq!(m.pose, message.pose);
 }

@@ -67,6 +67,34 @@ impl Agent for PublicHold {
     }
 }
 
+/// The hold law above declaring two signals of its own (issue 31: a user law's signals are
+/// recorded by declaring them): the tick it stepped on and its own ‖τ‖.
+struct Signalling {
+    hold: PublicHold,
+    names: [&'static str; 2],
+    last: [f64; 2],
+}
+
+impl Agent for Signalling {
+    fn step(&mut self, s: &LocalSensors, inbox: &[Message], torques: &mut DVector<f64>) -> Message {
+        let m = self.hold.step(s, inbox, torques);
+        self.last = [s.tick as f64, torques.norm()];
+        m
+    }
+
+    fn telemetry(&self) -> comanip::control::agent::Telemetry {
+        comanip::control::agent::Telemetry {
+            signals: self
+                .names
+                .iter()
+                .zip(self.last)
+                .map(|(n, v)| (n.to_string(), v))
+                .collect(),
+            ..Default::default()
+        }
+    }
+}
+
 /// Robots a `probe` law was built for, a bit each.
 static PROBED: AtomicU64 = AtomicU64::new(0);
 
@@ -91,6 +119,27 @@ fn register_test_laws() {
             ("bad_panic", Fault::Panic),
         ] {
             laws::register(name, hold(fault)).unwrap();
+        }
+        for (name, names) in [
+            ("signalling", ["tick", "own_torque_norm"]),
+            ("bad_signal", ["tick", "a/b"]),
+        ] {
+            laws::register(
+                name,
+                move |input: &LawInput| -> Result<Box<dyn Agent>, String> {
+                    Ok(Box::new(Signalling {
+                        hold: PublicHold {
+                            belief: input.belief.clone(),
+                            kp: DVector::from_column_slice(&input.gains.hold_kp),
+                            kd: DVector::from_column_slice(&input.gains.hold_kd),
+                            fault: Fault::None,
+                        },
+                        names,
+                        last: [0.0; 2],
+                    }))
+                },
+            )
+            .unwrap();
         }
         laws::register("probe", move |input: &LawInput| {
             PROBED.fetch_or(1 << input.belief.id.0, Ordering::SeqCst);
@@ -137,6 +186,68 @@ fn the_hold_law_on_the_public_api_reproduces_the_built_in() {
         columns.len()
     );
     assert!(worst <= 1e-12);
+}
+
+/// A law's declared signals are columns of metrics.csv (and series of the .rrd, which take the
+/// same names): the tick each robot stepped on, and its own ‖τ‖ equal to the world's recorded
+/// ‖τ_i‖ (the hold law stays within the efforts, so saturation changes nothing). A name that
+/// would not make one clean column is refused before the run. The impedance baseline declares
+/// its own: with K isotropic its spring force is K times its position error at every tick.
+#[test]
+fn a_laws_declared_signals_are_recorded() {
+    register_test_laws();
+    let (s, m) = common::run_hold(
+        "laws_signals",
+        &["duration_s=0.2", "team.law=\"signalling\""],
+    );
+    assert_eq!(s.status.to_string(), "completed", "{:?}", s.error);
+    let mut worst: f64 = 0.0;
+    for r in 1..=3 {
+        let ticks = m.column(&format!("plots/robot_{r}/signals/tick"));
+        assert_eq!(ticks, (0..200).map(|k| k as f64).collect::<Vec<_>>());
+        let own = m.column(&format!("plots/robot_{r}/signals/own_torque_norm"));
+        let recorded = m.column(&format!("plots/robot_{r}/torque_norm"));
+        for (a, b) in own.iter().zip(&recorded) {
+            worst = worst.max((a - b).abs() / (1.0 + b.abs()));
+        }
+    }
+    println!("a law's own ‖τ‖ against the recorded ‖τ_i‖: largest difference {worst:.1e}");
+    assert!(worst <= 1e-12);
+
+    let scene = common::hold_scene(&["duration_s=0.1", "team.law=\"bad_signal\""]);
+    let e = comanip::run::run(
+        &scene,
+        &comanip::record::Outputs::none(),
+        &Default::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    println!("a bad name: {e}");
+    assert!(
+        e.contains("robot 1's law declares a signal named \"a/b\""),
+        "{e}"
+    );
+
+    let mut scene = common::run_paper_scene(&["duration_s=0.3", "team.law=\"impedance\""]);
+    scene.record.rrd = false;
+    let (s, m) = common::run_scene(scene, "laws_impedance_signals");
+    assert_eq!(s.status.to_string(), "completed", "{:?}", s.error);
+    let e = m.column("plots/robot_2/signals/position_error_m");
+    let f = m.column("plots/robot_2/signals/spring_force_N");
+    assert!(
+        m.header
+            .iter()
+            .any(|h| h == "plots/robot_2/signals/damper_force_N")
+    );
+    let k = f[299] / e[299];
+    let spread = e
+        .iter()
+        .zip(&f)
+        .filter(|(e, _)| **e > 1e-9)
+        .map(|(e, f)| (f / e - k).abs() / k)
+        .fold(0.0, f64::max);
+    println!("impedance: K = {k:.3} N/m from the recorded signals, spread {spread:.1e}");
+    assert!(k > 0.0 && spread <= 1e-9);
 }
 
 /// `team.robots[k].law` selects a law for one robot, and only that robot's is built.

@@ -1,5 +1,5 @@
 //! The Python package (issue 15): built from `python/` with maturin into a virtual environment
-//! of its own (`target/tmp/python-env`, pinned maturin, numpy, pytest, Ray, pandas and matplotlib from PyPI, made
+//! of its own (`target/tmp/python-env`, pinned maturin, numpy, pytest, Ray, Zenoh, pandas and matplotlib from PyPI, made
 //! on first use), then its pytest suite `python/tests` against the CLI built by this same
 //! `cargo test` (`COMANIP_BIN`). The package builds with the release profile into this
 //! target directory, so it compiles only the binding on top of what the tests already built.
@@ -9,11 +9,13 @@ mod common;
 use std::process::Command;
 
 /// Pinned, so a test run is repeatable (the versions measured here).
-const PACKAGES: [&str; 6] = [
+const PACKAGES: [&str; 7] = [
     "maturin==1.16.0",
     "numpy==2.4.6",
     "pytest==9.2.0",
     "ray==2.60.1",
+    // the Zenoh agent in Python (python/examples/zenoh_agent.py), the Rust crate's version
+    "eclipse-zenoh==1.10.2",
     // for the Python page's example (docs/python.md)
     "pandas==3.1.2",
     "matplotlib==3.11.2",

@@ -46,7 +46,13 @@ pub struct Impedance {
     /// d₀ [N·m·s/rad] and k₀ [1/s] of the null-space term.
     null_damping: f64,
     posture_gain: f64,
+    /// The last step's [`SIGNALS`]: ‖p_d − p‖ [m], ‖K e‖'s force [N], ‖D ė‖'s force [N].
+    last: [f64; 3],
 }
+
+/// The law's own signals, declared in its telemetry (recorded as
+/// `plots/robot_<i>/signals/<name>`): its position error and its spring's and damper's forces.
+pub const SIGNALS: [&str; 3] = ["position_error_m", "spring_force_N", "damper_force_N"];
 
 /// Six numbers from `params[key]`, or `default` on every axis when the key is unset.
 fn six(params: &toml::Table, key: &str, default: f64) -> Result<Vec6, String> {
@@ -92,6 +98,7 @@ impl Impedance {
             null_damping: g.null_damping,
             posture_gain: input.paper.adaptive.null_posture_gain,
             belief: input.belief.clone(),
+            last: [0.0; 3],
         })
     }
 }
@@ -114,9 +121,11 @@ impl Agent for Impedance {
             &position,
             &orientation_error(&rotation_d, &frame.pose.rotation),
         );
-        let wrench = self.stiffness.component_mul(&error)
-            + self.damping.component_mul(&(target[1] - frame.twist))
-            + HoldLaw::weight_share(b, &frame.pose);
+        let spring = self.stiffness.component_mul(&error);
+        let damper = self.damping.component_mul(&(target[1] - frame.twist));
+        let force = |w: &Vec6| w.fixed_rows::<3>(0).norm();
+        self.last = [position.norm(), force(&spring), force(&damper)];
+        let wrench = spring + damper + HoldLaw::weight_share(b, &frame.pose);
         let j = &frame.jacobian;
         torques.copy_from(&dynamics::gravity(&b.model, &b.x_wr, q));
         *torques += &sensors.qd * b.joint_friction;
@@ -133,6 +142,13 @@ impl Agent for Impedance {
     }
 
     fn telemetry(&self) -> Telemetry {
-        self.paper.telemetry()
+        Telemetry {
+            signals: SIGNALS
+                .iter()
+                .zip(self.last)
+                .map(|(name, v)| (name.to_string(), v))
+                .collect(),
+            ..self.paper.telemetry()
+        }
     }
 }

@@ -36,6 +36,8 @@ __all__ = [
     "RobotModel",
     "check",
     "run",
+    "agent_setup",
+    "message_lost",
     "sweep",
     "overrides",
     "__version__",
@@ -173,6 +175,62 @@ def _agents(agents: Union[None, Mapping[int, Any], Sequence[Any]]) -> Optional[D
                 f"agents[{robot}]: a {type(law).__name__} has no step(sensors, inbox) method"
             )
     return {int(r): law for r, law in laws.items()}
+
+
+def agent_setup(
+    scene: PathLike,
+    robot: int,
+    law: Any,
+    set: Union[None, Mapping[str, Any], Sequence[str]] = None,
+) -> Dict[str, Any]:
+    """Builds robot ``robot``'s agent with ``law`` as a run of the scene builds it, for an
+    agent process of its own that joins ``comanip run --agents external --wire json``
+    (docs/deployment.md, "An agent in another language"; python/examples/zenoh_agent.py).
+
+    ``law.setup(info)``, if it has one, is called with what it gets in process (its robot's
+    model, gains, neighbours). ``set`` is a dict of overrides or the plant's ``--set
+    KEY=VALUE`` strings as they are: the plant refuses an agent built from another scene.
+
+    Returns what the process needs on the wire: ``fingerprint`` (every reply carries it),
+    ``seed``, ``delay_ticks`` and ``loss_probability`` (the lock-step inbox rule, with
+    :func:`message_lost`), ``neighbours`` (1-based, sorted) and ``info``.
+    """
+    if isinstance(set, Sequence) and not isinstance(set, (str, bytes)):
+        o = list(set)
+    else:
+        o = overrides(set)  # type: ignore[arg-type]
+    laws = _agents({robot: law})
+    assert laws is not None
+    seen: Dict[str, Any] = {}
+
+    class _Probe:
+        """Keeps the info the robot's law is built with, and passes it on."""
+
+        def setup(self, info):
+            seen.update(info)
+            if callable(getattr(law, "setup", None)):
+                law.setup(info)
+
+        def step(self, sensors, inbox):  # never stepped: the agent is only built
+            raise RuntimeError("agent_setup builds the agent, it does not run it")
+
+    fingerprint = _comanip.build_agent(os.fspath(scene), o, int(robot), _Probe())
+    resolved = json.loads(_comanip.check(os.fspath(scene), o))
+    return {
+        "fingerprint": fingerprint,
+        "seed": resolved["seed"],
+        "delay_ticks": resolved["graph"]["delay_ticks"],
+        "loss_probability": resolved["graph"]["loss_probability"],
+        "neighbours": sorted(seen["neighbours"]),
+        "info": seen,
+    }
+
+
+def message_lost(seed: int, sender: int, receiver: int, sent_tick: int, probability: float) -> bool:
+    """Whether the message robot ``sender`` sends at ``sent_tick`` is lost on its way to robot
+    ``receiver`` (1-based) at loss probability ``probability``: the same draw as the
+    in-process bus and every agent (``seeds::message_lost``)."""
+    return _comanip.message_lost(int(seed), int(sender), int(receiver), int(sent_tick), float(probability))
 
 
 def _cell(v: str) -> Any:

@@ -29,6 +29,15 @@ def run(
     force: bool = False,
     agents: Union[None, Mapping[int, Any], Sequence[Any]] = None,
 ) -> Run: ...
+def agent_setup(
+    scene: _PathLike,
+    robot: int,
+    law: Any,
+    set: Union[None, Mapping[str, Any], Sequence[str]] = None,
+) -> Dict[str, Any]: ...
+def message_lost(
+    seed: int, sender: int, receiver: int, sent_tick: int, probability: float
+) -> bool: ...
 def sweep(
     scene: _PathLike,
     grid: Mapping[str, Sequence[Any]],

@@ -100,10 +100,15 @@ impl Message {
     }
 }
 
+/// What a `step` returned: the torques, the payload, and the signal values if it gave them.
+type StepOutput = (Vec<f64>, Vec<f64>, Option<Vec<f64>>);
+
 /// A Python object's `step` as a robot's law.
 struct PythonLaw {
     law: Py<PyAny>,
     belief: Belief,
+    /// Its declared signals (its `signals` attribute after `setup`) and their last values.
+    signals: Vec<(String, f64)>,
 }
 
 /// The text of a Python exception with its traceback, as Python prints it.
@@ -130,8 +135,9 @@ fn fail(text: String) -> ! {
 }
 
 impl PythonLaw {
-    /// The torques and payload a `step` returned: a sequence of numbers, or a pair of them.
-    fn output(ret: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    /// The torques, payload and signal values a `step` returned: a sequence of numbers, or a
+    /// pair or a triple of them.
+    fn output(ret: &Bound<'_, PyAny>) -> PyResult<StepOutput> {
         let numbers = |v: &Bound<'_, PyAny>| -> PyResult<Vec<f64>> {
             if let Ok(a) = v.extract::<PyReadonlyArray1<f64>>() {
                 return Ok(a.as_array().to_vec());
@@ -149,16 +155,24 @@ impl PythonLaw {
                     .map_or_else(|_| "?".to_owned(), |n| n.to_string());
                 pyo3::exceptions::PyTypeError::new_err(format!(
                     "step returned a {kind}: expected the robot's joint torques (a 1-D array \
-                     or a sequence of numbers), or (torques, payload)"
+                     or a sequence of numbers), (torques, payload) or (torques, payload, signal values)"
                 ))
             })
         };
-        if let Ok(pair) = ret.cast::<PyTuple>()
-            && pair.len() == 2
+        if let Ok(t) = ret.cast::<PyTuple>()
+            && (t.len() == 2 || t.len() == 3)
         {
-            return Ok((numbers(&pair.get_item(0)?)?, numbers(&pair.get_item(1)?)?));
+            let signals = match t.len() {
+                3 => Some(numbers(&t.get_item(2)?)?),
+                _ => None,
+            };
+            return Ok((
+                numbers(&t.get_item(0)?)?,
+                numbers(&t.get_item(1)?)?,
+                signals,
+            ));
         }
-        Ok((numbers(ret)?, vec![]))
+        Ok((numbers(ret)?, vec![], None))
     }
 }
 
@@ -170,7 +184,7 @@ impl Agent for PythonLaw {
         torques: &mut DVector<f64>,
     ) -> RustMessage {
         let robot = self.belief.id.0 + 1;
-        let (tau, payload) = Python::attach(|py| {
+        let (tau, payload, values) = Python::attach(|py| {
             let s = Sensors {
                 robot,
                 tick: sensors.tick,
@@ -188,6 +202,23 @@ impl Agent for PythonLaw {
             result
                 .unwrap_or_else(|e| fail(format!("its Python law raised:\n{}", traceback(py, &e))))
         });
+        match values {
+            Some(v) if v.len() == self.signals.len() => {
+                for ((_, old), new) in self.signals.iter_mut().zip(v) {
+                    *old = new;
+                }
+            }
+            Some(v) => fail(format!(
+                "its Python law returned {} signal values for its {} declared signals {:?}",
+                v.len(),
+                self.signals.len(),
+                self.signals
+                    .iter()
+                    .map(|(n, _)| n.as_str())
+                    .collect::<Vec<_>>()
+            )),
+            None => {}
+        }
         // A wrong count is the host's check (it names the count); the vector takes any.
         *torques = DVector::from_vec(tau);
         let frame = self
@@ -196,6 +227,13 @@ impl Agent for PythonLaw {
         let mut message = self.belief.pose_message(sensors.tick, &frame);
         message.payload = payload;
         message
+    }
+
+    fn telemetry(&self) -> comanip::control::agent::Telemetry {
+        comanip::control::agent::Telemetry {
+            signals: self.signals.clone(),
+            ..Default::default()
+        }
     }
 }
 
@@ -287,15 +325,25 @@ pub fn register(agents: BTreeMap<usize, Py<PyAny>>, others: String) -> Result<Re
             if bound.hasattr("setup")? {
                 bound.call_method1("setup", (info(py, input)?,))?;
             }
-            Ok(law)
+            // Its declared signals: a `signals` attribute of names, read once after setup.
+            let signals: Vec<String> = match bound.getattr_opt("signals")? {
+                Some(names) if !names.is_none() => names.extract().map_err(|_| {
+                    pyo3::exceptions::PyTypeError::new_err(
+                        "`signals` must be a list of names (str), one per value step returns third",
+                    )
+                })?,
+                _ => vec![],
+            };
+            Ok((law, signals))
         })
         .map_err(|e: PyErr| {
             Python::attach(|py| format!("robot {robot}'s Python law: {}", traceback(py, &e)))
         })
-        .map(|law| {
+        .map(|(law, signals)| {
             Box::new(PythonLaw {
                 law,
                 belief: input.belief.clone(),
+                signals: signals.into_iter().map(|n| (n, 0.0)).collect(),
             }) as Box<dyn Agent>
         })
     })?;

@@ -183,6 +183,49 @@ fn python_laws(
     Ok(registered)
 }
 
+/// Builds robot `robot`'s agent (1-based) with `law` as its Python law, exactly as a run of
+/// the scene does (so `law.setup(info)` gets what it would in process), and returns the
+/// scene's fingerprint as the plant computes it (`deploy::fingerprint`), for an agent
+/// process that joins an `--agents external` run (docs/deployment.md). Raises `SceneError`.
+#[pyfunction]
+fn build_agent(
+    scene: PathBuf,
+    overrides: Vec<String>,
+    robot: usize,
+    law: Py<PyAny>,
+) -> PyResult<u64> {
+    let mut s = Scene::load(&scene, &overrides).map_err(scene_error)?;
+    let fingerprint = comanip::deploy::fingerprint(&s);
+    let _registered = python_laws(&mut s, &scene, &overrides, BTreeMap::from([(robot, law)]))?;
+    comanip::setup::agent_of(&s, comanip::team::RobotId(robot - 1)).map_err(scene_error)?;
+    Ok(fingerprint)
+}
+
+/// Whether the message robot `sender` sends at `sent_tick` is lost on its way to robot
+/// `receiver` (both 1-based), with loss probability `p`: the draw the in-process bus and
+/// every agent make alike (`seeds::message_lost`).
+#[pyfunction]
+fn message_lost(
+    seed: u64,
+    sender: usize,
+    receiver: usize,
+    sent_tick: u64,
+    p: f64,
+) -> PyResult<bool> {
+    if sender == 0 || receiver == 0 {
+        return Err(pyo3::exceptions::PyValueError::new_err(
+            "robots are 1-based (1 to N)",
+        ));
+    }
+    Ok(comanip::seeds::message_lost(
+        seed,
+        sender - 1,
+        receiver - 1,
+        sent_tick,
+        p,
+    ))
+}
+
 /// The points of a sweep, every one checked before any runs (as `comanip sweep` does):
 /// a list of (overrides of the point, its output folder). Raises `SceneError`.
 #[pyfunction]
@@ -290,6 +333,8 @@ fn _comanip(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_local, m)?)?;
     m.add_function(wrap_pyfunction!(prepare_out_dir, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
+    m.add_function(wrap_pyfunction!(build_agent, m)?)?;
+    m.add_function(wrap_pyfunction!(message_lost, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -3,6 +3,7 @@
 the same run), the bus's delay and loss, and the interface's refusals.
 """
 
+import importlib.util
 import math
 import os
 import sys
@@ -19,44 +20,26 @@ HOLD = REPO / "scenes" / "hold.toml"
 PAPER = REPO / "scenes" / "paper.toml"
 
 
-def rotation(q):
-    """The rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+# The hold law on this interface is the example agent's (python/examples/zenoh_agent.py), so
+# that the in-process and the Zenoh tests run one and the same law.
+_spec = importlib.util.spec_from_file_location(
+    "zenoh_agent", REPO / "python" / "examples" / "zenoh_agent.py"
+)
+zenoh_agent = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(zenoh_agent)
 
 
-class HoldInPython:
-    """The built-in hold law (src/control/hold.rs) written on the Python interface: a joint PD
+class HoldInPython(zenoh_agent.HoldStill):
+    """The built-in hold law (src/control/hold.rs) written on the Python interface (a joint PD
     around the initial joints, the URDF's gravity, viscous friction, and the robot's 1/N share
-    of the object's weight at Σ_h through its own Jacobian."""
+    of the object's weight at Σ_h through its own Jacobian), keeping the torques it returns."""
 
     def setup(self, info):
-        self.info = info
-        self.model = info["model"]
-        self.kp = info["gains"]["hold_kp"]
-        self.kd = info["gains"]["hold_kd"]
-        self.q0 = info["q_initial"]
+        super().setup(info)
         self.torques = []
 
     def step(self, sensors, inbox):
-        info = self.info
-        frame = self.model.frame(sensors.q, sensors.qd)
-        weight = info["object"]["mass_kg"] * info["gravity"]
-        r_hc = rotation(frame["orientation"]) @ info["object"]["com_in_h"]
-        share = np.concatenate([-weight, -np.cross(r_hc, weight)]) / info["team_size"]
-        tau = (
-            self.kp * (self.q0 - sensors.q)
-            - self.kd * sensors.qd
-            + self.model.gravity(sensors.q)
-            + sensors.qd * info["joint_friction"]
-            + frame["jacobian"].T @ share
-        )
+        tau = super().step(sensors, inbox)
         self.torques.append(tau)
         return tau
 
@@ -217,3 +200,32 @@ def test_a_python_pd_law_on_every_robot_reports_its_speed():
     wall = time.perf_counter() - t
     assert r.summary["status"] == "completed", r.summary["error"]
     print(f"N = 3, a Python PD law on every robot: {1.0 / wall:.1f}x real time ({wall * 1e3:.0f} µs per tick)")
+
+
+class Signalling(HoldInPython):
+    """The hold law declaring two signals of its own."""
+
+    signals = ["tick", "own_torque_norm"]
+
+    def __init__(self, wrong=False):
+        self.wrong = wrong
+
+    def step(self, sensors, inbox):
+        tau = super().step(sensors, inbox)
+        values = [float(sensors.tick), float(np.linalg.norm(tau))]
+        return tau, [], values[: 1 if self.wrong and sensors.tick == 20 else 2]
+
+
+def test_a_laws_declared_signals_are_recorded():
+    r = comanip.run(HOLD, duration=0.2, agents={2: Signalling()})
+    assert r.summary["status"] == "completed", r.summary["error"]
+    ticks = r.metrics["plots/robot_2/signals/tick"]
+    assert ticks.tolist() == list(range(200))
+    own = r.metrics["plots/robot_2/signals/own_torque_norm"]
+    worst = float(np.max(np.abs(own - r.metrics["plots/robot_2/torque_norm"])))
+    print(f"the law's own ‖τ‖ against the recorded ‖τ_2‖: largest difference {worst:.1e}")
+    assert worst <= 1e-12
+    assert not any("robot_1/signals" in k for k in r.metrics), "robot 1 declared none"
+    bad = comanip.run(HOLD, duration=0.2, agents={2: Signalling(wrong=True)})
+    assert bad.summary["status"] == "failed"
+    assert "robot 2 at tick 20: its Python law returned 1 signal values for its 2 declared" in bad.summary["error"], bad.summary["error"]

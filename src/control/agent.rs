@@ -29,6 +29,12 @@ pub struct Telemetry {
     pub velocity_limited: bool,
     /// The adaptive law's task-space terms (plots only).
     pub law: Option<LawTerms>,
+    /// A law's own signals, `(name, value)`: the names its telemetry holds before its first
+    /// step are declared, and recorded every tick as `plots/robot_<i>/signals/<name>` in
+    /// metrics.csv and the .rrd (a declared name missing later reads NaN; one not declared is
+    /// not recorded). A name is letters, digits, `_`, `-` and `.`.
+    #[serde(default)]
+    pub signals: Vec<(String, f64)>,
 }
 
 /// The task-space terms of the adaptive law (45)–(46) at one tick, world, at Σ_h; wrenches

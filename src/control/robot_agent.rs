@@ -387,6 +387,7 @@ impl RobotAgent {
                 LowLevel::Adaptive(l) => Some(l.terms),
                 _ => None,
             },
+            signals: vec![],
         };
     }
 }

@@ -13,10 +13,11 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::Duration;
 
 use zenoh::Wait;
+use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
-use super::{Keys, LinkCounts, Reply, ToAgent, config, decode, encode, fingerprint};
+use super::{Keys, LinkCounts, Reply, ToAgent, Wire, config, decode, encode, fingerprint};
 use crate::scene::Scene;
 use crate::seeds::message_lost;
 use crate::team::{LocalSensors, Message, RobotId};
@@ -38,6 +39,8 @@ pub struct AgentOptions {
     /// Spawned by the plant (`run --agents processes`): the plant's process id; the agent
     /// exits as soon as it is no longer its parent.
     pub parent: Option<u32>,
+    /// How it encodes its messages and replies (it reads either).
+    pub wire: Wire,
 }
 
 enum Event {
@@ -63,6 +66,26 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
     let (mut agent, belief) =
         crate::setup::agent_of(scene, robot).map_err(|e| fail(e.to_string()))?;
     let link = Link::open(robot, &belief.neighbours, opts).map_err(fail)?;
+    let outcome = serve(scene, robot, opts, agent.as_mut(), &belief, &link);
+    if let Err(e) = &outcome {
+        link.report(&e.message); // the plant names it in the run's error
+    }
+    outcome
+}
+
+/// The agent's ticks: each step on its sensors and the inbox the lock-step rule gives it.
+fn serve(
+    scene: &Scene,
+    robot: RobotId,
+    opts: &AgentOptions,
+    agent: &mut dyn crate::control::agent::Agent,
+    belief: &crate::control::agent::Belief,
+    link: &Link,
+) -> Result<(), AgentError> {
+    let fail = |message: String| AgentError {
+        robot: robot.0 + 1,
+        message,
+    };
     let mut inbox = Inbox::new(scene, robot, &belief.neighbours, opts.realtime);
     let fp = fingerprint(scene);
     let mut pending: Option<LocalSensors> = None;
@@ -131,12 +154,14 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
 /// one channel, its two publishers, its liveliness token.
 struct Link {
     keys: Keys,
+    robot: RobotId,
+    wire: Wire,
     events: Receiver<Event>,
     torques: zenoh::pubsub::Publisher<'static>,
     message: zenoh::pubsub::Publisher<'static>,
     _token: zenoh::liveliness::LivelinessToken,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
-    _session: zenoh::Session,
+    session: zenoh::Session,
 }
 
 impl Link {
@@ -159,7 +184,8 @@ impl Link {
             session
                 .declare_subscriber(keys.sensors(robot))
                 .callback(move |s| {
-                    let _ = t.send(Event::ToAgent(decode(&s.payload().to_bytes(), "sensors")));
+                    let sensors = decode(&s.payload().to_bytes(), s.encoding(), "sensors");
+                    let _ = t.send(Event::ToAgent(sensors));
                 })
                 .wait()
                 .map_err(zerr("subscribing to its sensors"))?,
@@ -170,7 +196,7 @@ impl Link {
                 session
                     .declare_subscriber(keys.message(j))
                     .callback(move |s| {
-                        let m = decode(&s.payload().to_bytes(), "message");
+                        let m = decode(&s.payload().to_bytes(), s.encoding(), "message");
                         let _ = t.send(Event::Message(j, Box::new(m)));
                     })
                     .wait()
@@ -194,6 +220,7 @@ impl Link {
                 .declare_publisher(key)
                 .congestion_control(CongestionControl::Block)
                 .express(true)
+                .encoding(opts.wire.encoding())
                 .wait()
         };
         let torques = publisher(keys.torques(robot)).map_err(zerr("publishing its torques"))?;
@@ -206,24 +233,36 @@ impl Link {
             .map_err(zerr("declaring itself"))?;
         Ok(Link {
             keys,
+            robot,
+            wire: opts.wire,
             events,
             torques,
             message,
             _token: token,
             _subscribers: subscribers,
-            _session: session,
+            session,
         })
+    }
+
+    /// Why it stops, to the plant (best effort: it may be gone already).
+    fn report(&self, text: &str) {
+        let _ = self
+            .session
+            .put(self.keys.error(self.robot), text.as_bytes().to_vec())
+            .encoding(Encoding::TEXT_PLAIN)
+            .congestion_control(CongestionControl::Block)
+            .wait();
     }
 
     /// This tick's message to the neighbours, then the reply to the plant.
     fn send(&self, message: &Message, reply: &Reply) -> Result<(), String> {
         let zerr = |what: &'static str| move |e: zenoh::Error| format!("zenoh: {what}: {e}");
         self.message
-            .put(encode(message))
+            .put(encode(message, self.wire))
             .wait()
             .map_err(zerr("sending its message"))?;
         self.torques
-            .put(encode(reply))
+            .put(encode(reply, self.wire))
             .wait()
             .map_err(zerr("sending its torques"))
     }

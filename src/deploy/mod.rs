@@ -8,18 +8,24 @@
 //! comanip/<run>/robot/<i>/sensors   plant → agent i   ToAgent: its LocalSensors, or End
 //! comanip/<run>/robot/<i>/torques   agent i → plant   Reply: τ_i, telemetry, link counts
 //! comanip/<run>/robot/<i>/message   agent i → its graph neighbours   Message (eq. 35, 39)
+//! comanip/<run>/robot/<i>/error     agent i → plant   UTF-8 text: why it stops (the run fails)
 //! comanip/<run>/robot/<i>/alive     agent i's liveliness token (the plant sees it leave)
 //! comanip/<run>/plant               the plant's liveliness token (an agent sees it leave)
 //! ```
 //!
-//! Payloads are postcard (serde, f64 bit-exact). An agent subscribes to its own sensors and
+//! Payloads are postcard (serde, f64 bit-exact) or, with `--wire json`, JSON (Zenoh encoding
+//! `application/json`, for agents in other languages; docs/deployment.md specifies it). Every
+//! decoder reads both, by the sample's encoding. An agent subscribes to its own sensors and
 //! to its neighbours' messages only; a message that does not parse, or whose sender field is
-//! not the robot of its key, is refused and counted.
+//! not the robot of its key, is refused and counted. The plant checks every message too (the
+//! referee of the run): one that does not parse, claims another sender or carries more than
+//! the payload limit stops the run, naming the robot and the tick.
 
 pub mod agent;
 pub mod plant;
 
 use serde::{Deserialize, Serialize};
+use zenoh::bytes::Encoding;
 
 use crate::control::agent::Telemetry;
 use crate::scene::Scene;
@@ -40,12 +46,16 @@ pub struct Reply {
     pub tick: u64,
     /// τ_i [N·m, N], n.
     pub torques: Vec<f64>,
+    /// For the plots (none from an agent that does not estimate).
+    #[serde(default)]
     pub telemetry: Telemetry,
     /// Its link so far.
+    #[serde(default)]
     pub counts: LinkCounts,
     /// [`fingerprint`] of the scene the agent was built from.
     pub fingerprint: u64,
     /// Wall time of its step for this tick [µs] (the rest of the round trip is transport).
+    #[serde(default)]
     pub step_us: f64,
 }
 
@@ -81,6 +91,9 @@ impl Keys {
     }
     pub fn message(&self, i: RobotId) -> String {
         self.robot(i, "message")
+    }
+    pub fn error(&self, i: RobotId) -> String {
+        self.robot(i, "error")
     }
     pub fn alive(&self, i: RobotId) -> String {
         self.robot(i, "alive")
@@ -150,13 +163,65 @@ pub fn fingerprint(scene: &Scene) -> u64 {
     })
 }
 
-/// Encodes a payload.
-pub fn encode<T: Serialize>(value: &T) -> Vec<u8> {
-    // postcard cannot fail on these types (no maps with non-string keys, no unsized data).
-    postcard::to_allocvec(value).unwrap_or_default()
+/// How a process encodes what it publishes (`--wire`). Every decoder reads both, by the
+/// sample's Zenoh encoding, so a process of either kind can join a run of the other.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Wire {
+    /// postcard: compact, every f64 bit-exact (the Rust processes' default).
+    #[default]
+    Postcard,
+    /// JSON, Zenoh encoding `application/json`: self-describing, for agents in other languages
+    /// (docs/deployment.md); every f64 is written as its shortest round-trip text, so it too
+    /// reads back bit for bit.
+    Json,
 }
 
-/// Decodes a payload, naming what it should have been.
-pub fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8], what: &str) -> Result<T, String> {
+impl Wire {
+    /// The Zenoh encoding its samples carry.
+    pub fn encoding(self) -> Encoding {
+        match self {
+            Wire::Postcard => Encoding::ZENOH_BYTES,
+            Wire::Json => Encoding::APPLICATION_JSON,
+        }
+    }
+
+    /// The `--wire` value that selects it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Wire::Postcard => "postcard",
+            Wire::Json => "json",
+        }
+    }
+}
+
+/// Encodes a payload.
+pub fn encode<T: Serialize>(value: &T, wire: Wire) -> Vec<u8> {
+    // Neither can fail on these types (no maps with non-string keys, no unsized data); JSON
+    // writes a non-finite f64 as `null`, which the reader then refuses by name.
+    match wire {
+        Wire::Postcard => postcard::to_allocvec(value).unwrap_or_default(),
+        Wire::Json => serde_json::to_vec(value).unwrap_or_default(),
+    }
+}
+
+/// Decodes a payload by its sample's encoding, naming what it should have been.
+pub fn decode<T: serde::de::DeserializeOwned>(
+    bytes: &[u8],
+    encoding: &Encoding,
+    what: &str,
+) -> Result<T, String> {
+    if *encoding == Encoding::APPLICATION_JSON {
+        return serde_json::from_slice(bytes).map_err(|e| {
+            let text = String::from_utf8_lossy(bytes);
+            let non_finite = ["NaN", "Infinity"].iter().any(|t| text.contains(t))
+                || e.to_string().contains("null, expected f64");
+            let hint = if non_finite {
+                " — NaN and infinities are not JSON numbers: a value that is not finite"
+            } else {
+                ""
+            };
+            format!("a {what} in JSON that does not parse ({e}){hint}")
+        });
+    }
     postcard::from_bytes(bytes).map_err(|e| format!("a {what} that does not parse ({e})"))
 }

@@ -19,11 +19,11 @@ use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
-use super::{Keys, LinkCounts, Reply, ToAgent, config, decode, encode, fingerprint};
+use super::{Keys, LinkCounts, Reply, ToAgent, Wire, config, decode, encode, fingerprint};
 use crate::control::agent::Telemetry;
 use crate::scene::Scene;
 use crate::sim::host::{AgentHost, HostError, TransportStats};
-use crate::team::{LocalSensors, RobotId};
+use crate::team::{LocalSensors, Message, RobotId};
 
 /// How the agents are started.
 #[derive(Clone, Debug)]
@@ -48,6 +48,8 @@ pub struct PlantOptions {
     pub realtime: bool,
     /// Lock-step: an agent that does not answer a tick within this stops the run.
     pub timeout: Duration,
+    /// How it encodes the sensors (and how the agents it spawns encode theirs).
+    pub wire: Wire,
 }
 
 impl PlantOptions {
@@ -66,12 +68,18 @@ impl PlantOptions {
             connect: vec![],
             realtime: false,
             timeout: Duration::from_millis(100),
+            wire: Wire::Postcard,
         }
     }
 }
 
 enum Event {
     Reply(RobotId, Box<Result<Reply, String>>, Instant),
+    /// A message that breaks the interface (does not parse, claims another sender, carries
+    /// too much), with its sending tick when it parsed.
+    Foul(RobotId, Option<u64>, String),
+    /// An agent's own word on why it stops (its law failed).
+    Failed(RobotId, String),
     Joined(RobotId),
     Left(RobotId),
 }
@@ -87,6 +95,7 @@ pub struct ProcessHost {
     children: Vec<Child>,
     socket: Option<std::path::PathBuf>,
     fingerprint: u64,
+    wire: Wire,
     realtime: bool,
     timeout: Duration,
     /// Real time: how long after the sensors a reply still counts for its tick (half a tick).
@@ -101,15 +110,49 @@ pub struct ProcessHost {
     /// Sum of each robot's own step times [µs] (their mean is in the summary).
     step_us: Vec<f64>,
     held: Vec<u64>,
-    replies_refused: Vec<u64>,
 }
 
 fn zenoh_error(what: &str) -> impl Fn(zenoh::Error) -> HostError + '_ {
     move |e| HostError(format!("zenoh: {what}: {e}"))
 }
 
-/// The plant's subscriptions: every robot's torques and every agent's liveliness token, into
-/// one channel.
+/// What is wrong with a message robot `from` published, if anything: the plant referees
+/// every message, as the in-process host checks every law's (an agent of this binary checks
+/// its own before it sends; one in another language may not).
+fn foul(
+    from: RobotId,
+    bytes: &[u8],
+    encoding: &zenoh::bytes::Encoding,
+) -> Option<(Option<u64>, String)> {
+    let m: Message = match decode(bytes, encoding, "message") {
+        Ok(m) => m,
+        Err(e) => return Some((None, format!("it sent {e}"))),
+    };
+    let limit = crate::control::laws::MESSAGE_PAYLOAD_MAX;
+    if m.from != from {
+        Some((
+            Some(m.sent_tick),
+            format!(
+                "it sent a message on its key that claims to come from robot {}",
+                m.from.0 + 1
+            ),
+        ))
+    } else if m.payload.len() > limit {
+        Some((
+            Some(m.sent_tick),
+            format!(
+                "its law's message carries {} numbers, more than the limit of {limit} \
+                 (control::laws::MESSAGE_PAYLOAD_MAX)",
+                m.payload.len()
+            ),
+        ))
+    } else {
+        None
+    }
+}
+
+/// The plant's subscriptions: every robot's torques, every robot's messages (to referee
+/// them) and every agent's liveliness token, into one channel.
 fn subscribe(
     session: &zenoh::Session,
     keys: &Keys,
@@ -120,12 +163,36 @@ fn subscribe(
         .declare_subscriber(keys.every("torques"))
         .callback(move |sample| {
             if let Some(i) = k.robot_of(sample.key_expr().as_str()) {
-                let reply = decode::<Reply>(&sample.payload().to_bytes(), "reply");
+                let bytes = sample.payload().to_bytes();
+                let reply = decode::<Reply>(&bytes, sample.encoding(), "reply");
                 let _ = t.send(Event::Reply(i, Box::new(reply), Instant::now()));
             }
         })
         .wait()
         .map_err(zenoh_error("subscribing to the torques"))?;
+    let (k, t) = (keys.clone(), tx.clone());
+    let messages = session
+        .declare_subscriber(keys.every("message"))
+        .callback(move |sample| {
+            if let Some(i) = k.robot_of(sample.key_expr().as_str())
+                && let Some((tick, why)) = foul(i, &sample.payload().to_bytes(), sample.encoding())
+            {
+                let _ = t.send(Event::Foul(i, tick, why));
+            }
+        })
+        .wait()
+        .map_err(zenoh_error("subscribing to the messages"))?;
+    let (k, t) = (keys.clone(), tx.clone());
+    let errors = session
+        .declare_subscriber(keys.every("error"))
+        .callback(move |sample| {
+            if let Some(i) = k.robot_of(sample.key_expr().as_str()) {
+                let text = String::from_utf8_lossy(&sample.payload().to_bytes()).into_owned();
+                let _ = t.send(Event::Failed(i, text));
+            }
+        })
+        .wait()
+        .map_err(zenoh_error("subscribing to the agents' errors"))?;
     let k = keys.clone();
     let alive = session
         .liveliness()
@@ -141,7 +208,7 @@ fn subscribe(
         })
         .wait()
         .map_err(zenoh_error("watching the agents"))?;
-    Ok((vec![torques, alive], events))
+    Ok((vec![torques, messages, errors, alive], events))
 }
 
 impl ProcessHost {
@@ -181,6 +248,7 @@ impl ProcessHost {
                     .declare_publisher(keys.sensors(RobotId(i)))
                     .congestion_control(CongestionControl::Block)
                     .express(true)
+                    .encoding(opts.wire.encoding())
                     .wait()
                     .map_err(zenoh_error("publishing the sensors"))
             })
@@ -195,6 +263,7 @@ impl ProcessHost {
             children: vec![],
             socket,
             fingerprint: fingerprint(scene),
+            wire: opts.wire,
             realtime: opts.realtime,
             timeout: opts.timeout,
             budget: Duration::from_secs_f64(0.5 * scene.physics.dt_s),
@@ -205,7 +274,6 @@ impl ProcessHost {
             latency_us: vec![vec![]; n],
             step_us: vec![0.0; n],
             held: vec![0; n],
-            replies_refused: vec![0; n],
         };
         let wait = match opts.launch {
             Launch::Processes => {
@@ -213,9 +281,13 @@ impl ProcessHost {
                 Duration::from_secs(60)
             }
             Launch::External { wait } => {
+                let wire = match opts.wire {
+                    Wire::Postcard => String::new(),
+                    w => format!(" --wire {}", w.name()),
+                };
                 tracing::info!(
                     "waiting up to {:.0} s for {n} agents of run `{}` on {}: start each with \
-                     `comanip agent {} --robot I --run-id {} --connect <this endpoint>`",
+                     `comanip agent {} --robot I --run-id {} --connect <this endpoint>{wire}`",
                     wait.as_secs_f64(),
                     host.keys.run,
                     listen.join(", "),
@@ -248,7 +320,8 @@ impl ProcessHost {
                 .args(["--robot", &(i + 1).to_string()])
                 .args(["--run-id", &self.keys.run])
                 .args(["--connect", endpoint])
-                .args(["--parent-pid", &std::process::id().to_string()]);
+                .args(["--parent-pid", &std::process::id().to_string()])
+                .args(["--wire", self.wire.name()]);
             for o in &scene.overrides {
                 cmd.arg("--set").arg(o);
             }
@@ -315,18 +388,38 @@ impl ProcessHost {
     /// Takes one event: a reply is kept (newest per robot), a departure is an error.
     fn take(&mut self, event: Event, tick: u64) -> Result<(), HostError> {
         match event {
+            // An agent that breaks the interface stops the run, as a law in process does.
             Event::Reply(i, reply, at) => match *reply {
                 Ok(r) => self.keep(i, r, at)?,
                 Err(e) => {
-                    self.replies_refused[i.0] += 1;
-                    tracing::warn!("robot {}: refused {e}", i.0 + 1);
+                    return Err(HostError(format!(
+                        "robot {} at tick {tick}: it answered with {e}",
+                        i.0 + 1
+                    )));
                 }
             },
+            // Its text names the tick where its law failed, as the in-process host's does, or
+            // it is given the plant's.
+            Event::Failed(i, text) => {
+                let named = text.starts_with(&format!("robot {} at tick ", i.0 + 1));
+                return Err(HostError(if named {
+                    text
+                } else {
+                    format!("robot {} at tick {tick}: {text}", i.0 + 1)
+                }));
+            }
+            Event::Foul(i, sent, why) => {
+                return Err(HostError(format!(
+                    "robot {} at tick {}: {why}",
+                    i.0 + 1,
+                    sent.unwrap_or(tick)
+                )));
+            }
             Event::Left(i) => {
                 let why = self
                     .exited_child(Some(i.0))
                     .unwrap_or_else(|| format!("robot {}'s agent left", i.0 + 1));
-                return Err(HostError(format!("{why} at tick {tick}")));
+                return Err(self.gone(why, tick));
             }
             Event::Joined(_) => {}
         }
@@ -367,6 +460,23 @@ impl ProcessHost {
         self.torques[i].as_ref().is_some_and(|(t, _)| *t == tick)
     }
 
+    /// The error of an agent that left (`why`) at `tick`: the agent's own word if it sent one
+    /// as it went (its law failed), which may still be on its way.
+    fn gone(&mut self, why: String, tick: u64) -> HostError {
+        let deadline = Instant::now() + Duration::from_millis(100);
+        while let Ok(e) = self
+            .events
+            .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+        {
+            if matches!(e, Event::Failed(..))
+                && let Err(said) = self.take(e, tick)
+            {
+                return said;
+            }
+        }
+        HostError(format!("{why} at tick {tick}"))
+    }
+
     /// Waits until every robot answered `tick`, or `until` (real time), or the timeout.
     fn collect(&mut self, tick: u64, start: Instant) -> Result<(), HostError> {
         let n = self.torques.len();
@@ -382,14 +492,14 @@ impl ProcessHost {
                     return Ok(());
                 }
                 let i = (0..n).find(|&i| !self.answered(i, tick)).unwrap_or(0);
-                return Err(HostError(match self.exited_child(Some(i)) {
-                    Some(e) => format!("{e} at tick {tick}"),
-                    None => format!(
+                return Err(match self.exited_child(Some(i)) {
+                    Some(e) => self.gone(e, tick),
+                    None => HostError(format!(
                         "robot {} did not answer tick {tick} within {} ms",
                         i + 1,
                         self.timeout.as_millis()
-                    ),
-                }));
+                    )),
+                });
             }
             match self
                 .events
@@ -398,7 +508,7 @@ impl ProcessHost {
                 Ok(e) => self.take(e, tick)?,
                 Err(RecvTimeoutError::Timeout) => {
                     if let Some(e) = self.exited_child(None) {
-                        return Err(HostError(format!("{e} at tick {tick}")));
+                        return Err(self.gone(e, tick));
                     }
                 }
                 Err(RecvTimeoutError::Disconnected) => {
@@ -423,7 +533,7 @@ impl AgentHost for ProcessHost {
             self.sent.pop_front();
         }
         for (p, s) in self.sensors.iter().zip(sensors) {
-            p.put(encode(&ToAgent::Sensors(s.clone())))
+            p.put(encode(&ToAgent::Sensors(s.clone()), self.wire))
                 .wait()
                 .map_err(zenoh_error("publishing the sensors"))?;
         }
@@ -473,7 +583,6 @@ impl AgentHost for ProcessHost {
                     messages_lost: self.counts[i].lost,
                     messages_late: self.counts[i].late,
                     messages_refused: self.counts[i].refused,
-                    replies_refused: self.replies_refused[i],
                     agent_step_mean_us: self.step_us[i] / self.latency_us[i].len().max(1) as f64,
                     ..TransportStats::latencies(&self.latency_us[i])
                 })
@@ -483,7 +592,7 @@ impl AgentHost for ProcessHost {
 
     fn finish(&mut self) {
         for p in &self.sensors {
-            let _ = p.put(encode(&ToAgent::End)).wait();
+            let _ = p.put(encode(&ToAgent::End, self.wire)).wait();
         }
         let deadline = Instant::now() + Duration::from_millis(300);
         while Instant::now() < deadline

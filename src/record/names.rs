@@ -52,6 +52,8 @@ pub mod per_robot {
     pub const TRAJECTORY_EST_ERROR: &str = "trajectory_est_error";
     /// The adaptive law's terms (`/s`, `/feedback`, `/du_f`, `/share`, `/kappa`).
     pub const LAW: &str = "law";
+    /// A law's own declared signals (`/<name>`, in its units; `Telemetry::signals`).
+    pub const SIGNALS: &str = "signals";
 }
 
 /// `plots/robot_{r}/{signal}` (`r` 1-based, as in the paper).

@@ -144,6 +144,10 @@ impl Row {
             self.put6(&self.name(|| format!("{base}/share")), &l.share);
             self.put(|| format!("{base}/kappa"), l.kappa);
         }
+        let own = self.name(|| n::robot(r, pr::SIGNALS));
+        for (name, v) in &sig.own[i] {
+            self.put(|| format!("{own}/{name}"), *v);
+        }
     }
 
     /// The leader's layer: π̂_h against π_h, I_c, the RLS, x_v and x_r,d, the LQT gains.

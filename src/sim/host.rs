@@ -114,8 +114,6 @@ pub struct TransportStats {
     pub messages_lost: u64,
     pub messages_late: u64,
     pub messages_refused: u64,
-    /// Replies to the plant that did not parse.
-    pub replies_refused: u64,
 }
 
 impl TransportStats {

@@ -13,6 +13,47 @@ use crate::math::{Vec3, Vec6};
 use crate::scene::{LeaderLayer, LowLevelLaw, Scene};
 use crate::world::Truth;
 
+/// The declared signals' values from a law's report: by position while its names keep their
+/// order (no search, no allocation), else by name; NaN for a declared one it left out.
+fn declared_values(declared: &mut [(String, f64)], reported: &[(String, f64)]) {
+    for (k, (name, v)) in declared.iter_mut().enumerate() {
+        *v = match reported.get(k) {
+            Some((n, x)) if n == name => *x,
+            _ => reported
+                .iter()
+                .find(|(n, _)| n == name)
+                .map_or(f64::NAN, |(_, x)| *x),
+        };
+    }
+}
+
+/// Refuses declared signal names that would not make one clean column each: empty, with a
+/// character outside letters, digits, `_`, `-` and `.`, or twice for one robot.
+pub fn check_declared(telemetry: &[crate::control::agent::Telemetry]) -> Result<(), String> {
+    for (i, t) in telemetry.iter().enumerate() {
+        for (k, (name, _)) in t.signals.iter().enumerate() {
+            let clean = !name.is_empty()
+                && name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+            if !clean {
+                return Err(format!(
+                    "robot {}'s law declares a signal named {name:?}: a name is letters, \
+                     digits, `_`, `-` and `.`",
+                    i + 1
+                ));
+            }
+            if t.signals[..k].iter().any(|(n, _)| n == name) {
+                return Err(format!(
+                    "robot {}'s law declares the signal {name:?} twice",
+                    i + 1
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The leader's shared-control layer as recorded.
 #[derive(Clone, Debug, Default)]
 pub struct LeaderSignals {
@@ -54,6 +95,9 @@ pub struct TickSignals {
     /// Per robot: the adaptive law's terms, the last it reported (`None`: another law). A
     /// robot that has not answered yet (in its own process, in real time) keeps its last.
     pub law: Vec<Option<LawTerms>>,
+    /// Per robot: its law's declared signals (`Telemetry::signals` before the first step),
+    /// each with its latest value (NaN while the law does not report it).
+    pub own: Vec<Vec<(String, f64)>>,
     /// The leader's layer as last reported, and whether it reported this tick.
     pub leader: Option<LeaderSignals>,
     pub leader_fresh: bool,
@@ -94,6 +138,12 @@ impl TickSignals {
             } else {
                 vec![None; n]
             },
+            own: sim
+                .host
+                .telemetry()
+                .iter()
+                .map(|t| t.signals.clone())
+                .collect(),
             leader,
             leader_fresh: false,
             tracking: None,
@@ -132,6 +182,9 @@ impl TickSignals {
             self.velocity_limited[i] = ti.velocity_limited;
             if let (Some(old), Some(new)) = (self.law.get_mut(i), ti.law) {
                 *old = Some(new);
+            }
+            if let Some(own) = self.own.get_mut(i) {
+                declared_values(own, &ti.signals);
             }
         }
         self.internal_stacked = self
