@@ -45,17 +45,19 @@ class Plant:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.run_id = run_id
         self.out = out
+        # Their output goes to files: a pipe nobody reads while the run goes on could fill.
+        self.log = open(Path(str(out) + ".log"), "w+")
         sets = [a for s in SET for a in ("--set", s)]
         common = ["--run-id", run_id, "--wire", "json", *sets]
         self.plant = subprocess.Popen(
             [BIN, "run", HOLD, "--agents", "external", "--listen", self.endpoint,
              "--wait-agents-s", "60", "--agent-timeout-ms", "20000", "--out", out, *common],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            stdout=self.log, stderr=subprocess.STDOUT,
         )
         self.agents = [
             subprocess.Popen(
                 [BIN, "agent", HOLD, "--robot", str(r), "--connect", self.endpoint, *common],
-                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                stdout=self.log, stderr=subprocess.STDOUT,
             )
             for r in (1, 3)
         ]
@@ -63,13 +65,16 @@ class Plant:
     def wait(self):
         """The plant's exit code and summary once the run is over."""
         try:
-            _, err = self.plant.communicate(timeout=120)
+            self.plant.wait(timeout=120)
         finally:
             for a in self.agents:
                 try:
                     a.wait(timeout=20)
                 except subprocess.TimeoutExpired:
                     a.kill()
+        self.log.seek(0)
+        err = self.log.read()
+        self.log.close()
         summary = json.loads((Path(self.out) / "summary.json").read_text())
         return self.plant.returncode, summary, err
 
