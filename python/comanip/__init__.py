@@ -214,13 +214,14 @@ def agent_setup(
         def step(self, sensors, inbox):  # never stepped: the agent is only built
             raise RuntimeError("agent_setup builds the agent, it does not run it")
 
-    fingerprint = _comanip.build_agent(os.fspath(scene), o, int(robot), _Probe())
-    resolved = json.loads(_comanip.check(os.fspath(scene), o))
+    fingerprint, seed, delay_ticks, loss_probability = _comanip.build_agent(
+        os.fspath(scene), o, int(robot), _Probe()
+    )
     return {
         "fingerprint": fingerprint,
-        "seed": resolved["seed"],
-        "delay_ticks": resolved["graph"]["delay_ticks"],
-        "loss_probability": resolved["graph"]["loss_probability"],
+        "seed": seed,
+        "delay_ticks": delay_ticks,
+        "loss_probability": loss_probability,
         "neighbours": sorted(seen["neighbours"]),
         "info": seen,
     }

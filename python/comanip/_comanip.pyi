@@ -29,8 +29,11 @@ def run(
 ) -> Tuple[str, List[str], List[bytes]]:
     """(summary JSON, metrics column names, each column as little-endian f64 bytes)."""
 
-def build_agent(scene: _Path, overrides: List[str], robot: int, law: Any) -> int:
-    """Builds the robot's agent with `law` (its `setup(info)` called); the scene's fingerprint."""
+def build_agent(
+    scene: _Path, overrides: List[str], robot: int, law: Any
+) -> Tuple[int, int, int, float]:
+    """Builds the robot's agent with `law` (its `setup(info)` called): (the scene's
+    fingerprint, seed, graph delay [ticks], loss probability)."""
 
 def message_lost(seed: int, sender: int, receiver: int, sent_tick: int, p: float) -> bool:
     """The bus's loss draw (robots 1-based)."""

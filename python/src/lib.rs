@@ -184,21 +184,27 @@ fn python_laws(
 }
 
 /// Builds robot `robot`'s agent (1-based) with `law` as its Python law, exactly as a run of
-/// the scene does (so `law.setup(info)` gets what it would in process), and returns the
-/// scene's fingerprint as the plant computes it (`deploy::fingerprint`), for an agent
-/// process that joins an `--agents external` run (docs/deployment.md). Raises `SceneError`.
+/// the scene does (so `law.setup(info)` gets what it would in process), for an agent process
+/// that joins an `--agents external` run (docs/deployment.md): returns the scene's
+/// fingerprint as the plant computes it (`deploy::fingerprint`), its seed, and the graph's
+/// delay [ticks] and loss probability (the lock-step inbox rule). Raises `SceneError`.
 #[pyfunction]
 fn build_agent(
     scene: PathBuf,
     overrides: Vec<String>,
     robot: usize,
     law: Py<PyAny>,
-) -> PyResult<u64> {
+) -> PyResult<(u64, u64, usize, f64)> {
     let mut s = Scene::load(&scene, &overrides).map_err(scene_error)?;
     let fingerprint = comanip::deploy::fingerprint(&s);
     let _registered = python_laws(&mut s, &scene, &overrides, BTreeMap::from([(robot, law)]))?;
     comanip::setup::agent_of(&s, comanip::team::RobotId(robot - 1)).map_err(scene_error)?;
-    Ok(fingerprint)
+    Ok((
+        fingerprint,
+        s.seed,
+        s.graph.delay_ticks,
+        s.graph.loss_probability,
+    ))
 }
 
 /// Whether the message robot `sender` sends at `sent_tick` is lost on its way to robot

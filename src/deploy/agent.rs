@@ -67,13 +67,14 @@ pub fn run_agent(scene: &Scene, robot: RobotId, opts: &AgentOptions) -> Result<(
         crate::setup::agent_of(scene, robot).map_err(|e| fail(e.to_string()))?;
     let link = Link::open(robot, &belief.neighbours, opts).map_err(fail)?;
     let outcome = serve(scene, robot, opts, agent.as_mut(), &belief, &link);
-    if let Err(e) = &outcome {
-        link.report(&e.message); // the plant names it in the run's error
+    if let Err(why) = &outcome {
+        link.report(why); // the plant names it in the run's error
     }
-    outcome
+    outcome.map_err(fail)
 }
 
-/// The agent's ticks: each step on its sensors and the inbox the lock-step rule gives it.
+/// The agent's ticks: each step on its sensors and the inbox the lock-step rule gives it,
+/// until the plant ends the run (`Ok`) or why it stops (`Err`).
 fn serve(
     scene: &Scene,
     robot: RobotId,
@@ -81,11 +82,7 @@ fn serve(
     agent: &mut dyn crate::control::agent::Agent,
     belief: &crate::control::agent::Belief,
     link: &Link,
-) -> Result<(), AgentError> {
-    let fail = |message: String| AgentError {
-        robot: robot.0 + 1,
-        message,
-    };
+) -> Result<(), String> {
     let mut inbox = Inbox::new(scene, robot, &belief.neighbours, opts.realtime);
     let fp = fingerprint(scene);
     let mut pending: Option<LocalSensors> = None;
@@ -101,15 +98,15 @@ fn serve(
         let event = match next_event(&link.events, wait, opts.parent) {
             Ok(e) => e,
             Err(Silence::Timeout) => {
-                return Err(fail(format!(
+                return Err(format!(
                     "no word from the plant of run `{run}` for {:.0} s; exiting",
                     wait.as_secs_f64()
-                )));
+                ));
             }
             Err(Silence::Orphaned(p)) => {
-                return Err(fail(format!("its plant (process {p}) is gone; exiting")));
+                return Err(format!("its plant (process {p}) is gone; exiting"));
             }
-            Err(Silence::Closed) => return Err(fail("its subscribers closed".into())),
+            Err(Silence::Closed) => return Err("its subscribers closed".into()),
         };
         match event {
             Event::ToAgent(Ok(ToAgent::Sensors(s))) => {
@@ -120,7 +117,7 @@ fn serve(
             Event::ToAgent(Err(e)) => tracing::warn!("robot {}: refused {e}", robot.0 + 1),
             Event::Message(j, m) => inbox.receive(j, *m),
             Event::PlantLeft => {
-                return Err(fail(format!("the plant of run `{run}` left; exiting")));
+                return Err(format!("the plant of run `{run}` left; exiting"));
             }
         }
         let Some(s) = pending.as_ref() else {
@@ -134,9 +131,9 @@ fn serve(
         let message = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             agent.step(s, &messages, &mut torques)
         }))
-        .map_err(|p| fail(crate::sim::host::panicked(robot, s.tick, p).0))?;
+        .map_err(|p| crate::sim::host::panicked(robot, s.tick, p).0)?;
         crate::sim::host::check_output(robot, s.tick, joints, &torques, &message)
-            .map_err(|e| fail(e.0))?;
+            .map_err(|e| e.0)?;
         let reply = Reply {
             tick: s.tick,
             torques: torques.as_slice().to_vec(),
@@ -145,7 +142,7 @@ fn serve(
             fingerprint: fp,
             step_us: t0.elapsed().as_secs_f64() * 1e6,
         };
-        link.send(&message, &reply).map_err(fail)?;
+        link.send(&message, &reply)?;
         pending = None;
     }
 }
